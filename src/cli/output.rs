@@ -1,0 +1,50 @@
+//! Terminal concerns shared by every command: colour, exit codes, JSON printing.
+
+use std::process::ExitCode;
+
+use miette::{IntoDiagnostic, Result};
+
+/// What a command reports back to `main`: whether it found problems.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Outcome {
+    /// Everything is fine (exit 0).
+    Ok,
+    /// The command ran and found problems: diagnostics with errors, a failed run (exit 1).
+    Findings,
+}
+
+impl Outcome {
+    /// The process exit code for this outcome.
+    pub fn exit_code(self) -> ExitCode {
+        match self {
+            Outcome::Ok => ExitCode::SUCCESS,
+            Outcome::Findings => ExitCode::from(1),
+        }
+    }
+}
+
+/// Whether colour may be used on stderr/stdout: `NO_COLOR` set (to anything) turns it off.
+pub fn color_enabled() -> bool {
+    std::env::var_os("NO_COLOR").is_none_or(|v| v.is_empty())
+}
+
+/// Configure miette's renderer once, honouring `NO_COLOR`.
+pub fn init_color() {
+    let color = color_enabled();
+    // A second call fails harmlessly; keep the first configuration.
+    let _ = miette::set_hook(Box::new(move |_| {
+        Box::new(
+            miette::MietteHandlerOpts::new()
+                .color(color)
+                .unicode(color)
+                .build(),
+        )
+    }));
+}
+
+/// Print a serialisable value as pretty JSON on stdout.
+pub fn print_json<T: serde::Serialize + ?Sized>(value: &T) -> Result<()> {
+    let text = serde_json::to_string_pretty(value).into_diagnostic()?;
+    println!("{text}");
+    Ok(())
+}

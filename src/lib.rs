@@ -1,0 +1,1 @@
+//! vlamotor: test, select, repair and export for Vision-Language-Action robot policies.

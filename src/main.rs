@@ -1,0 +1,28 @@
+//! The `vlamotor` command line: parse arguments, call the library, render.
+//!
+//! Each subcommand lives in its own module under `src/cli/`; this file only
+//! dispatches. Exit codes: 0 ok, 1 findings (diagnostics with errors, failed
+//! runs), 2 usage or I/O errors.
+
+mod cli;
+
+use std::process::ExitCode;
+
+use clap::Parser;
+
+use cli::{Cli, Command};
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    cli::output::init_color();
+    let result = match cli.command {
+        Command::Robot(args) => cli::robot::run(args),
+    };
+    match result {
+        Ok(outcome) => outcome.exit_code(),
+        Err(report) => {
+            eprintln!("{report:?}");
+            ExitCode::from(2)
+        }
+    }
+}
