@@ -1,1 +1,9 @@
 //! vlamotor: test, select, repair and export for Vision-Language-Action robot policies.
+//!
+//! Layers, bottom first (a module imports only from layers below it):
+//! [`task`] and [`scene`] (vocabulary and data), then the language ([`lang`], [`skills`],
+//! [`check`]), the robot substrate (`robot`, `motion`), and what stands on them.
+//! See ARCHITECTURE.md for the map.
+
+pub mod scene;
+pub mod task;
