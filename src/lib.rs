@@ -5,5 +5,9 @@
 //! [`check`]), the robot substrate (`robot`, `motion`), and what stands on them.
 //! See ARCHITECTURE.md for the map.
 
+pub mod check;
+pub mod diag;
+pub mod lang;
 pub mod scene;
+pub mod skills;
 pub mod task;

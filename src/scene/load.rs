@@ -259,7 +259,7 @@ impl Scene {
 }
 
 /// Whether `s` is a program identifier: `[A-Za-z_][A-Za-z0-9_]*`.
-pub(crate) fn is_identifier(s: &str) -> bool {
+pub fn is_identifier(s: &str) -> bool {
     let mut chars = s.chars();
     matches!(chars.next(), Some(c) if c.is_ascii_alphabetic() || c == '_')
         && chars.all(|c| c.is_ascii_alphanumeric() || c == '_')

@@ -8,7 +8,7 @@
 
 mod load;
 
-pub use load::{MAX_SCENE_BYTES, SceneError};
+pub use load::{MAX_SCENE_BYTES, SceneError, is_identifier};
 
 use serde::{Deserialize, Serialize};
 

@@ -1,0 +1,9 @@
+//! Checking programs: the checker, the typestate it tracks, the JSON Schemas of the
+//! program form, and the `vlm-check` pipeline from raw model text to a verdict.
+
+pub mod checker;
+pub mod typestate;
+
+pub use checker::{
+    CheckOptions, CheckReport, CheckedProgram, CheckedStep, ResolvedTask, check_program,
+};

@@ -1,0 +1,231 @@
+//! The stable diagnostic codes: their spelling, default severity and explanation live here only.
+
+use std::fmt;
+use std::str::FromStr;
+
+use serde::{Serialize, Serializer};
+
+use super::Severity;
+
+/// A stable diagnostic code. Users and tools match on the kebab-case spelling.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum Code {
+    /// The text does not parse.
+    Syntax,
+    /// No JSON could be recovered.
+    Json,
+    /// JSON of the wrong shape.
+    Schema,
+    /// Skill not in the registry.
+    UnknownSkill,
+    /// A declared parameter without default was not given.
+    MissingArgument,
+    /// An argument name the skill does not declare.
+    UnknownArgument,
+    /// The same parameter given twice.
+    DuplicateArgument,
+    /// A value of the wrong type.
+    TypeMismatch,
+    /// A bare number where a length, angle or duration is expected (DSL).
+    MissingUnit,
+    /// Outside the declared range.
+    OutOfRange,
+    /// Not an object of the scene.
+    UnknownObject,
+    /// A `requires` the steps before cannot make true.
+    Precondition,
+    /// The skill does not cover the program's task.
+    NotApplicable,
+    /// JSON step numbers not 1..n in order.
+    StepOrder,
+    /// The VLM text needed a lenient repair.
+    LenientFix,
+    /// A skill declaration is malformed (duplicate parameter, unknown category, bad atom…).
+    InvalidDeclaration,
+    /// Input larger or deeper than vlamotor accepts.
+    InputLimit,
+}
+
+impl Code {
+    /// Every code, in documentation order.
+    pub const ALL: [Code; 17] = [
+        Code::Syntax,
+        Code::Json,
+        Code::Schema,
+        Code::UnknownSkill,
+        Code::MissingArgument,
+        Code::UnknownArgument,
+        Code::DuplicateArgument,
+        Code::TypeMismatch,
+        Code::MissingUnit,
+        Code::OutOfRange,
+        Code::UnknownObject,
+        Code::Precondition,
+        Code::NotApplicable,
+        Code::StepOrder,
+        Code::LenientFix,
+        Code::InvalidDeclaration,
+        Code::InputLimit,
+    ];
+
+    /// The stable spelling.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Code::Syntax => "syntax",
+            Code::Json => "json",
+            Code::Schema => "schema",
+            Code::UnknownSkill => "unknown-skill",
+            Code::MissingArgument => "missing-argument",
+            Code::UnknownArgument => "unknown-argument",
+            Code::DuplicateArgument => "duplicate-argument",
+            Code::TypeMismatch => "type-mismatch",
+            Code::MissingUnit => "missing-unit",
+            Code::OutOfRange => "out-of-range",
+            Code::UnknownObject => "unknown-object",
+            Code::Precondition => "precondition",
+            Code::NotApplicable => "not-applicable",
+            Code::StepOrder => "step-order",
+            Code::LenientFix => "lenient-fix",
+            Code::InvalidDeclaration => "invalid-declaration",
+            Code::InputLimit => "input-limit",
+        }
+    }
+
+    /// The severity a diagnostic of this code has unless a caller overrides it.
+    pub fn default_severity(self) -> Severity {
+        match self {
+            Code::NotApplicable | Code::StepOrder | Code::LenientFix => Severity::Warning,
+            _ => Severity::Error,
+        }
+    }
+
+    /// One paragraph for `vlamotor explain CODE`.
+    pub fn explain(self) -> &'static str {
+        match self {
+            Code::Syntax => {
+                "The program text does not follow the Repair grammar. A program has one skill call per line, \
+                 `skill(arg, name: value)`, optional `# comments` and an optional first line `task kind(object[, target])`. \
+                 The diagnostic points at the first character the parser could not accept (not where it gave up \
+                 backtracking) and lists what it expected there. Every line is parsed on its own after a failure, so \
+                 one bad line does not hide the problems of the others. Unknown units such as `3 inch` are reported here too."
+            }
+            Code::Json => {
+                "No JSON document could be recovered from the text, even after the lenient repairs that `vlm-check` \
+                 applies (code fences, prose, comments, trailing commas, single or smart quotes, unquoted keys, \
+                 truncated brackets). Ask the model to answer with the JSON object only."
+            }
+            Code::Schema => {
+                "The JSON parsed but has the wrong shape: the root must be an object with a `steps` array (a bare \
+                 array of steps is accepted with a warning), each step an object with a string `skill` and an object \
+                 `arguments`, and `task` an object with `kind`, `object` and, except for pick_up, `target`. \
+                 The path is a JSON Pointer to the offending value. `vlamotor schema` prints the exact schema."
+            }
+            Code::UnknownSkill => {
+                "The skill is not in the registry: neither one of the built-in skills (`vlamotor skills` lists them) \
+                 nor one declared in a `--skills` directory. The closest names are suggested when one is clearly \
+                 closest. In a skill declaration's body the same code reports an unknown core operation or skill."
+            }
+            Code::MissingArgument => {
+                "A parameter that has no default was not given. Arguments are positional in declared order, then \
+                 `name: value`; `vlamotor skills` shows each skill's parameters and defaults."
+            }
+            Code::UnknownArgument => {
+                "A named argument does not match any parameter of the skill, or more positional arguments were given \
+                 than the skill has parameters. The closest parameter name is suggested."
+            }
+            Code::DuplicateArgument => {
+                "The same parameter was given twice, for example once by position and once by name. Keep one."
+            }
+            Code::TypeMismatch => {
+                "The value has the wrong type for its parameter: an angle where a length is expected, a number where \
+                 an object is expected, a word that is not a member of an enumeration, a task name that is not \
+                 pick_up, move_to, put_on or put_into. Lengths take m, cm or mm; angles deg or rad; durations s or ms."
+            }
+            Code::MissingUnit => {
+                "A bare number was written where a length, an angle or a duration is expected. In the DSL, units are \
+                 required because unit confusion is the mistake types catch best: write `0.02 m` or `2 cm`, `15 deg`. \
+                 In JSON, bare numbers are SI (metres, radians, seconds) and strings such as \"2 cm\" are accepted."
+            }
+            Code::OutOfRange => {
+                "The value is outside the range the skill declares, for example a gripper width of 12 cm when the \
+                 Panda's gripper opens 8 cm, or an offset beyond ±20 cm. The expected range is given in SI units."
+            }
+            Code::UnknownObject => {
+                "The identifier is not an object of the scene (given with `--scene`) nor the program's task. The \
+                 closest object ids are suggested. Without a scene, object ids are only checked against the task header."
+            }
+            Code::Precondition => {
+                "A skill `requires` a state (such as `holding(any)` or `hand_empty`) that no earlier step makes true. \
+                 The checker tracks the abstract state step by step from the start state (hand empty, or holding the \
+                 object given with `--holding`), applying each skill's `ensures`. Add the step that establishes it."
+            }
+            Code::NotApplicable => {
+                "The skill does not cover the program's task. Every task involves picking up its object, so skills \
+                 that cover pick_up apply to all four tasks; skills that cover only placing (put_on, put_into) or a \
+                 target do not apply to a pick_up task. This is a warning: the program can still run."
+            }
+            Code::StepOrder => {
+                "The JSON `step` numbers are not 1, 2, …, n in order. Steps run in array order regardless; the \
+                 numbers are renumbered in the normalised program. This is a warning."
+            }
+            Code::LenientFix => {
+                "`vlm-check` had to repair the model's text before it could read it: a markdown fence or prose \
+                 stripped, a trailing comma or comment removed, single or smart quotes replaced, keys quoted, \
+                 truncated output closed. Each repair is one warning; `--strict` makes them errors so a pipeline can \
+                 insist on clean output."
+            }
+            Code::InvalidDeclaration => {
+                "A skill declaration is malformed: a duplicate parameter, an unknown parameter type, category or \
+                 covered task, a default outside its range or of the wrong type, a state atom that names no parameter, \
+                 or a body that calls skills recursively. The declaration is skipped; the others still load."
+            }
+            Code::InputLimit => {
+                "The input is larger or more deeply nested than vlamotor accepts (1 MiB of text, 64 levels of \
+                 nesting, 1000 steps). A repair program is a few hundred bytes; the model is probably looping."
+            }
+        }
+    }
+}
+
+impl fmt::Display for Code {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+impl Serialize for Code {
+    fn serialize<S: Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        serializer.serialize_str(self.as_str())
+    }
+}
+
+/// The text is not a diagnostic code.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("`{0}` is not a diagnostic code")]
+pub struct UnknownCode(pub String);
+
+impl FromStr for Code {
+    type Err = UnknownCode;
+
+    fn from_str(s: &str) -> Result<Code, UnknownCode> {
+        Code::ALL
+            .into_iter()
+            .find(|c| c.as_str() == s)
+            .ok_or_else(|| UnknownCode(s.to_string()))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn spellings_are_unique_and_parse_back() {
+        let mut seen = std::collections::BTreeSet::new();
+        for code in Code::ALL {
+            assert!(seen.insert(code.as_str()));
+            assert_eq!(code.as_str().parse::<Code>(), Ok(code));
+            assert!(code.explain().len() > 80);
+        }
+    }
+}

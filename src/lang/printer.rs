@@ -1,0 +1,373 @@
+//! Printing programs: canonical DSL text and the JSON form.
+//!
+//! Both need to know each skill's parameters (names of positional arguments, which
+//! parameters are required, which dimension a bare JSON number has), which `lang` does
+//! not know: callers pass a [`Signatures`] (the skill registry implements it).
+//!
+//! Canonical DSL: leading comments, the task header, a blank line, then one step per
+//! line; a blank line before every comment block that follows a step; required
+//! parameters positionally in declared order, the others by name; quantities as written,
+//! and SI numbers from JSON in cm / deg / s (mm under 1 cm, m from 1 m).
+
+use std::fmt::Write as _;
+
+use serde_json::{Map, Value as Json, json};
+
+use super::ast::{Arg, Program, Step, Value, ValueKind};
+use super::parser::escape;
+use super::units::{Dimension, Unit, format_number, format_si};
+
+/// What the printer needs to know about one parameter.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ParamSig {
+    /// Its name.
+    pub name: String,
+    /// Required parameters (no default, not optional) are printed positionally.
+    pub required: bool,
+    /// The dimension of a length/angle/duration parameter.
+    pub dimension: Option<Dimension>,
+}
+
+/// Parameter lists by skill name.
+pub trait Signatures {
+    /// The parameters of `skill` in declared order, or `None` for an unknown skill.
+    fn params(&self, skill: &str) -> Option<Vec<ParamSig>>;
+}
+
+/// No skill is known: steps print exactly as written.
+pub struct NoSignatures;
+
+impl Signatures for NoSignatures {
+    fn params(&self, _skill: &str) -> Option<Vec<ParamSig>> {
+        None
+    }
+}
+
+/// Why a program cannot be written as JSON.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ToJsonError {
+    /// A positional argument of a skill the registry does not know.
+    #[error("step {step}: positional arguments of unknown skill `{skill}` have no names")]
+    UnknownSkill {
+        /// 1-based step.
+        step: usize,
+        /// The skill.
+        skill: String,
+    },
+    /// More positional arguments than parameters.
+    #[error(
+        "step {step}: `{skill}` takes {max} parameters, {given} positional arguments were given"
+    )]
+    TooManyArguments {
+        /// 1-based step.
+        step: usize,
+        /// The skill.
+        skill: String,
+        /// Declared.
+        max: usize,
+        /// Given.
+        given: usize,
+    },
+    /// A unit the language does not know.
+    #[error("step {step}: `{text}` has an unknown unit")]
+    UnknownUnit {
+        /// 1-based step.
+        step: usize,
+        /// The quantity as written.
+        text: String,
+    },
+}
+
+/// Print canonical DSL text.
+pub fn to_dsl(program: &Program, sigs: &dyn Signatures) -> String {
+    let mut out = String::new();
+    for c in &program.leading_comments {
+        push_comment(&mut out, c);
+    }
+    if let Some(task) = &program.task {
+        let _ = write!(out, "task {}({}", task.kind.name, task.object.name);
+        if let Some(t) = &task.target {
+            let _ = write!(out, ", {}", t.name);
+        }
+        out.push(')');
+        if let Some(c) = &task.trailing_comment {
+            let _ = write!(out, "  {}", comment_line(c));
+        }
+        out.push('\n');
+        if !program.steps.is_empty() {
+            out.push('\n');
+        }
+    } else if !program.leading_comments.is_empty() && !program.steps.is_empty() {
+        out.push('\n');
+    }
+    for (i, step) in program.steps.iter().enumerate() {
+        if i > 0 && !step.comments.is_empty() {
+            out.push('\n');
+        }
+        for c in &step.comments {
+            push_comment(&mut out, c);
+        }
+        out.push_str(&step_to_dsl(step, sigs));
+        if let Some(c) = &step.trailing_comment {
+            let _ = write!(out, "  {}", comment_line(c));
+        }
+        out.push('\n');
+    }
+    if !program.trailing_comments.is_empty()
+        && (!program.steps.is_empty() || program.task.is_some())
+    {
+        out.push('\n');
+    }
+    for c in &program.trailing_comments {
+        push_comment(&mut out, c);
+    }
+    out
+}
+
+fn comment_line(c: &str) -> String {
+    if c.is_empty() {
+        "#".to_string()
+    } else {
+        format!("# {c}")
+    }
+}
+
+fn push_comment(out: &mut String, c: &str) {
+    out.push_str(&comment_line(c));
+    out.push('\n');
+}
+
+/// One step as DSL: `skill(pos, name: value)`.
+pub fn step_to_dsl(step: &Step, sigs: &dyn Signatures) -> String {
+    let params = sigs.params(&step.skill.name);
+    let args: Vec<String> = match params.as_deref().and_then(|p| order_args(step, p)) {
+        Some(ordered) => ordered
+            .into_iter()
+            .map(|(param, arg, positional)| {
+                let value = value_to_dsl(&arg.value, param.dimension);
+                if positional {
+                    value
+                } else {
+                    format!("{}: {value}", param.name)
+                }
+            })
+            .collect(),
+        None => step
+            .args
+            .iter()
+            .map(|arg| {
+                let value = value_to_dsl(&arg.value, None);
+                match &arg.name {
+                    Some(n) => format!("{}: {value}", n.name),
+                    None => value,
+                }
+            })
+            .collect(),
+    };
+    format!("{}({})", step.skill.name, args.join(", "))
+}
+
+/// Match arguments to parameters in declared order; `None` if they do not fit cleanly
+/// (unknown names, duplicates, too many), in which case the step prints as written.
+fn order_args<'a>(
+    step: &'a Step,
+    params: &'a [ParamSig],
+) -> Option<Vec<(&'a ParamSig, &'a Arg, bool)>> {
+    let mut slots: Vec<Option<&Arg>> = vec![None; params.len()];
+    let mut next_positional = 0;
+    for arg in &step.args {
+        let index = match &arg.name {
+            None => {
+                let i = next_positional;
+                next_positional += 1;
+                i
+            }
+            Some(n) => params.iter().position(|p| p.name == n.name)?,
+        };
+        let slot = slots.get_mut(index)?;
+        if slot.is_some() {
+            return None;
+        }
+        *slot = Some(arg);
+    }
+    let mut out = Vec::new();
+    let mut positional_run = true;
+    for (param, slot) in params.iter().zip(slots) {
+        match slot {
+            Some(arg) if !matches!(arg.value.kind, ValueKind::Null) => {
+                let positional = positional_run && param.required;
+                out.push((param, arg, positional));
+            }
+            _ => positional_run = false,
+        }
+        if !param.required {
+            positional_run = false;
+        }
+    }
+    Some(out)
+}
+
+fn value_to_dsl(value: &Value, dimension: Option<Dimension>) -> String {
+    match &value.kind {
+        ValueKind::Quantity(q) => format!("{} {}", q.number_text, q.unit),
+        ValueKind::Number(n) => match dimension {
+            // Only JSON programs get here with a dimension: their numbers are SI.
+            Some(d) => format_si(*n, d),
+            None => format_number(*n),
+        },
+        ValueKind::Ident(s) => s.clone(),
+        ValueKind::Str(s) => escape(s),
+        ValueKind::Bool(b) => b.to_string(),
+        ValueKind::Null => "null".to_string(),
+    }
+}
+
+/// Write the JSON form: quantities as SI numbers, every argument by name, steps numbered 1..n.
+pub fn to_json(program: &Program, sigs: &dyn Signatures) -> Result<Json, ToJsonError> {
+    let dsl = program.form == super::ast::Form::Dsl;
+    let mut root = Map::new();
+    if !program.leading_comments.is_empty() {
+        root.insert("comments".into(), json!(program.leading_comments));
+    }
+    if let Some(task) = &program.task {
+        let mut t = Map::new();
+        t.insert("kind".into(), json!(task.kind.name));
+        t.insert("object".into(), json!(task.object.name));
+        if let Some(target) = &task.target {
+            t.insert("target".into(), json!(target.name));
+        }
+        root.insert("task".into(), Json::Object(t));
+    }
+    let mut steps = Vec::new();
+    for (i, step) in program.steps.iter().enumerate() {
+        let params = sigs.params(&step.skill.name);
+        let mut arguments = Map::new();
+        let mut positional = 0;
+        for arg in &step.args {
+            let name = match (&arg.name, &params) {
+                (Some(n), _) => n.name.clone(),
+                (None, Some(p)) => {
+                    let name = p.get(positional).map(|p| p.name.clone()).ok_or_else(|| {
+                        ToJsonError::TooManyArguments {
+                            step: i + 1,
+                            skill: step.skill.name.clone(),
+                            max: p.len(),
+                            given: step.args.iter().filter(|a| a.name.is_none()).count(),
+                        }
+                    })?;
+                    positional += 1;
+                    name
+                }
+                (None, None) => {
+                    return Err(ToJsonError::UnknownSkill {
+                        step: i + 1,
+                        skill: step.skill.name.clone(),
+                    });
+                }
+            };
+            arguments.insert(name, value_to_json(&arg.value, dsl, i + 1)?);
+        }
+        let mut s = Map::new();
+        s.insert("step".into(), json!(i + 1));
+        s.insert("skill".into(), json!(step.skill.name));
+        s.insert("arguments".into(), Json::Object(arguments));
+        if !step.comments.is_empty() {
+            s.insert("comments".into(), json!(step.comments));
+        }
+        if let Some(c) = &step.trailing_comment {
+            s.insert("comment".into(), json!(c));
+        }
+        steps.push(Json::Object(s));
+    }
+    root.insert("steps".into(), Json::Array(steps));
+    if !program.trailing_comments.is_empty() {
+        root.insert("trailing_comments".into(), json!(program.trailing_comments));
+    }
+    Ok(Json::Object(root))
+}
+
+fn value_to_json(value: &Value, _dsl: bool, step: usize) -> Result<Json, ToJsonError> {
+    Ok(match &value.kind {
+        ValueKind::Quantity(q) => match Unit::from_symbol(&q.unit) {
+            Some(u) => json_number(u.to_si(q.value)),
+            None => {
+                return Err(ToJsonError::UnknownUnit {
+                    step,
+                    text: format!("{} {}", q.number_text, q.unit),
+                });
+            }
+        },
+        ValueKind::Number(n) => json_number(*n),
+        ValueKind::Ident(s) | ValueKind::Str(s) => json!(s),
+        ValueKind::Bool(b) => json!(b),
+        ValueKind::Null => Json::Null,
+    })
+}
+
+fn json_number(n: f64) -> Json {
+    // Whole numbers print without a fraction so `2` stays `2`, not `2.0`.
+    if n.fract() == 0.0 && n.abs() < 1e15 {
+        json!(n as i64)
+    } else {
+        serde_json::Number::from_f64(n).map_or(Json::Null, Json::Number)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::lang::json::read_json_program;
+    use crate::lang::parse_program;
+
+    struct Sigs;
+    impl Signatures for Sigs {
+        fn params(&self, skill: &str) -> Option<Vec<ParamSig>> {
+            let p = |name: &str, required, dimension| ParamSig {
+                name: name.into(),
+                required,
+                dimension,
+            };
+            match skill {
+                "place_with_offset" => Some(vec![
+                    p("target", true, None),
+                    p("dx", false, Some(Dimension::Length)),
+                    p("dy", false, Some(Dimension::Length)),
+                ]),
+                "change_gripper_width" => Some(vec![p("width", true, Some(Dimension::Length))]),
+                "release_object" => Some(vec![]),
+                _ => None,
+            }
+        }
+    }
+
+    const CANONICAL: &str = "# header\ntask put_on(can, plate)\n\nchange_gripper_width(6 cm)  # narrower\n\n# then place\nplace_with_offset(plate, dy: -1 cm)\nrelease_object()\n";
+
+    #[test]
+    fn canonical_text_is_a_fixpoint() {
+        let p = parse_program(CANONICAL).program;
+        assert_eq!(to_dsl(&p, &Sigs), CANONICAL);
+    }
+
+    #[test]
+    fn dsl_json_dsl_round_trip() {
+        let p = parse_program(CANONICAL).program;
+        let json = to_json(&p, &Sigs).unwrap();
+        assert_eq!(json["steps"][0]["arguments"]["width"], json!(0.06));
+        assert_eq!(json["steps"][1]["arguments"]["dy"], json!(-0.01));
+        let (back, d) = read_json_program(&json);
+        assert!(d.is_empty(), "{d:?}");
+        assert_eq!(to_dsl(&back, &Sigs), CANONICAL);
+    }
+
+    #[test]
+    fn named_required_arguments_become_positional() {
+        let p = parse_program("place_with_offset(dy: 2 cm, target: plate)\n").program;
+        assert_eq!(to_dsl(&p, &Sigs), "place_with_offset(plate, dy: 2 cm)\n");
+        let p = parse_program("mystery(a, b: 1)\n").program;
+        assert_eq!(to_dsl(&p, &Sigs), "mystery(a, b: 1)\n");
+        assert!(matches!(
+            to_json(&p, &Sigs),
+            Err(ToJsonError::UnknownSkill { step: 1, .. })
+        ));
+    }
+}
