@@ -7,6 +7,7 @@
 
 pub mod check;
 pub mod diag;
+pub mod fsio;
 pub mod lang;
 pub mod scene;
 pub mod skills;

@@ -16,6 +16,11 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     cli::output::init_color();
     let result = match cli.command {
+        Command::Check(args) => cli::check::run(args),
+        Command::Fmt(args) => cli::fmt::run(args),
+        Command::Skills(args) => cli::skills::list(args),
+        Command::Schema(args) => cli::skills::schema(args),
+        Command::Explain(args) => cli::skills::explain(args),
         Command::Robot(args) => cli::robot::run(args),
     };
     match result {

@@ -574,3 +574,15 @@ fn unknown_object<'a>(
     .found(id.to_string())
     .suggest(did_you_mean(id, candidates.iter().copied()))
 }
+
+impl CheckReport {
+    /// The JSON verdict of DESIGN.md: `{"ok", "program", "diagnostics"}`; `source` resolves
+    /// DSL spans to line and column.
+    pub fn to_json(&self, source: Option<crate::diag::render::Source<'_>>) -> Json {
+        json!({
+            "ok": self.ok(),
+            "program": self.program.as_ref().map(CheckedProgram::to_json),
+            "diagnostics": self.diagnostics.iter().map(|d| crate::diag::render::to_json(d, source)).collect::<Vec<_>>(),
+        })
+    }
+}

@@ -2,6 +2,8 @@
 //! program form, and the `vlm-check` pipeline from raw model text to a verdict.
 
 pub mod checker;
+pub mod input;
+pub mod schema;
 pub mod typestate;
 
 pub use checker::{

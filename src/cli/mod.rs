@@ -1,7 +1,11 @@
 //! Argument definitions shared by all subcommands, and one module per command group.
 
+pub mod check;
+pub mod common;
+pub mod fmt;
 pub mod output;
 pub mod robot;
+pub mod skills;
 
 use clap::{Parser, Subcommand, ValueEnum};
 
@@ -17,6 +21,16 @@ pub struct Cli {
 /// Every subcommand of `vlamotor`.
 #[derive(Debug, Subcommand)]
 pub enum Command {
+    /// Check Repair programs (`.repair` or `.json`) against the skills and a scene.
+    Check(check::CheckArgs),
+    /// Format programs canonically, or convert between the DSL and JSON.
+    Fmt(fmt::FmtArgs),
+    /// List the skill registry.
+    Skills(skills::SkillsListArgs),
+    /// Print the JSON Schema of the program form, built from the registry.
+    Schema(skills::SchemaArgs),
+    /// Explain a diagnostic code.
+    Explain(skills::ExplainArgs),
     /// Forward and inverse kinematics of the robot, for debugging a scene.
     #[command(subcommand)]
     Robot(robot::RobotCommand),

@@ -1,0 +1,117 @@
+//! `vlamotor check`: check programs written by hand.
+
+use std::path::PathBuf;
+
+use clap::Args;
+use miette::Result;
+
+use vlamotor::check::input::{MAX_PROGRAM_BYTES, detect_form, read_program};
+use vlamotor::check::{CheckOptions, CheckReport, check_program};
+use vlamotor::diag::render::{Source, counts, render_human};
+use vlamotor::fsio::read_text;
+use vlamotor::task::TaskKind;
+
+use super::Format;
+use super::common::{SkillsArgs, human_options, load_scene};
+use super::output::{Outcome, print_json};
+
+/// Arguments of `vlamotor check`.
+#[derive(Debug, Args)]
+pub struct CheckArgs {
+    /// Programs to check (`.repair` or `.json`; `-` reads standard input).
+    #[arg(required = true, value_name = "FILE")]
+    pub files: Vec<PathBuf>,
+    /// Check object ids and the task against this scene.
+    #[arg(long, value_name = "SCENE")]
+    pub scene: Option<PathBuf>,
+    /// The task when neither the program nor the scene names one.
+    #[arg(long, value_name = "KIND")]
+    pub task: Option<TaskKind>,
+    /// The object the hand already holds at the start (a repair that resumes mid-task).
+    #[arg(long, value_name = "OBJECT")]
+    pub holding: Option<String>,
+    /// Output format.
+    #[arg(long, value_enum, default_value_t)]
+    pub format: Format,
+    #[command(flatten)]
+    pub skills: SkillsArgs,
+}
+
+/// Run `vlamotor check`.
+pub fn run(args: CheckArgs) -> Result<Outcome> {
+    let (registry, declaration_errors) = args.skills.load()?;
+    let scene = load_scene(args.scene.as_ref())?;
+    let options = CheckOptions {
+        scene: scene.as_ref(),
+        task: args.task,
+        holding: args.holding.as_deref(),
+    };
+    let mut all_ok = !declaration_errors;
+    let mut verdicts = Vec::new();
+    for path in &args.files {
+        let text = read_text(path, MAX_PROGRAM_BYTES)?;
+        let name = path.display().to_string();
+        let read = read_program(&text, detect_form(&name, &text));
+        let report = match read.program {
+            Some(program) => check_program(&program, &registry, &options, read.diagnostics),
+            None => CheckReport {
+                diagnostics: read.diagnostics,
+                program: None,
+            },
+        };
+        all_ok &= report.ok();
+        let source = Source {
+            name: &name,
+            text: &text,
+        };
+        match args.format {
+            Format::Json => {
+                let mut v = report.to_json(Some(source));
+                if args.files.len() > 1 {
+                    v["file"] = serde_json::json!(name);
+                }
+                verdicts.push(v);
+            }
+            Format::Human => {
+                eprint!(
+                    "{}",
+                    render_human(&report.diagnostics, Some(source), human_options())
+                );
+                let (errors, warnings) = counts(&report.diagnostics);
+                if report.ok() {
+                    println!(
+                        "{name}: ok ({} step{}, {warnings} warning{})",
+                        step_count(&report),
+                        plural(step_count(&report)),
+                        plural(warnings)
+                    );
+                } else {
+                    println!(
+                        "{name}: {errors} error{}, {warnings} warning{}",
+                        plural(errors),
+                        plural(warnings)
+                    );
+                }
+            }
+        }
+    }
+    if args.format == Format::Json {
+        match verdicts.as_slice() {
+            [one] => print_json(one)?,
+            many => print_json(many)?,
+        }
+    }
+    Ok(if all_ok {
+        Outcome::Ok
+    } else {
+        Outcome::Findings
+    })
+}
+
+fn step_count(report: &CheckReport) -> usize {
+    report.program.as_ref().map_or(0, |p| p.steps.len())
+}
+
+fn plural(n: usize) -> &'static str {
+    if n == 1 { "" } else { "s" }
+}

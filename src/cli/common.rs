@@ -1,0 +1,60 @@
+//! Arguments and helpers shared by the language commands.
+
+use std::path::PathBuf;
+
+use clap::Args;
+use miette::Result;
+
+use vlamotor::diag::render::{HumanOptions, Source, render_human};
+use vlamotor::scene::Scene;
+use vlamotor::skills::Registry;
+
+use super::output::color_enabled;
+
+/// `--skills DIR`: extra skill declarations.
+#[derive(Debug, Args, Default)]
+pub struct SkillsArgs {
+    /// A directory of `*.skill` declarations that add to or override the built-in skills (repeatable).
+    #[arg(long = "skills", value_name = "DIR")]
+    pub dirs: Vec<PathBuf>,
+}
+
+impl SkillsArgs {
+    /// Load the registry; declaration problems are printed to stderr.
+    /// Returns whether any declaration had an error.
+    pub fn load(&self) -> Result<(Registry, bool)> {
+        let (registry, reports) = Registry::with_dirs(&self.dirs)?;
+        let mut errors = false;
+        for report in &reports {
+            errors |= vlamotor::diag::has_errors(&report.diagnostics);
+            eprint!(
+                "{}",
+                render_human(
+                    &report.diagnostics,
+                    Some(Source {
+                        name: &report.origin,
+                        text: &report.text,
+                    }),
+                    human_options(),
+                )
+            );
+        }
+        Ok((registry, errors))
+    }
+}
+
+/// Load a scene given by `--scene`.
+pub fn load_scene(path: Option<&PathBuf>) -> Result<Option<Scene>> {
+    Ok(match path {
+        Some(p) => Some(Scene::from_path(p)?),
+        None => None,
+    })
+}
+
+/// Rendering options for the terminal.
+pub fn human_options() -> HumanOptions {
+    HumanOptions {
+        color: color_enabled() && std::io::IsTerminal::is_terminal(&std::io::stderr()),
+        width: 100,
+    }
+}

@@ -1,0 +1,198 @@
+//! `vlamotor skills`, `vlamotor schema`, `vlamotor explain`: what the registry holds.
+
+use std::path::PathBuf;
+
+use clap::{Args, ValueEnum};
+use miette::{Result, miette};
+use serde_json::json;
+
+use vlamotor::check::schema::{Profile, program_schema};
+use vlamotor::diag::Code;
+use vlamotor::skills::Registry;
+
+use super::Format;
+use super::common::{SkillsArgs, load_scene};
+use super::output::{Outcome, print_json};
+
+/// Arguments of `vlamotor skills`.
+#[derive(Debug, Args)]
+pub struct SkillsListArgs {
+    /// Output format.
+    #[arg(long, value_enum, default_value_t)]
+    pub format: Format,
+    #[command(flatten)]
+    pub skills: SkillsArgs,
+}
+
+/// Run `vlamotor skills`.
+pub fn list(args: SkillsListArgs) -> Result<Outcome> {
+    let (registry, errors) = args.skills.load()?;
+    match args.format {
+        Format::Json => print_json(&registry_json(&registry))?,
+        Format::Human => {
+            for def in registry.iter() {
+                let params: Vec<String> = def
+                    .params
+                    .iter()
+                    .map(|p| {
+                        let mut s = format!("{}: {}", p.name, p.ty);
+                        if p.optional {
+                            s.push('?');
+                        }
+                        if let Some(d) = &p.default {
+                            s.push_str(&format!(" = {d}"));
+                        }
+                        if let Some(r) = p.range {
+                            s.push_str(&format!(" in {}", r.describe_human(p.ty.dimension())));
+                        }
+                        s
+                    })
+                    .collect();
+                println!("{}({})", def.name, params.join(", "));
+                println!(
+                    "    {} · covers {} · {}",
+                    def.category.as_str(),
+                    def.covers.names().join(", "),
+                    def.summary()
+                );
+            }
+        }
+    }
+    Ok(if errors {
+        Outcome::Findings
+    } else {
+        Outcome::Ok
+    })
+}
+
+/// The registry as JSON: name, category, parameters (types, units, ranges, defaults), covers, doc.
+fn registry_json(registry: &Registry) -> serde_json::Value {
+    let skills: Vec<_> = registry
+        .iter()
+        .map(|def| {
+            let params: Vec<_> = def
+                .params
+                .iter()
+                .map(|p| {
+                    json!({
+                        "name": p.name,
+                        "type": p.ty.to_string(),
+                        "unit": p.ty.dimension().map(|d| d.si_symbol()),
+                        "optional": p.optional,
+                        "required": p.required(),
+                        "default": p.default.as_ref().map(|d| d.to_json()),
+                        "range": p.range.map(|r| json!([r.min, r.max])),
+                    })
+                })
+                .collect();
+            json!({
+                "name": def.name.as_str(),
+                "category": def.category.as_str(),
+                "parameters": params,
+                "covers": def.covers.names(),
+                "requires": def.requires.iter().map(|a| a.to_string()).collect::<Vec<_>>(),
+                "ensures": def.ensures.iter().map(|a| a.to_string()).collect::<Vec<_>>(),
+                "doc": def.doc,
+                "origin": def.origin,
+            })
+        })
+        .collect();
+    json!({"skills": skills})
+}
+
+/// Schema profiles on the command line.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum, Default)]
+pub enum ProfileArg {
+    /// OpenAI structured outputs (strict mode).
+    #[default]
+    Strict,
+    /// Plain JSON Schema for other providers.
+    Portable,
+    /// Per-skill dispatch for precise validation errors.
+    Validation,
+}
+
+/// Arguments of `vlamotor schema`.
+#[derive(Debug, Args)]
+pub struct SchemaArgs {
+    /// Which schema to print.
+    #[arg(long, value_enum, default_value_t)]
+    pub profile: ProfileArg,
+    /// Restrict object parameters to this scene's object ids.
+    #[arg(long, value_name = "SCENE")]
+    pub scene: Option<PathBuf>,
+    #[command(flatten)]
+    pub skills: SkillsArgs,
+}
+
+/// Run `vlamotor schema`.
+pub fn schema(args: SchemaArgs) -> Result<Outcome> {
+    let (registry, errors) = args.skills.load()?;
+    let scene = load_scene(args.scene.as_ref())?;
+    let profile = match args.profile {
+        ProfileArg::Strict => Profile::Strict,
+        ProfileArg::Portable => Profile::Portable,
+        ProfileArg::Validation => Profile::Validation,
+    };
+    print_json(&program_schema(&registry, profile, scene.as_ref()))?;
+    Ok(if errors {
+        Outcome::Findings
+    } else {
+        Outcome::Ok
+    })
+}
+
+/// Arguments of `vlamotor explain`.
+#[derive(Debug, Args)]
+pub struct ExplainArgs {
+    /// A diagnostic code such as `out-of-range`; omit to list them all.
+    pub code: Option<String>,
+}
+
+/// Run `vlamotor explain`.
+pub fn explain(args: ExplainArgs) -> Result<Outcome> {
+    match args.code {
+        None => {
+            for code in Code::ALL {
+                println!(
+                    "{:20} {}",
+                    code.as_str(),
+                    code.explain().split(". ").next().unwrap_or("")
+                );
+            }
+        }
+        Some(text) => {
+            let code: Code = text.parse().map_err(|_| {
+                let names: Vec<&str> = Code::ALL.iter().map(|c| c.as_str()).collect();
+                let hint = vlamotor::diag::did_you_mean(&text, names.iter().copied());
+                miette!(
+                    help = if hint.is_empty() {
+                        "`vlamotor explain` lists every code".to_string()
+                    } else {
+                        format!("did you mean `{}`?", hint.join("`, `"))
+                    },
+                    "`{text}` is not a diagnostic code"
+                )
+            })?;
+            println!("{}\n\n{}", code.as_str(), textwrap(code.explain(), 90));
+        }
+    }
+    Ok(Outcome::Ok)
+}
+
+fn textwrap(text: &str, width: usize) -> String {
+    let mut out = String::new();
+    let mut line = 0;
+    for word in text.split_whitespace() {
+        if line > 0 && line + 1 + word.len() > width {
+            out.push('\n');
+            line = 0;
+        } else if line > 0 {
+            out.push(' ');
+            line += 1;
+        }
+        out.push_str(word);
+        line += word.len();
+    }
+    out
+}

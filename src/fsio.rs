@@ -1,0 +1,126 @@
+//! File input and output with the project's guarantees: bounded reads, atomic writes.
+
+use std::io::{Read, Write};
+use std::path::{Path, PathBuf};
+
+/// Reading or writing a file failed; the message names the path.
+#[derive(Debug, thiserror::Error, miette::Diagnostic)]
+pub enum FileError {
+    /// The OS refused.
+    #[error("cannot {action} `{path}`: {source}")]
+    #[diagnostic(code(io))]
+    Io {
+        /// "read", "write"…
+        action: &'static str,
+        /// The path.
+        path: PathBuf,
+        /// The error.
+        source: std::io::Error,
+    },
+    /// The file is larger than the caller accepts.
+    #[error("`{path}` is larger than {max} bytes")]
+    #[diagnostic(code(io::too_large), help("is this the right file?"))]
+    TooLarge {
+        /// The path.
+        path: PathBuf,
+        /// The limit.
+        max: u64,
+    },
+    /// The file is not UTF-8 text.
+    #[error("`{path}` is not UTF-8 text")]
+    #[diagnostic(code(io::encoding))]
+    NotText {
+        /// The path.
+        path: PathBuf,
+    },
+}
+
+/// Read a UTF-8 text file of at most `max` bytes (`-` reads standard input).
+pub fn read_text(path: &Path, max: u64) -> Result<String, FileError> {
+    let io = |action, source| FileError::Io {
+        action,
+        path: path.to_path_buf(),
+        source,
+    };
+    let mut bytes = Vec::new();
+    if path == Path::new("-") {
+        std::io::stdin()
+            .take(max + 1)
+            .read_to_end(&mut bytes)
+            .map_err(|e| io("read", e))?;
+    } else {
+        std::fs::File::open(path)
+            .map_err(|e| io("open", e))?
+            .take(max + 1)
+            .read_to_end(&mut bytes)
+            .map_err(|e| io("read", e))?;
+    }
+    if bytes.len() as u64 > max {
+        return Err(FileError::TooLarge {
+            path: path.to_path_buf(),
+            max,
+        });
+    }
+    String::from_utf8(bytes).map_err(|_| FileError::NotText {
+        path: path.to_path_buf(),
+    })
+}
+
+/// Write `contents` to `path` atomically: a temporary file in the same directory, synced,
+/// then renamed over the target, so readers never see a half-written file.
+pub fn write_atomic(path: &Path, contents: &[u8]) -> Result<(), FileError> {
+    let io = |action, source| FileError::Io {
+        action,
+        path: path.to_path_buf(),
+        source,
+    };
+    let dir = path
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "out".into());
+    let tmp = dir.join(format!(".{name}.{}.tmp", std::process::id()));
+    let result = (|| {
+        let mut file =
+            std::fs::File::create(&tmp).map_err(|e| io("create a temporary file beside", e))?;
+        file.write_all(contents).map_err(|e| io("write", e))?;
+        file.sync_all().map_err(|e| io("sync", e))?;
+        std::fs::rename(&tmp, path).map_err(|e| io("replace", e))
+    })();
+    if result.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    result
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn atomic_write_then_bounded_read() {
+        let dir = std::env::temp_dir().join(format!("vlamotor-fsio-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("x.txt");
+        write_atomic(&path, b"hello").unwrap();
+        write_atomic(&path, b"hello again").unwrap();
+        assert_eq!(read_text(&path, 100).unwrap(), "hello again");
+        assert!(matches!(
+            read_text(&path, 5),
+            Err(FileError::TooLarge { .. })
+        ));
+        std::fs::write(&path, [0xff, 0xfe]).unwrap();
+        assert!(matches!(
+            read_text(&path, 5),
+            Err(FileError::NotText { .. })
+        ));
+        assert!(
+            std::fs::read_dir(&dir).unwrap().count() == 1,
+            "no temporary file is left"
+        );
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}
