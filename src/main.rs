@@ -17,6 +17,7 @@ fn main() -> ExitCode {
     cli::output::init_color();
     let result = match cli.command {
         Command::Check(args) => cli::check::run(args),
+        Command::VlmCheck(args) => cli::vlm::run(args),
         Command::Fmt(args) => cli::fmt::run(args),
         Command::Skills(args) => cli::skills::list(args),
         Command::Schema(args) => cli::skills::schema(args),

@@ -2,7 +2,7 @@
 
 use crate::diag::{Code, Diagnostic, Location, Span};
 use crate::lang::json::read_json_program;
-use crate::lang::{Form, Program, parse_program};
+use crate::lang::{Form, Program, parse_program_at};
 
 /// Largest program text accepted (1 MiB).
 pub const MAX_PROGRAM_BYTES: u64 = 1 << 20;
@@ -32,9 +32,14 @@ pub fn detect_form(file_name: &str, text: &str) -> Form {
 
 /// Parse program text of a known form.
 pub fn read_program(text: &str, form: Form) -> ReadProgram {
+    read_program_at(text, form, 0)
+}
+
+/// Parse program text that starts at byte `base` of a larger document; spans point into it.
+pub fn read_program_at(text: &str, form: Form, base: usize) -> ReadProgram {
     match form {
         Form::Dsl => {
-            let parsed = parse_program(text);
+            let parsed = parse_program_at(text, base);
             ReadProgram {
                 program: Some(parsed.program),
                 diagnostics: parsed.diagnostics,
@@ -50,15 +55,15 @@ pub fn read_program(text: &str, form: Form) -> ReadProgram {
             }
             Err(e) => ReadProgram {
                 program: None,
-                diagnostics: vec![json_error(text, &e)],
+                diagnostics: vec![json_error(text, &e, base)],
             },
         },
     }
 }
 
 /// A `json` diagnostic at serde's line and column.
-pub fn json_error(text: &str, error: &serde_json::Error) -> Diagnostic {
-    let offset = offset_of(text, error.line(), error.column());
+pub fn json_error(text: &str, error: &serde_json::Error, base: usize) -> Diagnostic {
+    let offset = base + offset_of(text, error.line(), error.column());
     let message = error.to_string();
     // serde appends " at line L column C"; the location carries that already.
     let message = message

@@ -5,6 +5,7 @@ pub mod checker;
 pub mod input;
 pub mod schema;
 pub mod typestate;
+pub mod vlm;
 
 pub use checker::{
     CheckOptions, CheckReport, CheckedProgram, CheckedStep, ResolvedTask, check_program,

@@ -68,8 +68,9 @@ pub fn program_schema(registry: &Registry, profile: Profile, scene: Option<&Scen
     if profile == Profile::Strict
         && let Some(m) = root.as_object_mut()
     {
-        // Strict providers reject `$schema` at the root of a response format.
+        // Strict providers want the bare schema: no `$schema`, no `title`.
         m.remove("$schema");
+        m.remove("title");
     }
     root
 }

@@ -6,6 +6,7 @@ pub mod fmt;
 pub mod output;
 pub mod robot;
 pub mod skills;
+pub mod vlm;
 
 use clap::{Parser, Subcommand, ValueEnum};
 
@@ -23,6 +24,8 @@ pub struct Cli {
 pub enum Command {
     /// Check Repair programs (`.repair` or `.json`) against the skills and a scene.
     Check(check::CheckArgs),
+    /// Validate a model's raw answer: find the program, repair lenient JSON, check it.
+    VlmCheck(vlm::VlmCheckArgs),
     /// Format programs canonically, or convert between the DSL and JSON.
     Fmt(fmt::FmtArgs),
     /// List the skill registry.

@@ -12,4 +12,4 @@ pub mod printer;
 pub mod units;
 
 pub use ast::{Form, Program};
-pub use parser::{Parsed, parse_program};
+pub use parser::{Parsed, parse_program, parse_program_at};

@@ -40,6 +40,12 @@ pub struct Parsed {
 
 /// Parse DSL program text. Never fails: problems come back as diagnostics.
 pub fn parse_program(text: &str) -> Parsed {
+    parse_program_at(text, 0)
+}
+
+/// Parse DSL text that starts at byte `base` of a larger document (a program found inside a
+/// model's answer), so spans point into that document.
+pub fn parse_program_at(text: &str, base: usize) -> Parsed {
     enable_error_detail();
     let mut program = Program {
         form: Form::Dsl,
@@ -50,7 +56,7 @@ pub fn parse_program(text: &str) -> Parsed {
     };
     let mut diagnostics = Vec::new();
     let mut pending_comments: Vec<String> = Vec::new();
-    let mut offset = 0;
+    let mut offset = base;
     for raw_line in text.split('\n') {
         let line_start = offset;
         offset += raw_line.len() + 1;

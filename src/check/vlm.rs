@@ -1,0 +1,97 @@
+//! `vlm-check`: raw model text in, verdict out.
+//!
+//! The pipeline: [`crate::lang::lenient::extract`] finds the program in prose or fences and
+//! repairs lenient JSON (each repair a `lenient-fix` warning, an error under `strict`),
+//! the form decides the reader, and the checker runs. Diagnostics of a DSL program that
+//! was taken verbatim from the answer point into the answer itself.
+
+use super::checker::{CheckOptions, CheckReport, check_program};
+use super::input::read_program_at;
+use crate::diag::{Code, Diagnostic, Location, Severity, Span};
+use crate::lang::Form;
+use crate::lang::lenient::{self, ExtractError};
+use crate::skills::Registry;
+
+/// Options of `vlm-check`.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct VlmOptions<'a> {
+    /// What the checker checks against.
+    pub check: CheckOptions<'a>,
+    /// Lenient repairs are errors, not warnings.
+    pub strict: bool,
+}
+
+/// The verdict on one model answer.
+#[derive(Debug, Clone, PartialEq)]
+pub struct VlmReport {
+    /// The checker's report, lenient fixes and extraction problems included.
+    pub report: CheckReport,
+    /// The form the program was found in, if one was found.
+    pub form: Option<Form>,
+    /// The text the diagnostics' spans point into: the raw answer when the program was taken
+    /// from it verbatim, else the repaired program text.
+    pub source_text: String,
+}
+
+/// Check a raw model answer.
+pub fn vlm_check(raw: &str, registry: &Registry, options: &VlmOptions<'_>) -> VlmReport {
+    let extracted = match lenient::extract(raw) {
+        Ok(e) => e,
+        Err(error) => {
+            let code = match error {
+                ExtractError::TooLarge { .. } | ExtractError::TooDeep { .. } => Code::InputLimit,
+                ExtractError::Empty => Code::Syntax,
+                _ => Code::Json,
+            };
+            let diagnostic = Diagnostic::new(code, error.to_string())
+                .help("ask the model to answer with the program only: the JSON object, or one skill call per line");
+            return VlmReport {
+                report: CheckReport {
+                    diagnostics: vec![diagnostic],
+                    program: None,
+                },
+                form: None,
+                source_text: raw.to_string(),
+            };
+        }
+    };
+    let severity = if options.strict { Severity::Error } else { Severity::Warning };
+    let verbatim = raw
+        .get(extracted.offset..extracted.offset + extracted.text.len())
+        .is_some_and(|slice| slice == extracted.text);
+    let mut diagnostics: Vec<Diagnostic> = extracted
+        .fixes
+        .iter()
+        .map(|fix| {
+            let location = verbatim.then(|| Location::Span(Span::new(fix.offset, fix.offset)));
+            let mut d = Diagnostic::new(Code::LenientFix, fix.message.clone())
+                .with_severity(severity)
+                .at_opt(location)
+                .found(fix.kind.as_str().to_string());
+            if options.strict {
+                d = d.help("--strict: the answer must be the program only, in valid JSON or DSL");
+            }
+            d
+        })
+        .collect();
+    let form = match extracted.form {
+        lenient::Form::Json => Form::Json,
+        lenient::Form::Dsl => Form::Dsl,
+    };
+    let base = if verbatim { extracted.offset } else { 0 };
+    let read = read_program_at(&extracted.text, form, base);
+    diagnostics.extend(read.diagnostics);
+    let report = match read.program {
+        Some(program) => check_program(&program, registry, &options.check, diagnostics),
+        None => CheckReport {
+            diagnostics,
+            program: None,
+        },
+    };
+    VlmReport {
+        report,
+        form: Some(form),
+        source_text: if verbatim { raw.to_string() } else { extracted.text },
+    }
+}
+

@@ -1,0 +1,91 @@
+//! `vlamotor vlm-check`: validate a model's raw answer.
+
+use std::path::PathBuf;
+
+use clap::{Args, ValueEnum};
+use miette::Result;
+
+use vlamotor::check::CheckOptions;
+use vlamotor::check::input::MAX_PROGRAM_BYTES;
+use vlamotor::check::vlm::{VlmOptions, vlm_check};
+use vlamotor::diag::render::{Source, counts, render_human, render_prompt};
+use vlamotor::fsio::read_text;
+use vlamotor::task::TaskKind;
+
+use super::common::{SkillsArgs, human_options, load_scene};
+use super::output::{Outcome, print_json};
+
+/// Output formats of `vlm-check`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum, Default)]
+pub enum VlmFormat {
+    /// Diagnostics for people.
+    #[default]
+    Human,
+    /// `{"ok", "program", "diagnostics"}` for tools.
+    Json,
+    /// The re-prompt text to send back to the model.
+    Prompt,
+}
+
+/// Arguments of `vlamotor vlm-check`.
+#[derive(Debug, Args)]
+pub struct VlmCheckArgs {
+    /// The model's raw answer; `-` or nothing reads standard input.
+    #[arg(value_name = "FILE", default_value = "-")]
+    pub file: PathBuf,
+    /// Check object ids and the task against this scene.
+    #[arg(long, value_name = "SCENE")]
+    pub scene: Option<PathBuf>,
+    /// The task when neither the program nor the scene names one.
+    #[arg(long, value_name = "KIND")]
+    pub task: Option<TaskKind>,
+    /// The object the hand already holds at the start.
+    #[arg(long, value_name = "OBJECT")]
+    pub holding: Option<String>,
+    /// Treat lenient repairs (fences, prose, trailing commas…) as errors.
+    #[arg(long)]
+    pub strict: bool,
+    /// Output format.
+    #[arg(long, value_enum, default_value_t)]
+    pub format: VlmFormat,
+    #[command(flatten)]
+    pub skills: SkillsArgs,
+}
+
+/// Run `vlamotor vlm-check`.
+pub fn run(args: VlmCheckArgs) -> Result<Outcome> {
+    let (registry, declaration_errors) = args.skills.load()?;
+    let scene = load_scene(args.scene.as_ref())?;
+    let raw = read_text(&args.file, MAX_PROGRAM_BYTES)?;
+    let options = VlmOptions {
+        check: CheckOptions {
+            scene: scene.as_ref(),
+            task: args.task,
+            holding: args.holding.as_deref(),
+        },
+        strict: args.strict,
+    };
+    let verdict = vlm_check(&raw, &registry, &options);
+    let name = if args.file.as_os_str() == "-" { "<stdin>".to_string() } else { args.file.display().to_string() };
+    let source = Source { name: &name, text: &verdict.source_text };
+    let report = &verdict.report;
+    match args.format {
+        VlmFormat::Json => print_json(&report.to_json(Some(source)))?,
+        VlmFormat::Prompt => print!("{}", render_prompt(&report.diagnostics, Some(source))),
+        VlmFormat::Human => {
+            eprint!("{}", render_human(&report.diagnostics, Some(source), human_options()));
+            let (errors, warnings) = counts(&report.diagnostics);
+            let form = match verdict.form {
+                Some(vlamotor::lang::Form::Json) => "JSON program",
+                Some(vlamotor::lang::Form::Dsl) => "DSL program",
+                None => "no program",
+            };
+            if report.ok() {
+                println!("{name}: ok: {form}, {} steps, {warnings} warning{}", report.program.as_ref().map_or(0, |p| p.steps.len()), if warnings == 1 { "" } else { "s" });
+            } else {
+                println!("{name}: {form}: {errors} error{}, {warnings} warning{}", if errors == 1 { "" } else { "s" }, if warnings == 1 { "" } else { "s" });
+            }
+        }
+    }
+    Ok(if report.ok() && !declaration_errors { Outcome::Ok } else { Outcome::Findings })
+}

@@ -1,0 +1,124 @@
+//! The program corpus: every `ok` case checks clean and round-trips DSL ⇄ JSON; every
+//! `err` and `vlm` case is snapshot-tested for its human diagnostics and its JSON verdict.
+
+use std::path::Path;
+
+use serde_json::Value as Json;
+
+use vlamotor::check::input::{detect_form, read_program};
+use vlamotor::check::vlm::{VlmOptions, vlm_check};
+use vlamotor::check::{CheckOptions, CheckReport, check_program};
+use vlamotor::diag::render::{HumanOptions, Source, render_human, render_prompt};
+use vlamotor::lang::Form;
+use vlamotor::lang::json::read_json_program;
+use vlamotor::lang::printer::{to_dsl, to_json};
+use vlamotor::scene::Scene;
+use vlamotor::skills::Registry;
+
+fn scene() -> Scene {
+    Scene::from_path(Path::new("tests/corpus/scene.json")).expect("corpus scene")
+}
+
+fn check_text(text: &str, name: &str, registry: &Registry, scene: &Scene) -> CheckReport {
+    let read = read_program(text, detect_form(name, text));
+    let options = CheckOptions {
+        scene: Some(scene),
+        ..CheckOptions::default()
+    };
+    match read.program {
+        Some(p) => check_program(&p, registry, &options, read.diagnostics),
+        None => CheckReport {
+            diagnostics: read.diagnostics,
+            program: None,
+        },
+    }
+}
+
+/// JSON values equal up to 1e-12 relative on numbers (degrees ⇄ radians).
+fn approx_eq(a: &Json, b: &Json) -> bool {
+    match (a, b) {
+        (Json::Number(x), Json::Number(y)) => {
+            let (x, y) = (x.as_f64().unwrap_or(f64::NAN), y.as_f64().unwrap_or(f64::NAN));
+            (x - y).abs() <= 1e-12 * (1.0 + x.abs().max(y.abs()))
+        }
+        (Json::Array(x), Json::Array(y)) => x.len() == y.len() && x.iter().zip(y).all(|(a, b)| approx_eq(a, b)),
+        (Json::Object(x), Json::Object(y)) => {
+            x.len() == y.len() && x.iter().all(|(k, v)| y.get(k).is_some_and(|w| approx_eq(v, w)))
+        }
+        _ => a == b,
+    }
+}
+
+#[test]
+fn ok_cases_check_and_round_trip() {
+    let registry = Registry::builtin();
+    let scene = scene();
+    insta::glob!("corpus/ok/*", |path| {
+        let name = path.display().to_string();
+        let text = std::fs::read_to_string(path).unwrap();
+        let report = check_text(&text, &name, &registry, &scene);
+        assert!(report.ok(), "{name}: {:#?}", report.diagnostics);
+        assert!(report.diagnostics.is_empty(), "{name}: ok cases have no warnings: {:#?}", report.diagnostics);
+        let normalized = report.program.as_ref().unwrap().to_json();
+        let read = read_program(&text, detect_form(&name, &text));
+        let program = read.program.unwrap();
+        match program.form {
+            Form::Dsl => {
+                // The file is canonical, and DSL → JSON → DSL gives it back unchanged.
+                assert_eq!(to_dsl(&program, &registry), text, "{name} is not canonical (run vlamotor fmt)");
+                let json = to_json(&program, &registry).unwrap();
+                let (back, d) = read_json_program(&json);
+                assert!(d.is_empty(), "{d:#?}");
+                assert_eq!(to_dsl(&back, &registry), text, "{name}: DSL → JSON → DSL changed it");
+            }
+            Form::Json => {
+                // JSON → DSL → JSON keeps every value.
+                let dsl = to_dsl(&program, &registry);
+                let again = check_text(&dsl, "x.repair", &registry, &scene);
+                assert!(again.ok(), "{name} as DSL:\n{dsl}\n{:#?}", again.diagnostics);
+                let normalized_again = again.program.unwrap().to_json();
+                assert!(approx_eq(&normalized, &normalized_again), "{name}:\n{normalized:#}\n{normalized_again:#}");
+            }
+        }
+    });
+}
+
+fn render(report: &CheckReport, source: Source<'_>) -> String {
+    let human = render_human(&report.diagnostics, Some(source), HumanOptions { color: false, width: 100 });
+    let json = serde_json::to_string_pretty(&report.to_json(Some(source))).unwrap();
+    let prompt = render_prompt(&report.diagnostics, Some(source));
+    format!("{human}\n--- json\n{json}\n--- prompt\n{prompt}")
+}
+
+#[test]
+fn err_cases_snapshot() {
+    let registry = Registry::builtin();
+    let scene = scene();
+    insta::glob!("corpus/err/*", |path| {
+        let name = path.file_name().unwrap().to_string_lossy().to_string();
+        let text = std::fs::read_to_string(path).unwrap();
+        let report = check_text(&text, &name, &registry, &scene);
+        assert!(!report.diagnostics.is_empty(), "{name} should have diagnostics");
+        insta::assert_snapshot!(render(&report, Source { name: &name, text: &text }));
+    });
+}
+
+#[test]
+fn vlm_cases_snapshot() {
+    let registry = Registry::builtin();
+    let scene = scene();
+    insta::glob!("corpus/vlm/*.txt", |path| {
+        let name = path.file_name().unwrap().to_string_lossy().to_string();
+        let raw = std::fs::read_to_string(path).unwrap();
+        let options = VlmOptions {
+            check: CheckOptions {
+                scene: Some(&scene),
+                ..CheckOptions::default()
+            },
+            strict: false,
+        };
+        let verdict = vlm_check(&raw, &registry, &options);
+        let form = format!("form: {:?}\n", verdict.form);
+        insta::assert_snapshot!(form + &render(&verdict.report, Source { name: &name, text: &verdict.source_text }));
+    });
+}
