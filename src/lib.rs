@@ -5,5 +5,6 @@
 //! [`check`]), the robot substrate (`robot`, `motion`), and what stands on them.
 //! See ARCHITECTURE.md for the map.
 
+pub mod lang;
 pub mod scene;
 pub mod task;

@@ -1,0 +1,731 @@
+//! Lenient extraction: raw VLM text in, the Repair program text out, with a record of every
+//! repair made on the way (each becomes a `lenient-fix` warning in `vlm-check`).
+//!
+//! [`extract`] is a pure function. It never panics, whatever the input (invalid UTF-8 made
+//! lossy, megabytes, deep nesting), and it runs in a few linear passes: no regular
+//! expressions, no rescans from every bracket.
+//!
+//! # The ladder (cheapest first)
+//!
+//! 1. **Limits.** Whitespace-only input is [`ExtractError::Empty`]; more than
+//!    [`MAX_INPUT_BYTES`] is [`ExtractError::TooLarge`].
+//! 2. **Strict JSON.** If the trimmed text is valid JSON, it is the program: [`Form::Json`],
+//!    no fixes. Brackets are counted first (outside strings), so nesting deeper than
+//!    [`MAX_NESTING`] is [`ExtractError::TooDeep`] before serde_json sees it.
+//! 3. **Code fences.** Markdown blocks fenced by three or more backticks or tildes are found
+//!    (a block left open at the end, as in a cut-off answer, runs to the end). When there are
+//!    several, the choice is by rank, and the last of the best rank wins:
+//!    tagged `json`/`json5`/`jsonc`/`repair`/`dsl` and looking like a program (mentions
+//!    `skill`/`steps`, or has a skill-call line) > tagged > looking like a program > any.
+//!    Stripping the fences is a [`FixKind::CodeFence`] fix; text outside the chosen block is
+//!    ignored without a further fix.
+//! 4. **JSON or DSL.** In the chosen text (the block, or the whole answer):
+//!    - bracket regions are scanned: from each `{` or `[` to its matching closer, strings,
+//!      escapes and comments respected (a region that never closes runs to the end);
+//!    - a region is a *program* when it opens like JSON (`{"`, `{key:`, `[{`, `["`, `{}`,
+//!      `[]`) and contains the word `skill` or `steps` as a key or string;
+//!    - JSON wins when the text starts with a bracket (the region starting there, if it is a
+//!      program; else the last program region; else that first region, whatever it holds,
+//!      so that serde_json can say what is wrong) or when any program region exists (the
+//!      last one: corrections come last). A region that contains a marker but opens like
+//!      prose (`[see below … {"skill": …`) is searched again from inside;
+//!    - otherwise DSL, when some line is a skill call `ident(…)` (or `task kind(…)`, or a
+//!      listed call `1. ident(…)`). Outside a fence, the maximal run of program-like lines
+//!      (calls, comments, blank lines between) with the most calls is kept, the last of
+//!      equals; inside a fence, the whole block is kept verbatim;
+//!    - otherwise the last region that opens like JSON, even without a marker (the checker
+//!      then says which keys are wrong);
+//!    - otherwise [`ExtractError::NoProgram`].
+//!
+//!    Text dropped around the program is a [`FixKind::Prose`] fix.
+//! 5. **Character fixes (JSON only)**, one pass that writes strict JSON: comments (`//`,
+//!    `/* */`, `#`) removed; trailing, leading and doubled commas removed; missing commas
+//!    inserted between two values or before a key; a missing `:` inserted between a key and
+//!    its value; single-quoted and typographically quoted strings rewritten with `"` (inner
+//!    `"` escaped, `\'` unescaped); unquoted keys and bare values (`6 cm`) quoted; Python
+//!    `True`/`False`/`None` made JSON; invalid escapes and raw control characters in strings
+//!    escaped; mismatched closers repaired (a missing `}` before `]` inserted, an unmatched
+//!    closer removed); non-ASCII spaces made plain.
+//!
+//!    **Truncation.** When the text ends with brackets open, the answer was cut off. Values
+//!    are never invented: the unfinished last element of the *outermost* open array is
+//!    dropped (so a step cut anywhere inside, even just before its closing brace, is dropped
+//!    whole and never executed half); with no array open, an unfinished last member of the
+//!    innermost object (a key without value, a cut string or number) is dropped; then the
+//!    open brackets are closed in reverse order. This is one [`FixKind::Truncated`] fix.
+//!
+//!    The result must parse with serde_json; if it does not, the error is
+//!    [`ExtractError::NoProgram`] with serde_json's message and the line and column in the
+//!    original answer.
+//! 6. **DSL** text is not rewritten except typographic quotes, made ASCII outside comments
+//!    ([`FixKind::SmartQuotes`]). Tabs and CRLF stay. Without such a fix the text is a
+//!    verbatim slice of the answer starting at [`Extracted::offset`].
+//!
+//! Fuzzy skill names are not repaired here: the checker suggests them ("did you mean …").
+//!
+//! Every fix carries the byte offset in the original answer where it applies. Of one kind at
+//! most [`MAX_FIXES_PER_KIND`] are listed one by one; one more fix of that kind summarises
+//! the rest, so that a pathological answer cannot produce a million warnings.
+
+mod dsl;
+mod fence;
+mod json;
+mod lex;
+#[cfg(test)]
+mod tests;
+
+use std::fmt;
+
+use serde::Serialize;
+
+/// Largest answer [`extract`] accepts, in bytes (1 MiB); a repair program is a few kilobytes.
+pub const MAX_INPUT_BYTES: usize = 1 << 20;
+
+/// Deepest bracket nesting accepted; a repair program needs four levels.
+pub const MAX_NESTING: usize = 64;
+
+/// How many fixes of one kind are listed one by one; the rest are summarised in one more.
+pub const MAX_FIXES_PER_KIND: usize = 16;
+
+/// Which form the extracted program is in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Form {
+    /// Repair DSL text (`*.repair`), one skill call per line.
+    Dsl,
+    /// JSON (`{"steps": [...]}` or a bare array of steps), strict after the fixes.
+    Json,
+}
+
+impl Form {
+    /// `"dsl"` or `"json"`.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Form::Dsl => "dsl",
+            Form::Json => "json",
+        }
+    }
+}
+
+impl fmt::Display for Form {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+/// What kind of repair the extractor made.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum FixKind {
+    /// Removed markdown code fences (```` ```json ```` … ```` ``` ````).
+    CodeFence,
+    /// Ignored prose around the program.
+    Prose,
+    /// Removed a comma before `}` or `]`.
+    TrailingComma,
+    /// Removed a comma right after `{`/`[` or a doubled comma.
+    ExtraComma,
+    /// Inserted a comma between two values, or between a value and the next key.
+    MissingComma,
+    /// Inserted a `:` between a key and its value.
+    MissingColon,
+    /// Removed a `//`, `/* */` or `#` comment.
+    Comment,
+    /// Rewrote a single-quoted string with double quotes.
+    SingleQuotes,
+    /// Replaced typographic quotes (“ ” ‘ ’ „) with ASCII quotes.
+    SmartQuotes,
+    /// Quoted an unquoted key (`{skill: …}`).
+    UnquotedKey,
+    /// Quoted a bare value (`{"width": 6 cm}` → `"6 cm"`).
+    UnquotedString,
+    /// Replaced Python `True`/`False`/`None` with `true`/`false`/`null`.
+    PythonLiteral,
+    /// Repaired a backslash that is not a JSON escape (`\'`, `\d`).
+    InvalidEscape,
+    /// Escaped a raw line break, tab or other control character inside a string.
+    ControlCharacter,
+    /// Inserted a missing closer before another closer, or removed an unmatched closer.
+    UnbalancedBracket,
+    /// Replaced a non-ASCII space (no-break space, zero-width space…) with a plain space.
+    Whitespace,
+    /// Closed a cut-off answer: dropped the unfinished last element, closed open brackets.
+    Truncated,
+}
+
+impl FixKind {
+    /// Every kind, in declaration order.
+    pub const ALL: [FixKind; 17] = [
+        FixKind::CodeFence,
+        FixKind::Prose,
+        FixKind::TrailingComma,
+        FixKind::ExtraComma,
+        FixKind::MissingComma,
+        FixKind::MissingColon,
+        FixKind::Comment,
+        FixKind::SingleQuotes,
+        FixKind::SmartQuotes,
+        FixKind::UnquotedKey,
+        FixKind::UnquotedString,
+        FixKind::PythonLiteral,
+        FixKind::InvalidEscape,
+        FixKind::ControlCharacter,
+        FixKind::UnbalancedBracket,
+        FixKind::Whitespace,
+        FixKind::Truncated,
+    ];
+
+    /// The stable kebab-case name, as in `--format json` output.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            FixKind::CodeFence => "code-fence",
+            FixKind::Prose => "prose",
+            FixKind::TrailingComma => "trailing-comma",
+            FixKind::ExtraComma => "extra-comma",
+            FixKind::MissingComma => "missing-comma",
+            FixKind::MissingColon => "missing-colon",
+            FixKind::Comment => "comment",
+            FixKind::SingleQuotes => "single-quotes",
+            FixKind::SmartQuotes => "smart-quotes",
+            FixKind::UnquotedKey => "unquoted-key",
+            FixKind::UnquotedString => "unquoted-string",
+            FixKind::PythonLiteral => "python-literal",
+            FixKind::InvalidEscape => "invalid-escape",
+            FixKind::ControlCharacter => "control-character",
+            FixKind::UnbalancedBracket => "unbalanced-bracket",
+            FixKind::Whitespace => "whitespace",
+            FixKind::Truncated => "truncated",
+        }
+    }
+
+    fn index(self) -> usize {
+        self as usize
+    }
+}
+
+impl fmt::Display for FixKind {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+/// One repair the extractor made; each becomes a `lenient-fix` warning for the user.
+#[derive(Debug, Clone, PartialEq, Eq, Hash, Serialize)]
+pub struct LenientFix {
+    /// What kind of repair.
+    pub kind: FixKind,
+    /// What was done, in the user's terms: "removed a trailing comma before `]`".
+    pub message: String,
+    /// Byte offset in the original answer where the fix applies (best effort; always at most
+    /// the answer's length, and on a character boundary).
+    pub offset: usize,
+}
+
+impl fmt::Display for LenientFix {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(&self.message)
+    }
+}
+
+/// Maps byte offsets in [`Extracted::text`] back to byte offsets in the original answer.
+///
+/// Fixes insert, drop and replace characters, so after one the two texts no longer line up;
+/// the map keeps one anchor per change and answers in O(log n).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct OffsetMap {
+    /// (offset in text, offset in raw), both increasing; the first has text offset 0.
+    anchors: Vec<(usize, usize)>,
+    /// The original answer's length: no answer exceeds it.
+    limit: usize,
+}
+
+impl Default for OffsetMap {
+    /// The identity map.
+    fn default() -> Self {
+        OffsetMap {
+            anchors: vec![(0, 0)],
+            limit: usize::MAX,
+        }
+    }
+}
+
+impl OffsetMap {
+    /// A map for a text that is, until told otherwise, the slice of the answer starting at
+    /// `raw_start`; offsets are clamped to `raw_len`.
+    pub fn starting_at(raw_start: usize, raw_len: usize) -> Self {
+        OffsetMap {
+            anchors: vec![(0, raw_start.min(raw_len))],
+            limit: raw_len,
+        }
+    }
+
+    /// The offset in the original answer of the byte at `text_offset` in the text (for a
+    /// character the fixer inserted: the place where it was inserted).
+    pub fn raw_offset(&self, text_offset: usize) -> usize {
+        let i = self.anchors.partition_point(|a| a.0 <= text_offset);
+        let (t, r) = i
+            .checked_sub(1)
+            .and_then(|k| self.anchors.get(k))
+            .copied()
+            .unwrap_or((0, 0));
+        r.saturating_add(text_offset - t).min(self.limit)
+    }
+
+    /// From `text_offset` on, the text continues at `raw_offset`.
+    fn mark(&mut self, text_offset: usize, raw_offset: usize) {
+        if let Some(last) = self.anchors.last_mut() {
+            if last.1.saturating_add(text_offset.saturating_sub(last.0)) == raw_offset {
+                return;
+            }
+            if last.0 == text_offset {
+                last.1 = raw_offset;
+                return;
+            }
+        }
+        self.anchors.push((text_offset, raw_offset));
+    }
+
+    /// The text was cut back to `text_offset`.
+    fn cut(&mut self, text_offset: usize) {
+        while self.anchors.len() > 1 && self.anchors.last().is_some_and(|a| a.0 > text_offset) {
+            self.anchors.pop();
+        }
+    }
+}
+
+/// The program found in an answer.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Extracted {
+    /// The program text: strict JSON (parses with serde_json) or DSL text.
+    pub text: String,
+    /// Which form `text` is in.
+    pub form: Form,
+    /// Every repair made, in order of offset.
+    pub fixes: Vec<LenientFix>,
+    /// Byte offset in the answer where the program starts. For DSL without a fix, `text` is
+    /// exactly `raw[offset..offset + text.len()]`, so line and column map back by adding.
+    pub offset: usize,
+    /// Maps any offset in `text` back to the answer, fixes or not.
+    pub map: OffsetMap,
+}
+
+impl Extracted {
+    /// The byte offset in the original answer of the byte at `text_offset` in
+    /// [`Extracted::text`].
+    pub fn raw_offset(&self, text_offset: usize) -> usize {
+        self.map.raw_offset(text_offset)
+    }
+
+    /// Whether any repair was made (fences and prose included).
+    pub fn was_repaired(&self) -> bool {
+        !self.fixes.is_empty()
+    }
+}
+
+/// Why no program could be extracted. The messages tell the user what to do.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum ExtractError {
+    /// The answer is empty or only whitespace.
+    #[error("the answer is empty; ask the model again for the program (JSON or Repair lines)")]
+    Empty,
+    /// The answer is larger than [`MAX_INPUT_BYTES`].
+    #[error(
+        "the answer is {bytes} bytes, more than the limit of {max}; a repair program is a few \
+         kilobytes, so pass only the model's answer"
+    )]
+    TooLarge {
+        /// Size of the answer.
+        bytes: usize,
+        /// The limit.
+        max: usize,
+    },
+    /// Brackets are nested deeper than [`MAX_NESTING`].
+    #[error(
+        "brackets are nested {depth} deep, more than the limit of {max}; a repair program \
+         needs about four levels, so ask the model for the plain program"
+    )]
+    TooDeep {
+        /// The depth at which the scan stopped (the limit plus one).
+        depth: usize,
+        /// The limit.
+        max: usize,
+    },
+    /// No program could be found or repaired.
+    #[error("no program found: {reason}")]
+    NoProgram {
+        /// What was wrong and where (line and column in the answer), and what to do.
+        reason: String,
+    },
+}
+
+/// Collects fixes, capping each kind at [`MAX_FIXES_PER_KIND`] listed entries.
+#[derive(Debug, Default)]
+struct Fixes {
+    list: Vec<LenientFix>,
+    counts: [usize; FixKind::ALL.len()],
+    first_unlisted: [usize; FixKind::ALL.len()],
+}
+
+impl Fixes {
+    /// Records a fix; `message` is only built when the fix is listed.
+    fn push(&mut self, kind: FixKind, offset: usize, message: impl FnOnce() -> String) {
+        let i = kind.index();
+        let Some(count) = self.counts.get_mut(i) else {
+            return;
+        };
+        *count += 1;
+        if *count <= MAX_FIXES_PER_KIND {
+            self.list.push(LenientFix {
+                kind,
+                message: message(),
+                offset,
+            });
+        } else if *count == MAX_FIXES_PER_KIND + 1
+            && let Some(first) = self.first_unlisted.get_mut(i)
+        {
+            *first = offset;
+        }
+    }
+
+    /// Forgets the character fixes at or after `offset` (their text was dropped). Fixes of
+    /// one pass arrive in offset order, so the unlisted ones are dropped when the first of
+    /// them lies after `offset`.
+    fn forget_from(&mut self, offset: usize) {
+        let counts = &mut self.counts;
+        let first_unlisted = &self.first_unlisted;
+        self.list.retain(|f| {
+            let keep = f.offset < offset || matches!(f.kind, FixKind::CodeFence | FixKind::Prose);
+            if !keep && let Some(c) = counts.get_mut(f.kind.index()) {
+                *c = c.saturating_sub(1);
+            }
+            keep
+        });
+        for (c, first) in counts.iter_mut().zip(first_unlisted) {
+            if *c > MAX_FIXES_PER_KIND && *first >= offset {
+                *c = MAX_FIXES_PER_KIND;
+            }
+        }
+    }
+
+    /// The fixes in offset order, with one summary per capped kind.
+    fn finish(mut self, raw_len: usize) -> Vec<LenientFix> {
+        for kind in FixKind::ALL {
+            let i = kind.index();
+            let count = self.counts.get(i).copied().unwrap_or(0);
+            if count > MAX_FIXES_PER_KIND {
+                let more = count - MAX_FIXES_PER_KIND;
+                self.list.push(LenientFix {
+                    kind,
+                    message: format!("{more} more `{kind}` repairs of the same kind, not listed"),
+                    offset: self.first_unlisted.get(i).copied().unwrap_or(0),
+                });
+            }
+        }
+        for f in &mut self.list {
+            f.offset = f.offset.min(raw_len);
+        }
+        self.list.sort_by_key(|f| f.offset);
+        self.list
+    }
+}
+
+/// 1-based line and column (in characters) of byte `pos` in `raw`.
+fn line_col(raw: &str, pos: usize) -> (usize, usize) {
+    let mut pos = pos.min(raw.len());
+    while !raw.is_char_boundary(pos) {
+        pos -= 1;
+    }
+    let before = raw.get(..pos).unwrap_or("");
+    let line = before.bytes().filter(|&b| b == b'\n').count() + 1;
+    let line_start = before.rfind('\n').map_or(0, |k| k + 1);
+    let col = raw.get(line_start..pos).map_or(0, |s| s.chars().count()) + 1;
+    (line, col)
+}
+
+/// A short, one-line excerpt of `s` for a message.
+fn snippet(s: &str, max_chars: usize) -> String {
+    let mut out: String = s
+        .chars()
+        .take(max_chars)
+        .map(|c| if c.is_control() { ' ' } else { c })
+        .collect();
+    if s.chars().nth(max_chars).is_some() {
+        out.push('…');
+    }
+    out
+}
+
+/// Trims `raw[start..end]` of whitespace (BOM and zero-width spaces included).
+fn trim(raw: &str, start: usize, end: usize) -> (usize, usize) {
+    let Some(s) = raw.get(start..end) else {
+        return (start, start);
+    };
+    let lead = s.len() - s.trim_start_matches(lex::is_space).len();
+    let t = s.trim_matches(lex::is_space);
+    (start + lead, start + lead + t.len())
+}
+
+/// Extracts the program from a model's raw answer; see the module documentation for the
+/// ladder and its decision rules.
+pub fn extract(raw: &str) -> Result<Extracted, ExtractError> {
+    if raw.len() > MAX_INPUT_BYTES {
+        return Err(ExtractError::TooLarge {
+            bytes: raw.len(),
+            max: MAX_INPUT_BYTES,
+        });
+    }
+    let (ts, te) = trim(raw, 0, raw.len());
+    if ts >= te {
+        return Err(ExtractError::Empty);
+    }
+    if let Some(strict) = strict(raw, ts, te)? {
+        return Ok(strict);
+    }
+    let mut fixes = Fixes::default();
+    let blocks = fence::find_blocks(raw, ts, te);
+    let chosen = fence::choose(raw, &blocks).and_then(|i| blocks.get(i).copied());
+    let (cs, ce, fenced) = match chosen {
+        Some(b) => {
+            let (cs, ce) = trim(raw, b.start, b.end);
+            let outside = raw
+                .get(ts..b.fence_at)
+                .is_some_and(|s| !s.trim().is_empty())
+                || (b.closed && fence_tail_has_text(raw, b.end, te));
+            let n = blocks.len();
+            fixes.push(FixKind::CodeFence, b.fence_at, || {
+                let mut m = String::from("removed the markdown code fence around the program");
+                if !b.closed {
+                    m.push_str(" (its closing fence was missing)");
+                }
+                if outside {
+                    m.push_str(" and ignored the text outside it");
+                }
+                if n > 1 {
+                    let k = blocks.iter().position(|x| x == &b).map_or(0, |k| k + 1);
+                    m.push_str(&format!("; used code block {k} of {n}"));
+                }
+                m
+            });
+            (cs, ce, true)
+        }
+        None => (ts, te, false),
+    };
+    if cs >= ce {
+        return Err(ExtractError::NoProgram {
+            reason: EMPTY_BLOCK.to_string(),
+        });
+    }
+    let found = program(raw, cs, ce, fenced, fixes);
+    if !fenced && !blocks.is_empty() && matches!(found, Err(ExtractError::NoProgram { .. })) {
+        // Every code block was empty, and nothing outside them is a program either.
+        return Err(ExtractError::NoProgram {
+            reason: EMPTY_BLOCK.to_string(),
+        });
+    }
+    found
+}
+
+const EMPTY_BLOCK: &str =
+    "the code block is empty; ask the model to put the complete program in it";
+
+/// Whether there is text after the closing fence that starts at `close_at`.
+fn fence_tail_has_text(raw: &str, close_at: usize, end: usize) -> bool {
+    let after_fence = raw
+        .get(close_at..end)
+        .and_then(|s| s.find('\n'))
+        .map_or(end, |k| close_at + k);
+    raw.get(after_fence..end)
+        .is_some_and(|s| !s.trim().is_empty())
+}
+
+/// Step 2: the trimmed answer as strict JSON.
+fn strict(raw: &str, ts: usize, te: usize) -> Result<Option<Extracted>, ExtractError> {
+    let Some(text) = raw.get(ts..te) else {
+        return Ok(None);
+    };
+    if matches!(text.as_bytes().first(), Some(b'{' | b'[')) {
+        let region = json::scan_region(raw, ts, te)?;
+        if region.end != te {
+            return Ok(None);
+        }
+    }
+    if serde_json::from_str::<serde::de::IgnoredAny>(text).is_err() {
+        return Ok(None);
+    }
+    Ok(Some(Extracted {
+        text: text.to_string(),
+        form: Form::Json,
+        fixes: Vec::new(),
+        offset: ts,
+        map: OffsetMap::starting_at(ts, raw.len()),
+    }))
+}
+
+/// Steps 4 to 6 on the chosen text `raw[cs..ce]` (trimmed, non-empty).
+fn program(
+    raw: &str,
+    cs: usize,
+    ce: usize,
+    fenced: bool,
+    mut fixes: Fixes,
+) -> Result<Extracted, ExtractError> {
+    let text = raw.get(cs..ce).unwrap_or("");
+    let starts_bracket = matches!(text.as_bytes().first(), Some(b'{' | b'['));
+    let regions = if text.contains(['{', '[']) {
+        json::scan_regions(raw, cs, ce)?
+    } else {
+        json::Regions::default()
+    };
+    let is_program = |r: &json::Region| r.jsonish && r.markers > 0;
+    let mut program_region = match regions.first {
+        Some(first) if starts_bracket && is_program(&first) => Some(first),
+        _ => regions.last_program,
+    };
+    if program_region.is_none()
+        && let Some(swallowing) = regions.first_swallowing
+    {
+        // A prose bracket (`[see below`) that never closed swallowed the program: look
+        // again from just inside it. Bounded: this happens at most twice.
+        let mut from = swallowing.start + 1;
+        for _ in 0..2 {
+            let again = json::scan_regions(raw, from, ce)?;
+            if again.last_program.is_some() {
+                program_region = again.last_program;
+                break;
+            }
+            match again.first_swallowing {
+                Some(s) => from = s.start + 1,
+                None => break,
+            }
+        }
+    }
+    if program_region.is_none() && starts_bracket {
+        program_region = regions.first;
+    }
+    if let Some(r) = program_region {
+        return json_program(raw, r, cs, ce, fixes);
+    }
+    if let Some(found) = dsl_program(raw, cs, ce, fenced, &mut fixes) {
+        return Ok(found);
+    }
+    if let Some(r) = regions.last_jsonish {
+        return json_program(raw, r, cs, ce, fixes);
+    }
+    Err(ExtractError::NoProgram {
+        reason: "the answer has neither a JSON program nor Repair skill calls; ask the model \
+                 to return only the program, as JSON ({\"steps\": [...]}) or one skill call \
+                 per line"
+            .to_string(),
+    })
+}
+
+/// Records a [`FixKind::Prose`] fix when `start..end` is not all of `cs..ce`.
+fn note_prose(fixes: &mut Fixes, cs: usize, ce: usize, start: usize, end: usize, what: &str) {
+    let before = start > cs;
+    let after = end < ce;
+    if !before && !after {
+        return;
+    }
+    let place = match (before, after) {
+        (true, true) => "before and after",
+        (true, false) => "before",
+        _ => "after",
+    };
+    let at = if before { cs } else { end };
+    fixes.push(FixKind::Prose, at, || {
+        format!("ignored the text {place} the {what}")
+    });
+}
+
+fn json_program(
+    raw: &str,
+    r: json::Region,
+    cs: usize,
+    ce: usize,
+    mut fixes: Fixes,
+) -> Result<Extracted, ExtractError> {
+    note_prose(&mut fixes, cs, ce, r.start, r.end, "JSON program");
+    let fixed = json::fix_json(raw, r.start, r.end, &mut fixes)?;
+    if let Err(e) = serde_json::from_str::<serde::de::IgnoredAny>(&fixed.text) {
+        let at = fixed
+            .map
+            .raw_offset(text_offset_of(&fixed.text, e.line(), e.column()));
+        let (line, col) = line_col(raw, at);
+        let full = e.to_string();
+        let suffix = format!(" at line {} column {}", e.line(), e.column());
+        let msg = full.strip_suffix(&suffix).unwrap_or(&full);
+        return Err(ExtractError::NoProgram {
+            reason: format!(
+                "the JSON could not be repaired: {msg} at line {line}, column {col} of the \
+                 answer; ask the model to return the complete program as valid JSON"
+            ),
+        });
+    }
+    Ok(Extracted {
+        text: fixed.text,
+        form: Form::Json,
+        fixes: fixes.finish(raw.len()),
+        offset: r.start,
+        map: fixed.map,
+    })
+}
+
+/// Byte offset of serde_json's 1-based line and column (its column counts bytes, and points
+/// at the offending byte, or just past the end for "EOF while parsing").
+fn text_offset_of(text: &str, line: usize, column: usize) -> usize {
+    let mut start = 0;
+    for _ in 1..line {
+        match text.get(start..).and_then(|s| s.find('\n')) {
+            Some(k) => start += k + 1,
+            None => break,
+        }
+    }
+    let mut at = (start + column.saturating_sub(1)).min(text.len());
+    while !text.is_char_boundary(at) {
+        at -= 1;
+    }
+    at
+}
+
+fn dsl_program(
+    raw: &str,
+    cs: usize,
+    ce: usize,
+    fenced: bool,
+    fixes: &mut Fixes,
+) -> Option<Extracted> {
+    let (start, end) = if fenced {
+        if !dsl::has_program_line(raw.get(cs..ce)?) {
+            return None;
+        }
+        (cs, ce)
+    } else {
+        let block = dsl::find_block(raw, cs, ce)?;
+        note_prose(fixes, cs, ce, block.start, block.end, "Repair lines");
+        if block.ignored_calls > 0 {
+            let n = block.ignored_calls;
+            let at = if block.start > cs { cs } else { block.end };
+            fixes.push(FixKind::Prose, at, || {
+                format!(
+                    "ignored {n} other skill call line{} separated from the program by prose",
+                    if n == 1 { "" } else { "s" }
+                )
+            });
+        }
+        (block.start, block.end)
+    };
+    let (text, map) = match dsl::normalize_quotes(raw, start, end, fixes) {
+        Some(changed) => changed,
+        None => (
+            raw.get(start..end)?.to_string(),
+            OffsetMap::starting_at(start, raw.len()),
+        ),
+    };
+    Some(Extracted {
+        text,
+        form: Form::Dsl,
+        fixes: std::mem::take(fixes).finish(raw.len()),
+        offset: start,
+        map,
+    })
+}
