@@ -7,6 +7,7 @@
 pub mod ast;
 pub mod decl;
 pub mod json;
+pub mod lenient;
 pub mod parser;
 pub mod printer;
 pub mod units;
