@@ -43,7 +43,10 @@ verify_success(coke_can, blue_plate, put_on)
 
 fn bench(c: &mut Criterion) {
     let registry = Registry::builtin();
-    let scene = Scene::from_path(std::path::Path::new("examples/put_on/coke_can_on_plate.scene.json")).expect("example scene");
+    let scene = Scene::from_path(std::path::Path::new(
+        "examples/put_on/coke_can_on_plate.scene.json",
+    ))
+    .expect("example scene");
     let options = VlmOptions {
         check: CheckOptions {
             scene: Some(&scene),
@@ -52,12 +55,18 @@ fn bench(c: &mut Criterion) {
         strict: false,
     };
     let json = vlm_check(JSON_ANSWER, &registry, &options);
-    assert!(json.report.ok() && json.report.diagnostics.len() == 2, "{:?}", json.report.diagnostics);
+    assert!(
+        json.report.ok() && json.report.diagnostics.len() == 2,
+        "{:?}",
+        json.report.diagnostics
+    );
     assert!(vlm_check(DSL_ANSWER, &registry, &options).report.ok());
     c.bench_function("vlm_check/json_fenced_10_steps", |b| {
         b.iter(|| vlm_check(black_box(JSON_ANSWER), &registry, &options))
     });
-    c.bench_function("vlm_check/dsl_10_steps", |b| b.iter(|| vlm_check(black_box(DSL_ANSWER), &registry, &options)));
+    c.bench_function("vlm_check/dsl_10_steps", |b| {
+        b.iter(|| vlm_check(black_box(DSL_ANSWER), &registry, &options))
+    });
 }
 
 criterion_group!(benches, bench);

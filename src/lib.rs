@@ -5,6 +5,10 @@
 //! [`check`]), the robot substrate (`robot`, `motion`), and what stands on them.
 //! See ARCHITECTURE.md for the map.
 
+// `diag::Diagnostic` is the error of cold checking paths (a few hundred bytes); boxing it
+// in every `Result` would only add noise.
+#![allow(clippy::result_large_err)]
+
 pub mod check;
 pub mod diag;
 pub mod fsio;

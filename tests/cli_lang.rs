@@ -21,7 +21,12 @@ fn vlamotor_stdin(args: &[&str], input: &str) -> Output {
         .stderr(Stdio::piped())
         .spawn()
         .expect("spawn vlamotor");
-    child.stdin.take().unwrap().write_all(input.as_bytes()).unwrap();
+    child
+        .stdin
+        .take()
+        .unwrap()
+        .write_all(input.as_bytes())
+        .unwrap();
     child.wait_with_output().unwrap()
 }
 
@@ -48,8 +53,19 @@ fn every_example_checks_against_its_scene() {
                     .map(|e| e.unwrap().path())
                     .find(|p| p.to_string_lossy().ends_with(".scene.json"))
                     .unwrap();
-                let o = vlamotor(&["check", path.to_str().unwrap(), "--scene", scene.to_str().unwrap()]);
-                assert!(o.status.success(), "{}: {}{}", path.display(), stdout(&o), String::from_utf8_lossy(&o.stderr));
+                let o = vlamotor(&[
+                    "check",
+                    path.to_str().unwrap(),
+                    "--scene",
+                    scene.to_str().unwrap(),
+                ]);
+                assert!(
+                    o.status.success(),
+                    "{}: {}{}",
+                    path.display(),
+                    stdout(&o),
+                    String::from_utf8_lossy(&o.stderr)
+                );
             }
         }
     }
@@ -57,13 +73,29 @@ fn every_example_checks_against_its_scene() {
 
 #[test]
 fn check_exit_codes_and_json_shape() {
-    let o = vlamotor(&["check", "tests/corpus/err/missing_units.repair", "--format", "json"]);
+    let o = vlamotor(&[
+        "check",
+        "tests/corpus/err/missing_units.repair",
+        "--format",
+        "json",
+    ]);
     assert_eq!(o.status.code(), Some(1));
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(v["ok"], false);
     assert!(v["program"].is_null());
     let d = &v["diagnostics"][0];
-    for key in ["code", "severity", "message", "path", "line", "column", "expected", "found", "suggestions", "help"] {
+    for key in [
+        "code",
+        "severity",
+        "message",
+        "path",
+        "line",
+        "column",
+        "expected",
+        "found",
+        "suggestions",
+        "help",
+    ] {
         assert!(d.get(key).is_some(), "diagnostic lacks {key}: {d}");
     }
     assert_eq!(d["code"], "missing-unit");
@@ -77,31 +109,50 @@ fn check_exit_codes_and_json_shape() {
 #[test]
 fn vlm_check_reads_stdin_and_prompts() {
     let answer = "Here you go:\n```json\n{\"steps\": [{\"step\": 1, \"skill\": \"retry_grasp\", \"arguments\": {\"object\": \"red_cube\"}},]}\n```";
-    let o = vlamotor_stdin(&["vlm-check", "--task", "pick_up", "--format", "json"], answer);
+    let o = vlamotor_stdin(
+        &["vlm-check", "--task", "pick_up", "--format", "json"],
+        answer,
+    );
     assert_eq!(o.status.code(), Some(0), "{}", stdout(&o));
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(v["ok"], true);
     assert_eq!(v["program"]["steps"][0]["skill"], "retry_grasp");
-    assert!(v["diagnostics"].as_array().unwrap().iter().all(|d| d["code"] == "lenient-fix" && d["severity"] == "warning"));
+    assert!(
+        v["diagnostics"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .all(|d| d["code"] == "lenient-fix" && d["severity"] == "warning")
+    );
     let o = vlamotor_stdin(&["vlm-check", "--strict", "--format", "json"], answer);
     assert_eq!(o.status.code(), Some(1));
     let o = vlamotor_stdin(&["vlm-check", "--format", "prompt"], "release_object()\n");
     assert_eq!(o.status.code(), Some(1));
     let text = stdout(&o);
     assert!(text.starts_with("The program has 1 error"), "{text}");
-    assert!(text.ends_with("Return the complete corrected program only.\n"), "{text}");
+    assert!(
+        text.ends_with("Return the complete corrected program only.\n"),
+        "{text}"
+    );
 }
 
 #[test]
 fn fmt_is_idempotent_and_converts() {
     let dir = temp_dir("fmt");
     let path = dir.join("p.repair");
-    std::fs::write(&path, "task  pick_up( red_cube )\nretry_grasp( object: red_cube ,lift:5 cm)   #  up\n").unwrap();
+    std::fs::write(
+        &path,
+        "task  pick_up( red_cube )\nretry_grasp( object: red_cube ,lift:5 cm)   #  up\n",
+    )
+    .unwrap();
     let p = path.to_str().unwrap();
     assert_eq!(vlamotor(&["fmt", "--check", p]).status.code(), Some(1));
     assert!(vlamotor(&["fmt", p]).status.success());
     let once = std::fs::read_to_string(&path).unwrap();
-    assert_eq!(once, "task pick_up(red_cube)\n\nretry_grasp(red_cube, lift: 5 cm)  # up\n");
+    assert_eq!(
+        once, "task pick_up(red_cube)\n\nretry_grasp(red_cube, lift: 5 cm)  #  up\n",
+        "comment text is kept as written"
+    );
     assert!(vlamotor(&["fmt", p]).status.success());
     assert_eq!(std::fs::read_to_string(&path).unwrap(), once);
     assert!(vlamotor(&["fmt", "--check", p]).status.success());
@@ -131,15 +182,29 @@ fn user_skill_directory_extends_everything() {
     assert!(stdout(&o).contains("\"push_object\""));
     let prog = dir.join("p.repair");
     std::fs::write(&prog, "push_object(red_cube, distance: 25 cm)\n").unwrap();
-    let o = vlamotor(&["check", prog.to_str().unwrap(), "--skills", d, "--format", "json"]);
+    let o = vlamotor(&[
+        "check",
+        prog.to_str().unwrap(),
+        "--skills",
+        d,
+        "--format",
+        "json",
+    ]);
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(v["diagnostics"][0]["code"], "out-of-range");
     // A bad declaration is reported like a bad program, and the good skills still load.
-    std::fs::write(dir.join("bad.skill"), "skill broken(x: objet)\n  category motion\n{ }\n").unwrap();
+    std::fs::write(
+        dir.join("bad.skill"),
+        "skill broken(x: objet)\n  category motion\n{ }\n",
+    )
+    .unwrap();
     let o = vlamotor(&["skills", "--skills", d]);
     assert_eq!(o.status.code(), Some(1));
     let err = String::from_utf8_lossy(&o.stderr);
-    assert!(err.contains("invalid-declaration") && err.contains("bad.skill"), "{err}");
+    assert!(
+        err.contains("invalid-declaration") && err.contains("bad.skill"),
+        "{err}"
+    );
     assert!(stdout(&o).contains("push_object"));
     std::fs::remove_dir_all(&dir).unwrap();
 }

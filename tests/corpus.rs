@@ -38,12 +38,19 @@ fn check_text(text: &str, name: &str, registry: &Registry, scene: &Scene) -> Che
 fn approx_eq(a: &Json, b: &Json) -> bool {
     match (a, b) {
         (Json::Number(x), Json::Number(y)) => {
-            let (x, y) = (x.as_f64().unwrap_or(f64::NAN), y.as_f64().unwrap_or(f64::NAN));
+            let (x, y) = (
+                x.as_f64().unwrap_or(f64::NAN),
+                y.as_f64().unwrap_or(f64::NAN),
+            );
             (x - y).abs() <= 1e-12 * (1.0 + x.abs().max(y.abs()))
         }
-        (Json::Array(x), Json::Array(y)) => x.len() == y.len() && x.iter().zip(y).all(|(a, b)| approx_eq(a, b)),
+        (Json::Array(x), Json::Array(y)) => {
+            x.len() == y.len() && x.iter().zip(y).all(|(a, b)| approx_eq(a, b))
+        }
         (Json::Object(x), Json::Object(y)) => {
-            x.len() == y.len() && x.iter().all(|(k, v)| y.get(k).is_some_and(|w| approx_eq(v, w)))
+            x.len() == y.len()
+                && x.iter()
+                    .all(|(k, v)| y.get(k).is_some_and(|w| approx_eq(v, w)))
         }
         _ => a == b,
     }
@@ -58,33 +65,59 @@ fn ok_cases_check_and_round_trip() {
         let text = std::fs::read_to_string(path).unwrap();
         let report = check_text(&text, &name, &registry, &scene);
         assert!(report.ok(), "{name}: {:#?}", report.diagnostics);
-        assert!(report.diagnostics.is_empty(), "{name}: ok cases have no warnings: {:#?}", report.diagnostics);
+        assert!(
+            report.diagnostics.is_empty(),
+            "{name}: ok cases have no warnings: {:#?}",
+            report.diagnostics
+        );
         let normalized = report.program.as_ref().unwrap().to_json();
         let read = read_program(&text, detect_form(&name, &text));
         let program = read.program.unwrap();
         match program.form {
             Form::Dsl => {
                 // The file is canonical, and DSL → JSON → DSL gives it back unchanged.
-                assert_eq!(to_dsl(&program, &registry), text, "{name} is not canonical (run vlamotor fmt)");
+                assert_eq!(
+                    to_dsl(&program, &registry),
+                    text,
+                    "{name} is not canonical (run vlamotor fmt)"
+                );
                 let json = to_json(&program, &registry).unwrap();
                 let (back, d) = read_json_program(&json);
                 assert!(d.is_empty(), "{d:#?}");
-                assert_eq!(to_dsl(&back, &registry), text, "{name}: DSL → JSON → DSL changed it");
+                assert_eq!(
+                    to_dsl(&back, &registry),
+                    text,
+                    "{name}: DSL → JSON → DSL changed it"
+                );
             }
             Form::Json => {
                 // JSON → DSL → JSON keeps every value.
                 let dsl = to_dsl(&program, &registry);
                 let again = check_text(&dsl, "x.repair", &registry, &scene);
-                assert!(again.ok(), "{name} as DSL:\n{dsl}\n{:#?}", again.diagnostics);
+                assert!(
+                    again.ok(),
+                    "{name} as DSL:\n{dsl}\n{:#?}",
+                    again.diagnostics
+                );
                 let normalized_again = again.program.unwrap().to_json();
-                assert!(approx_eq(&normalized, &normalized_again), "{name}:\n{normalized:#}\n{normalized_again:#}");
+                assert!(
+                    approx_eq(&normalized, &normalized_again),
+                    "{name}:\n{normalized:#}\n{normalized_again:#}"
+                );
             }
         }
     });
 }
 
 fn render(report: &CheckReport, source: Source<'_>) -> String {
-    let human = render_human(&report.diagnostics, Some(source), HumanOptions { color: false, width: 100 });
+    let human = render_human(
+        &report.diagnostics,
+        Some(source),
+        HumanOptions {
+            color: false,
+            width: 100,
+        },
+    );
     let json = serde_json::to_string_pretty(&report.to_json(Some(source))).unwrap();
     let prompt = render_prompt(&report.diagnostics, Some(source));
     format!("{human}\n--- json\n{json}\n--- prompt\n{prompt}")
@@ -98,8 +131,17 @@ fn err_cases_snapshot() {
         let name = path.file_name().unwrap().to_string_lossy().to_string();
         let text = std::fs::read_to_string(path).unwrap();
         let report = check_text(&text, &name, &registry, &scene);
-        assert!(!report.diagnostics.is_empty(), "{name} should have diagnostics");
-        insta::assert_snapshot!(render(&report, Source { name: &name, text: &text }));
+        assert!(
+            !report.diagnostics.is_empty(),
+            "{name} should have diagnostics"
+        );
+        insta::assert_snapshot!(render(
+            &report,
+            Source {
+                name: &name,
+                text: &text
+            }
+        ));
     });
 }
 
@@ -119,6 +161,14 @@ fn vlm_cases_snapshot() {
         };
         let verdict = vlm_check(&raw, &registry, &options);
         let form = format!("form: {:?}\n", verdict.form);
-        insta::assert_snapshot!(form + &render(&verdict.report, Source { name: &name, text: &verdict.source_text }));
+        insta::assert_snapshot!(
+            form + &render(
+                &verdict.report,
+                Source {
+                    name: &name,
+                    text: &verdict.source_text
+                }
+            )
+        );
     });
 }

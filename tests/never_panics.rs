@@ -9,9 +9,41 @@ use vlamotor::skills::Registry;
 
 fn soup() -> impl Strategy<Value = String> {
     let pieces = prop::sample::select(vec![
-        "{", "}", "[", "]", "\"", "'", ",", ":", "(", ")", "\n", " ", "```", "```json\n", "step", "skill", "arguments",
-        "retry_grasp", "release_object()", "6 cm", "-1", "1e999", "null", "true", "//", "#", "task put_on(a, b)",
-        "“", "”", "é", "\\", "NaN", "0.08", "object", "move_to_pregrasp(x, clearance: 3)",
+        "{",
+        "}",
+        "[",
+        "]",
+        "\"",
+        "'",
+        ",",
+        ":",
+        "(",
+        ")",
+        "\n",
+        " ",
+        "```",
+        "```json\n",
+        "step",
+        "skill",
+        "arguments",
+        "retry_grasp",
+        "release_object()",
+        "6 cm",
+        "-1",
+        "1e999",
+        "null",
+        "true",
+        "//",
+        "#",
+        "task put_on(a, b)",
+        "“",
+        "”",
+        "é",
+        "\\",
+        "NaN",
+        "0.08",
+        "object",
+        "move_to_pregrasp(x, clearance: 3)",
     ]);
     prop::collection::vec(pieces, 0..60).prop_map(|v| v.concat())
 }
@@ -43,7 +75,12 @@ fn oversized_and_deep_input_is_refused_clearly() {
     let registry = Registry::builtin();
     let huge = "retry_grasp(a)\n".repeat(80_000);
     let v = vlm_check(&huge, &registry, &VlmOptions::default());
-    assert_eq!(v.report.diagnostics.len(), 1, "{:?}", v.report.diagnostics.first());
+    assert_eq!(
+        v.report.diagnostics.len(),
+        1,
+        "{:?}",
+        v.report.diagnostics.first()
+    );
     assert_eq!(v.report.diagnostics[0].code.as_str(), "input-limit");
     let deep = format!("{}{}", "[".repeat(10_000), "]".repeat(10_000));
     let v = vlm_check(&deep, &registry, &VlmOptions::default());

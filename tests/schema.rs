@@ -10,8 +10,24 @@ use vlamotor::check::{CheckOptions, check_program};
 use vlamotor::skills::Registry;
 
 const ALLOWED: &[&str] = &[
-    "type", "properties", "required", "additionalProperties", "items", "enum", "anyOf", "description", "$defs", "$ref",
-    "pattern", "minimum", "maximum", "minItems", "maxItems", "exclusiveMinimum", "exclusiveMaximum", "format",
+    "type",
+    "properties",
+    "required",
+    "additionalProperties",
+    "items",
+    "enum",
+    "anyOf",
+    "description",
+    "$defs",
+    "$ref",
+    "pattern",
+    "minimum",
+    "maximum",
+    "minItems",
+    "maxItems",
+    "exclusiveMinimum",
+    "exclusiveMaximum",
+    "format",
 ];
 
 /// OpenAI strict mode: every rule in REFERENCE.md §Strict JSON schema, plus its size limits.
@@ -36,14 +52,23 @@ fn strict_violations(schema: &Json) -> Vec<String> {
     out
 }
 
-fn walk(s: &Json, at: &str, depth: usize, out: &mut Vec<String>, properties: &mut usize, enums: &mut usize) {
+fn walk(
+    s: &Json,
+    at: &str,
+    depth: usize,
+    out: &mut Vec<String>,
+    properties: &mut usize,
+    enums: &mut usize,
+) {
     let Some(map) = s.as_object() else {
         out.push(format!("{at}: subschema is not an object"));
         return;
     };
     for key in map.keys() {
         if !ALLOWED.contains(&key.as_str()) {
-            out.push(format!("{at}: keyword `{key}` is not allowed in strict mode"));
+            out.push(format!(
+                "{at}: keyword `{key}` is not allowed in strict mode"
+            ));
         }
     }
     let is_object = match map.get("type") {
@@ -84,7 +109,14 @@ fn walk(s: &Json, at: &str, depth: usize, out: &mut Vec<String>, properties: &mu
     }
     if let Some(Json::Object(p)) = map.get("properties") {
         for (k, v) in p {
-            walk(v, &format!("{at}/properties/{k}"), depth + usize::from(is_object), out, properties, enums);
+            walk(
+                v,
+                &format!("{at}/properties/{k}"),
+                depth + usize::from(is_object),
+                out,
+                properties,
+                enums,
+            );
         }
     }
     if let Some(items) = map.get("items") {
@@ -111,7 +143,10 @@ fn strict_schema_obeys_openai_rules() {
     // The rule checker itself catches what it should.
     let bad = json!({"type": "object", "properties": {"a": {"type": "string", "default": "x"}}, "required": []});
     let v = strict_violations(&bad);
-    assert!(v.iter().any(|m| m.contains("additionalProperties")), "{v:?}");
+    assert!(
+        v.iter().any(|m| m.contains("additionalProperties")),
+        "{v:?}"
+    );
     assert!(v.iter().any(|m| m.contains("not required")), "{v:?}");
     assert!(v.iter().any(|m| m.contains("`default`")), "{v:?}");
     assert!(!strict_violations(&program_schema(&registry, Profile::Portable, None)).is_empty());
@@ -140,22 +175,38 @@ fn strict_instance(program: &Json, registry: &Registry) -> Json {
 #[test]
 fn schemas_accept_checked_programs_and_reject_malformed_ones() {
     let registry = Registry::builtin();
-    let validators: Vec<(Profile, jsonschema::Validator)> = [Profile::Strict, Profile::Portable, Profile::Validation]
-        .into_iter()
-        .map(|p| (p, jsonschema::validator_for(&program_schema(&registry, p, None)).expect("schema compiles")))
-        .collect();
+    let validators: Vec<(Profile, jsonschema::Validator)> =
+        [Profile::Strict, Profile::Portable, Profile::Validation]
+            .into_iter()
+            .map(|p| {
+                (
+                    p,
+                    jsonschema::validator_for(&program_schema(&registry, p, None))
+                        .expect("schema compiles"),
+                )
+            })
+            .collect();
     let mut checked = 0;
     for entry in std::fs::read_dir("tests/corpus/ok").unwrap() {
         let path = entry.unwrap().path();
         let text = std::fs::read_to_string(&path).unwrap();
         let name = path.display().to_string();
-        let program = read_program(&text, detect_form(&name, &text)).program.unwrap();
+        let program = read_program(&text, detect_form(&name, &text))
+            .program
+            .unwrap();
         let report = check_program(&program, &registry, &CheckOptions::default(), Vec::new());
         let normalized = report.program.expect("ok corpus checks").to_json();
         for (profile, v) in &validators {
-            let instance = if *profile == Profile::Strict { strict_instance(&normalized, &registry) } else { normalized.clone() };
+            let instance = if *profile == Profile::Strict {
+                strict_instance(&normalized, &registry)
+            } else {
+                normalized.clone()
+            };
             let errors: Vec<String> = v.iter_errors(&instance).map(|e| e.to_string()).collect();
-            assert!(errors.is_empty(), "{name} under {profile:?}: {errors:#?}\n{instance:#}");
+            assert!(
+                errors.is_empty(),
+                "{name} under {profile:?}: {errors:#?}\n{instance:#}"
+            );
         }
         checked += 1;
     }
@@ -175,6 +226,12 @@ fn schemas_accept_checked_programs_and_reject_malformed_ones() {
     }
     // The validation profile dispatches on `skill`, so the error names the one argument.
     let (_, v) = &validators[2];
-    let errors: Vec<String> = v.iter_errors(&malformed[0]).map(|e| e.instance_path().to_string()).collect();
-    assert!(errors.iter().any(|p| p.ends_with("/arguments/width")), "{errors:?}");
+    let errors: Vec<String> = v
+        .iter_errors(&malformed[0])
+        .map(|e| e.instance_path().to_string())
+        .collect();
+    assert!(
+        errors.iter().any(|p| p.ends_with("/arguments/width")),
+        "{errors:?}"
+    );
 }

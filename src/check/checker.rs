@@ -282,16 +282,16 @@ impl Checker<'_> {
                 [one] => self.registry.get(one),
                 _ => None,
             };
-            self.diagnostics.push(
-                Diagnostic::new(
-                    Code::UnknownSkill,
-                    format!("`{}` is not a skill", step.skill.name),
-                )
-                .at_opt(step.skill.location.clone())
-                .found(step.skill.name.clone())
-                .suggest(suggestions)
-                .help("`vlamotor skills` lists every skill"),
-            );
+            let mut d = Diagnostic::new(
+                Code::UnknownSkill,
+                format!("`{}` is not a skill", step.skill.name),
+            )
+            .at_opt(step.skill.location.clone())
+            .found(step.skill.name.clone());
+            if suggestions.is_empty() {
+                d = d.help("`vlamotor skills` lists every skill");
+            }
+            self.diagnostics.push(d.suggest(suggestions));
             // Best guess: check the arguments against the suggested skill, else for units only.
             match guess {
                 Some(def) => {
@@ -396,7 +396,13 @@ impl Checker<'_> {
                                         .map(|d| format!(" {}", d.si_symbol()))
                                         .unwrap_or_default(),
                             )
-                            .help(format!("use a value within {}", range.describe_human(dim))),
+                            .help(range_help(
+                                self.form,
+                                &arg.value.kind,
+                                &v,
+                                x,
+                                range,
+                            )),
                         );
                         continue;
                     }
@@ -445,7 +451,7 @@ impl Checker<'_> {
         };
         for atom in &def.requires {
             if let Err(unmet) = state.check(atom, &bind) {
-                let call = format!("`{}(...)`", def.name);
+                let call = format!("`{}`", def.name);
                 let by = match &state.hand_changed_by {
                     Some((n, skill)) => format!("step {n} (`{skill}`)"),
                     None => "the start state".to_string(),
@@ -488,7 +494,12 @@ impl Checker<'_> {
                                 .clone()
                                 .or_else(|| step.location.clone()),
                         )
-                        .expected(atom.to_string())
+                        .expected(match (&atom.arg, bind_atom(atom, &bind)) {
+                            (AtomArg::Param(_), Some(o)) => {
+                                format!("{}({o})", atom.predicate.as_str())
+                            }
+                            _ => atom.to_string(),
+                        })
                         .found(match &state.hand {
                             Hand::Empty => "hand_empty".to_string(),
                             Hand::Holding(x) => format!("holding({x})"),
@@ -552,6 +563,51 @@ impl Checker<'_> {
                 break;
             }
         }
+    }
+}
+
+/// Help for an out-of-range value; catches the classic slip of centimetres written as JSON metres.
+fn range_help(
+    form: Form,
+    written: &ValueKind,
+    value: &TypedValue,
+    x: f64,
+    range: crate::skills::Range,
+) -> String {
+    use crate::lang::units::format_number;
+    if form == Form::Json
+        && matches!(written, ValueKind::Number(_))
+        && matches!(value, TypedValue::Length(_))
+        && range.contains(x / 100.0)
+    {
+        return format!(
+            "numbers in JSON are metres: for {} cm write {} (or the string \"{} cm\")",
+            format_number(x),
+            format_number(x / 100.0),
+            format_number(x)
+        );
+    }
+    format!(
+        "use a value within {}",
+        range.describe_human(value_dimension(value))
+    )
+}
+
+fn value_dimension(value: &TypedValue) -> Option<crate::lang::units::Dimension> {
+    use crate::lang::units::Dimension;
+    match value {
+        TypedValue::Length(_) => Some(Dimension::Length),
+        TypedValue::Angle(_) => Some(Dimension::Angle),
+        TypedValue::Duration(_) => Some(Dimension::Duration),
+        _ => None,
+    }
+}
+
+/// The object a parameter atom names, once bound to the step's arguments.
+fn bind_atom(atom: &crate::skills::Atom, bind: &dyn Fn(&str) -> Option<String>) -> Option<String> {
+    match &atom.arg {
+        AtomArg::Param(p) => bind(p),
+        _ => None,
     }
 }
 

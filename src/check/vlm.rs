@@ -43,8 +43,8 @@ pub fn vlm_check(raw: &str, registry: &Registry, options: &VlmOptions<'_>) -> Vl
                 ExtractError::Empty => Code::Syntax,
                 _ => Code::Json,
             };
-            let diagnostic = Diagnostic::new(code, error.to_string())
-                .help("ask the model to answer with the program only: the JSON object, or one skill call per line");
+            // The extractor's messages already say what to ask the model for.
+            let diagnostic = Diagnostic::new(code, error.to_string());
             return VlmReport {
                 report: CheckReport {
                     diagnostics: vec![diagnostic],
@@ -55,7 +55,11 @@ pub fn vlm_check(raw: &str, registry: &Registry, options: &VlmOptions<'_>) -> Vl
             };
         }
     };
-    let severity = if options.strict { Severity::Error } else { Severity::Warning };
+    let severity = if options.strict {
+        Severity::Error
+    } else {
+        Severity::Warning
+    };
     let verbatim = raw
         .get(extracted.offset..extracted.offset + extracted.text.len())
         .is_some_and(|slice| slice == extracted.text);
@@ -91,7 +95,10 @@ pub fn vlm_check(raw: &str, registry: &Registry, options: &VlmOptions<'_>) -> Vl
     VlmReport {
         report,
         form: Some(form),
-        source_text: if verbatim { raw.to_string() } else { extracted.text },
+        source_text: if verbatim {
+            raw.to_string()
+        } else {
+            extracted.text
+        },
     }
 }
-

@@ -66,14 +66,24 @@ pub fn run(args: VlmCheckArgs) -> Result<Outcome> {
         strict: args.strict,
     };
     let verdict = vlm_check(&raw, &registry, &options);
-    let name = if args.file.as_os_str() == "-" { "<stdin>".to_string() } else { args.file.display().to_string() };
-    let source = Source { name: &name, text: &verdict.source_text };
+    let name = if args.file.as_os_str() == "-" {
+        "<stdin>".to_string()
+    } else {
+        args.file.display().to_string()
+    };
+    let source = Source {
+        name: &name,
+        text: &verdict.source_text,
+    };
     let report = &verdict.report;
     match args.format {
         VlmFormat::Json => print_json(&report.to_json(Some(source)))?,
         VlmFormat::Prompt => print!("{}", render_prompt(&report.diagnostics, Some(source))),
         VlmFormat::Human => {
-            eprint!("{}", render_human(&report.diagnostics, Some(source), human_options()));
+            eprint!(
+                "{}",
+                render_human(&report.diagnostics, Some(source), human_options())
+            );
             let (errors, warnings) = counts(&report.diagnostics);
             let form = match verdict.form {
                 Some(vlamotor::lang::Form::Json) => "JSON program",
@@ -81,11 +91,23 @@ pub fn run(args: VlmCheckArgs) -> Result<Outcome> {
                 None => "no program",
             };
             if report.ok() {
-                println!("{name}: ok: {form}, {} steps, {warnings} warning{}", report.program.as_ref().map_or(0, |p| p.steps.len()), if warnings == 1 { "" } else { "s" });
+                println!(
+                    "{name}: ok: {form}, {} steps, {warnings} warning{}",
+                    report.program.as_ref().map_or(0, |p| p.steps.len()),
+                    if warnings == 1 { "" } else { "s" }
+                );
             } else {
-                println!("{name}: {form}: {errors} error{}, {warnings} warning{}", if errors == 1 { "" } else { "s" }, if warnings == 1 { "" } else { "s" });
+                println!(
+                    "{name}: {form}: {errors} error{}, {warnings} warning{}",
+                    if errors == 1 { "" } else { "s" },
+                    if warnings == 1 { "" } else { "s" }
+                );
             }
         }
     }
-    Ok(if report.ok() && !declaration_errors { Outcome::Ok } else { Outcome::Findings })
+    Ok(if report.ok() && !declaration_errors {
+        Outcome::Ok
+    } else {
+        Outcome::Findings
+    })
 }

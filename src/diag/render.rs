@@ -111,7 +111,7 @@ pub fn render_human(
 fn to_miette(diagnostic: &Diagnostic, source: Option<Source<'_>>) -> miette::Report {
     let mut message = diagnostic.message.clone();
     if let Some(Location::Pointer(p)) = &diagnostic.location {
-        let _ = write!(message, " (at {p})");
+        let _ = write!(message, " (at {})", pointer_display(p));
     }
     let mut label_text = match (&diagnostic.expected, &diagnostic.found) {
         (Some(e), Some(f)) => format!("expected {e}, found {f}"),
@@ -186,12 +186,30 @@ pub fn render_prompt(diagnostics: &[Diagnostic], source: Option<Source<'_>>) -> 
             plural(warnings)
         );
     }
-    for (i, d) in diagnostics.iter().enumerate() {
+    // Lenient repairs matter to the pipeline, not to the model's next answer: one line.
+    let (fixes, rest): (Vec<&Diagnostic>, Vec<&Diagnostic>) = diagnostics
+        .iter()
+        .partition(|d| d.code == super::Code::LenientFix && !d.is_error());
+    let mut n = 0;
+    if !fixes.is_empty() {
+        n += 1;
+        let mut kinds: Vec<String> = fixes.iter().filter_map(|d| d.found.clone()).collect();
+        kinds.dedup();
+        let _ = writeln!(
+            out,
+            "{n}. [lenient-fix] the answer needed {} repair{} ({}); answer with the program only next time",
+            fixes.len(),
+            plural(fixes.len()),
+            kinds.join(", ")
+        );
+    }
+    for d in rest {
+        n += 1;
         let j = to_json(d, source);
-        let mut line = format!("{}. [{}] {}", i + 1, j.code, j.message);
+        let mut line = format!("{n}. [{}] {}", j.code, j.message);
         match (&j.path, j.line, j.column) {
             (Some(p), _, _) => {
-                let _ = write!(line, " (at {p})");
+                let _ = write!(line, " (at {})", pointer_display(p));
             }
             (None, Some(l), Some(c)) => {
                 let _ = write!(line, " (line {l}, column {c})");
@@ -207,12 +225,30 @@ pub fn render_prompt(diagnostics: &[Diagnostic], source: Option<Source<'_>>) -> 
         if let Some(h) = &j.help {
             let _ = write!(line, ". {h}");
         }
+        if !j.suggestions.is_empty()
+            && !j
+                .help
+                .as_deref()
+                .is_some_and(|h| h.contains("did you mean"))
+        {
+            let list: Vec<String> = j.suggestions.iter().map(|s| format!("`{s}`")).collect();
+            let _ = write!(line, ". Did you mean {}?", list.join(" or "));
+        }
         let _ = writeln!(out, "{line}");
     }
     if errors > 0 {
         out.push_str("Fix every error. Return the complete corrected program only.\n");
     }
     out
+}
+
+/// A JSON Pointer for reading: the empty pointer is the document root.
+fn pointer_display(pointer: &str) -> &str {
+    if pointer.is_empty() {
+        "the root"
+    } else {
+        pointer
+    }
 }
 
 fn plural(n: usize) -> &'static str {
@@ -241,7 +277,7 @@ mod tests {
         assert_eq!((j.line, j.column), (Some(2), Some(22)));
         assert_eq!(j.path, None);
         let human = render_human(
-            &[d.clone()],
+            std::slice::from_ref(&d),
             Some(Source {
                 name: "p.repair",
                 text,

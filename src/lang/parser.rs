@@ -354,18 +354,12 @@ pub(crate) fn syntax_diagnostic(
     let position = position.min(text.len());
     let found = found_at(text, position);
     let expected_text = join_alternatives(&expected);
-    let mut d = Diagnostic::new(
-        Code::Syntax,
-        match &expected_text {
-            Some(e) => format!("unexpected {found}; expected {e}"),
-            None => format!("unexpected {found}"),
-        },
-    )
-    .at(Location::Span(Span::new(
-        base + position,
-        base + position + next_char_len(text, position),
-    )))
-    .found(found.clone());
+    let mut d = Diagnostic::new(Code::Syntax, format!("unexpected {found}"))
+        .at(Location::Span(Span::new(
+            base + position,
+            base + position + next_char_len(text, position),
+        )))
+        .found(found.clone());
     if let Some(e) = expected_text {
         d = d.expected(e);
     }
@@ -501,11 +495,8 @@ mod tests {
             panic!()
         };
         assert_eq!(s.line_column(text), (2, 26));
-        assert!(
-            parsed.diagnostics[0].message.contains("`)`"),
-            "{}",
-            parsed.diagnostics[0].message
-        );
+        let expected = parsed.diagnostics[0].expected.as_deref().unwrap_or("");
+        assert!(expected.contains("`)`"), "{expected}");
         let Some(Location::Span(s)) = &parsed.diagnostics[1].location else {
             panic!()
         };

@@ -5,8 +5,9 @@
 //! not know: callers pass a [`Signatures`] (the skill registry implements it).
 //!
 //! Canonical DSL: leading comments, the task header, a blank line, then one step per
-//! line; a blank line before every comment block that follows a step; required
-//! parameters positionally in declared order, the others by name; quantities as written,
+//! line; a blank line before every comment block that follows a step; the longest prefix
+//! of given parameters that are required or names (objects, tasks, enum members) written
+//! positionally, the others by name; quantities as written,
 //! and SI numbers from JSON in cm / deg / s (mm under 1 cm, m from 1 m).
 
 use std::fmt::Write as _;
@@ -22,8 +23,9 @@ use super::units::{Dimension, Unit, format_number, format_si};
 pub struct ParamSig {
     /// Its name.
     pub name: String,
-    /// Required parameters (no default, not optional) are printed positionally.
-    pub required: bool,
+    /// Printed positionally when it and every parameter before it are given: required
+    /// parameters and names (objects, task kinds, enum members) read well without a label.
+    pub positional: bool,
     /// The dimension of a length/angle/duration parameter.
     pub dimension: Option<Dimension>,
 }
@@ -195,13 +197,10 @@ fn order_args<'a>(
     for (param, slot) in params.iter().zip(slots) {
         match slot {
             Some(arg) if !matches!(arg.value.kind, ValueKind::Null) => {
-                let positional = positional_run && param.required;
-                out.push((param, arg, positional));
+                positional_run &= param.positional;
+                out.push((param, arg, positional_run));
             }
             _ => positional_run = false,
-        }
-        if !param.required {
-            positional_run = false;
         }
     }
     Some(out)
@@ -322,9 +321,9 @@ mod tests {
     struct Sigs;
     impl Signatures for Sigs {
         fn params(&self, skill: &str) -> Option<Vec<ParamSig>> {
-            let p = |name: &str, required, dimension| ParamSig {
+            let p = |name: &str, positional, dimension| ParamSig {
                 name: name.into(),
-                required,
+                positional,
                 dimension,
             };
             match skill {

@@ -165,7 +165,8 @@ impl Scene {
             if !obj.pose.yaw.is_finite() {
                 out.push(format!("{at}: pose.yaw must be a finite angle in radians"));
             }
-            if !obj.fixed && !(obj.mass.is_finite() && obj.mass > 0.0 && obj.mass <= 100.0) {
+            let mass_ok = obj.mass > 0.0 && obj.mass <= 100.0;
+            if !obj.fixed && !mass_ok {
                 out.push(format!("{at}: mass {} kg must be in (0, 100]", obj.mass));
             }
             if !(obj.friction.is_finite() && (0.0..=10.0).contains(&obj.friction)) {

@@ -39,8 +39,7 @@ pub fn coerce(value: &Value, ty: &Type, form: Form, what: &str) -> Result<TypedV
                 };
                 if unit.dimension() != dimension {
                     return Err(mismatch(Some(format!(
-                        "{} `{found}` is {} {}; write the {} in {}",
-                        what,
+                        "`{found}` is {} {}; write the {} in {}",
                         article(unit.dimension().noun()),
                         unit.dimension().noun(),
                         dimension.noun(),
@@ -148,10 +147,19 @@ fn article_noun(d: Dimension) -> String {
 
 /// The `missing-unit` diagnostic, with the two spellings a person would choose.
 fn missing_unit(value: &Value, n: f64, dimension: Dimension, what: &str) -> Diagnostic {
+    // Offer the readings a person would mean: small numbers are metres, larger ones centimetres.
     let (a, b) = match dimension {
-        Dimension::Length => (
+        Dimension::Length if n.abs() < 1.0 => (
             format!("{} m", format_number(n)),
             format!("{} cm", format_number(n * 100.0)),
+        ),
+        Dimension::Length => (
+            format!("{} cm", format_number(n)),
+            format!("{} mm", format_number(n)),
+        ),
+        Dimension::Angle if n.abs() > std::f64::consts::TAU => (
+            format!("{} deg", format_number(n)),
+            format!("{} rad", format_number(n.to_radians())),
         ),
         Dimension::Angle => (
             format!("{} deg", format_number(n)),

@@ -5,6 +5,7 @@ use std::path::{Path, PathBuf};
 
 use super::def::{SkillDef, SkillName};
 use super::load::{FileReport, SkillSource, load_sources};
+use super::types::Type;
 use crate::lang::printer::{ParamSig, Signatures};
 
 include!(concat!(env!("OUT_DIR"), "/embedded_skills.rs"));
@@ -138,7 +139,8 @@ impl Signatures for Registry {
                 .iter()
                 .map(|p| ParamSig {
                     name: p.name.clone(),
-                    required: p.required(),
+                    positional: p.required()
+                        || matches!(p.ty, Type::Object | Type::Task | Type::OneOf(_)),
                     dimension: p.ty.dimension(),
                 })
                 .collect()
