@@ -10,7 +10,7 @@ use crate::lang::ast::{Program, Step, ValueKind};
 use crate::scene::Scene;
 use crate::skills::args::{ArgShape, ParamShape, match_arguments};
 use crate::skills::coerce::{coerce, unknown_unit};
-use crate::skills::{AtomArg, Predicate, Registry, SkillDef, SkillName, TypedValue};
+use crate::skills::{AtomArg, Param, Predicate, Registry, SkillDef, SkillName, TypedValue};
 use crate::task::TaskKind;
 
 /// What the checker checks against besides the registry.
@@ -332,14 +332,7 @@ impl Checker<'_> {
         track_state: bool,
     ) -> Option<CheckedStep> {
         let before = self.diagnostics.len();
-        let shapes: Vec<ParamShape<'_>> = def
-            .params
-            .iter()
-            .map(|p| ParamShape {
-                name: &p.name,
-                required: p.required(),
-            })
-            .collect();
+        let shapes: Vec<ParamShape<'_>> = def.params.iter().map(Param::shape).collect();
         let args: Vec<ArgShape<'_>> = step
             .args
             .iter()

@@ -6,13 +6,12 @@ use clap::Args;
 use miette::Result;
 
 use vlamotor::check::input::{MAX_PROGRAM_BYTES, detect_form, read_program};
-use vlamotor::check::{CheckOptions, CheckReport, check_program};
+use vlamotor::check::{CheckReport, check_program};
 use vlamotor::diag::render::{Source, counts, render_human};
 use vlamotor::fsio::read_text;
-use vlamotor::task::TaskKind;
 
 use super::Format;
-use super::common::{SkillsArgs, human_options, load_scene};
+use super::common::{ContextArgs, SkillsArgs, human_options};
 use super::output::{Outcome, print_json};
 
 /// Arguments of `vlamotor check`.
@@ -21,15 +20,8 @@ pub struct CheckArgs {
     /// Programs to check (`.repair` or `.json`; `-` reads standard input).
     #[arg(required = true, value_name = "FILE")]
     pub files: Vec<PathBuf>,
-    /// Check object ids and the task against this scene.
-    #[arg(long, value_name = "SCENE")]
-    pub scene: Option<PathBuf>,
-    /// The task when neither the program nor the scene names one.
-    #[arg(long, value_name = "KIND")]
-    pub task: Option<TaskKind>,
-    /// The object the hand already holds at the start (a repair that resumes mid-task).
-    #[arg(long, value_name = "OBJECT")]
-    pub holding: Option<String>,
+    #[command(flatten)]
+    pub context: ContextArgs,
     /// Output format.
     #[arg(long, value_enum, default_value_t)]
     pub format: Format,
@@ -40,12 +32,8 @@ pub struct CheckArgs {
 /// Run `vlamotor check`.
 pub fn run(args: CheckArgs) -> Result<Outcome> {
     let (registry, declaration_errors) = args.skills.load()?;
-    let scene = load_scene(args.scene.as_ref())?;
-    let options = CheckOptions {
-        scene: scene.as_ref(),
-        task: args.task,
-        holding: args.holding.as_deref(),
-    };
+    let scene = args.context.load_scene()?;
+    let options = args.context.options(scene.as_ref());
     let mut all_ok = !declaration_errors;
     let mut verdicts = Vec::new();
     for path in &args.files {

@@ -5,7 +5,9 @@ use std::path::PathBuf;
 use clap::Args;
 use miette::Result;
 
+use vlamotor::check::CheckOptions;
 use vlamotor::diag::render::{HumanOptions, Source, render_human};
+use vlamotor::task::TaskKind;
 use vlamotor::scene::Scene;
 use vlamotor::skills::Registry;
 
@@ -40,6 +42,36 @@ impl SkillsArgs {
             );
         }
         Ok((registry, errors))
+    }
+}
+
+/// What a program is checked against: `--scene`, `--task`, `--holding`.
+#[derive(Debug, Args)]
+pub struct ContextArgs {
+    /// Check object ids and the task against this scene.
+    #[arg(long, value_name = "SCENE")]
+    pub scene: Option<PathBuf>,
+    /// The task when neither the program nor the scene names one.
+    #[arg(long, value_name = "KIND")]
+    pub task: Option<TaskKind>,
+    /// The object the hand already holds at the start (a repair that resumes mid-task).
+    #[arg(long, value_name = "OBJECT")]
+    pub holding: Option<String>,
+}
+
+impl ContextArgs {
+    /// Load the scene, if one was given.
+    pub fn load_scene(&self) -> Result<Option<Scene>> {
+        load_scene(self.scene.as_ref())
+    }
+
+    /// The checker options over a loaded scene.
+    pub fn options<'a>(&'a self, scene: Option<&'a Scene>) -> CheckOptions<'a> {
+        CheckOptions {
+            scene,
+            task: self.task,
+            holding: self.holding.as_deref(),
+        }
     }
 }
 

@@ -5,14 +5,12 @@ use std::path::PathBuf;
 use clap::{Args, ValueEnum};
 use miette::Result;
 
-use vlamotor::check::CheckOptions;
 use vlamotor::check::input::MAX_PROGRAM_BYTES;
 use vlamotor::check::vlm::{VlmOptions, vlm_check};
 use vlamotor::diag::render::{Source, counts, render_human, render_prompt};
 use vlamotor::fsio::read_text;
-use vlamotor::task::TaskKind;
 
-use super::common::{SkillsArgs, human_options, load_scene};
+use super::common::{ContextArgs, SkillsArgs, human_options};
 use super::output::{Outcome, print_json};
 
 /// Output formats of `vlm-check`.
@@ -33,15 +31,8 @@ pub struct VlmCheckArgs {
     /// The model's raw answer; `-` or nothing reads standard input.
     #[arg(value_name = "FILE", default_value = "-")]
     pub file: PathBuf,
-    /// Check object ids and the task against this scene.
-    #[arg(long, value_name = "SCENE")]
-    pub scene: Option<PathBuf>,
-    /// The task when neither the program nor the scene names one.
-    #[arg(long, value_name = "KIND")]
-    pub task: Option<TaskKind>,
-    /// The object the hand already holds at the start.
-    #[arg(long, value_name = "OBJECT")]
-    pub holding: Option<String>,
+    #[command(flatten)]
+    pub context: ContextArgs,
     /// Treat lenient repairs (fences, prose, trailing commas…) as errors.
     #[arg(long)]
     pub strict: bool,
@@ -55,14 +46,10 @@ pub struct VlmCheckArgs {
 /// Run `vlamotor vlm-check`.
 pub fn run(args: VlmCheckArgs) -> Result<Outcome> {
     let (registry, declaration_errors) = args.skills.load()?;
-    let scene = load_scene(args.scene.as_ref())?;
+    let scene = args.context.load_scene()?;
     let raw = read_text(&args.file, MAX_PROGRAM_BYTES)?;
     let options = VlmOptions {
-        check: CheckOptions {
-            scene: scene.as_ref(),
-            task: args.task,
-            holding: args.holding.as_deref(),
-        },
+        check: args.context.options(scene.as_ref()),
         strict: args.strict,
     };
     let verdict = vlm_check(&raw, &registry, &options);

@@ -114,6 +114,14 @@ impl Param {
     pub fn required(&self) -> bool {
         !self.optional && self.default.is_none()
     }
+
+    /// What argument matching needs to know.
+    pub fn shape(&self) -> super::args::ParamShape<'_> {
+        super::args::ParamShape {
+            name: &self.name,
+            required: self.required(),
+        }
+    }
 }
 
 /// The typestate predicates.

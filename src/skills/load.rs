@@ -543,13 +543,7 @@ impl BodyCtx<'_> {
         params: &[Param],
         diagnostics: &mut Vec<Diagnostic>,
     ) {
-        let shapes: Vec<ParamShape<'_>> = params
-            .iter()
-            .map(|p| ParamShape {
-                name: &p.name,
-                required: p.required(),
-            })
-            .collect();
+        let shapes: Vec<ParamShape<'_>> = params.iter().map(Param::shape).collect();
         let types: Vec<(Type, bool)> = params
             .iter()
             .map(|p| (p.ty.clone(), !p.required()))
