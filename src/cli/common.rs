@@ -7,9 +7,9 @@ use miette::Result;
 
 use vlamotor::check::CheckOptions;
 use vlamotor::diag::render::{HumanOptions, Source, render_human};
-use vlamotor::task::TaskKind;
 use vlamotor::scene::Scene;
 use vlamotor::skills::Registry;
+use vlamotor::task::TaskKind;
 
 use super::output::color_enabled;
 

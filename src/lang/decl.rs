@@ -109,9 +109,28 @@ impl Expr {
     }
 }
 
+/// Deepest nesting of calls a declaration body may have.
+pub const MAX_CALL_NESTING: usize = 32;
+
 /// Parse a declaration file. On a syntax error the file yields no declarations.
 pub fn parse_skill_file(text: &str) -> Result<Vec<SkillDecl>, Diagnostic> {
     enable_error_detail();
+    // Bodies nest calls; refuse absurd nesting before the recursive parser sees it.
+    let mut depth = 0usize;
+    for (i, c) in text.char_indices() {
+        match c {
+            '(' => depth += 1,
+            ')' => depth = depth.saturating_sub(1),
+            _ => {}
+        }
+        if depth > MAX_CALL_NESTING {
+            return Err(Diagnostic::new(
+                crate::diag::Code::InputLimit,
+                format!("calls are nested more than {MAX_CALL_NESTING} deep"),
+            )
+            .at(Location::Span(Span::new(i, i + 1))));
+        }
+    }
     let mut pairs =
         RepairParser::parse(Rule::skill_file, text).map_err(|e| syntax_diagnostic(&e, text, 0))?;
     let Some(file) = pairs.next() else {
@@ -328,6 +347,17 @@ mod tests {
         assert_eq!(decls[0].params.len(), 2);
         assert!(matches!(&decls[0].params[0].ty, TypeDecl::OneOf(v) if v.len() == 2));
         assert!(decls[0].params[1].optional);
+    }
+
+    #[test]
+    fn deep_nesting_is_refused() {
+        let text = format!(
+            "skill s() category motion {{ move_to({}current(){}) }}",
+            "above(".repeat(40),
+            ", 1 cm)".repeat(40)
+        );
+        let err = parse_skill_file(&text).unwrap_err();
+        assert_eq!(err.code, crate::diag::Code::InputLimit);
     }
 
     #[test]
