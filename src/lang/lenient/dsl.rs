@@ -29,10 +29,8 @@ fn strip_list_marker(t: &str) -> &str {
             Some(b'.' | b')') => t.get(digits + 1..),
             _ => None,
         }
-    } else if let Some(rest) = t.strip_prefix(['-', '*', '+', '•']) {
-        Some(rest)
     } else {
-        None
+        t.strip_prefix(['-', '*', '+', '•'])
     };
     match after {
         Some(rest) if rest.starts_with([' ', '\t']) => rest.trim_start(),

@@ -21,6 +21,8 @@ pub(super) struct Block {
     pub closed: bool,
     /// The tag says the block is a program: `json`, `json5`, `jsonc`, `repair` or `dsl`.
     pub tagged: bool,
+    /// The tag says the program is Repair text: `repair` or `dsl`.
+    pub dsl_tag: bool,
 }
 
 /// Tags that name a program block.
@@ -30,8 +32,13 @@ fn is_program_tag(tag: &str) -> bool {
         .any(|t| tag.eq_ignore_ascii_case(t))
 }
 
-/// An opening fence: (fence character, run length, tagged).
-fn opener(line: &str) -> Option<(u8, usize, bool)> {
+/// Tags that name Repair text.
+fn is_dsl_tag(tag: &str) -> bool {
+    tag.eq_ignore_ascii_case("repair") || tag.eq_ignore_ascii_case("dsl")
+}
+
+/// An opening fence: (fence character, run length, tag).
+fn opener(line: &str) -> Option<(u8, usize, &str)> {
     let t = line.trim_start();
     let ch = *t.as_bytes().first()?;
     if ch != b'`' && ch != b'~' {
@@ -47,12 +54,16 @@ fn opener(line: &str) -> Option<(u8, usize, bool)> {
         return None;
     }
     let tag = info.split_whitespace().next().unwrap_or("");
-    Some((ch, n, is_program_tag(tag)))
+    Some((ch, n, tag))
 }
 
 /// Whether `line` closes a fence of `n` times `ch`.
 fn is_closer(line: &str, ch: u8, n: usize) -> bool {
-    let t = line.trim();
+    let t = line.trim_start();
+    if t.as_bytes().first() != Some(&ch) {
+        return false;
+    }
+    let t = t.trim_end();
     t.len() >= n && t.bytes().all(|b| b == ch)
 }
 
@@ -75,8 +86,12 @@ fn trailing_fence(line: &str) -> Option<usize> {
 /// Finds every fenced block in `raw[start..end]`, in one pass over the lines.
 pub(super) fn find_blocks(raw: &str, start: usize, end: usize) -> Vec<Block> {
     let mut blocks = Vec::new();
-    // (fence char, run length, fence position, content start, tagged)
-    let mut open: Option<(u8, usize, usize, usize, bool)> = None;
+    let text = raw.get(start..end).unwrap_or("");
+    if !text.contains("```") && !text.contains("~~~") {
+        return blocks;
+    }
+    // (fence char, run length, fence position, content start, tag)
+    let mut open: Option<(u8, usize, usize, usize, &str)> = None;
     let mut pos = start;
     while pos < end {
         let line_end = raw
@@ -87,11 +102,11 @@ pub(super) fn find_blocks(raw: &str, start: usize, end: usize) -> Vec<Block> {
         let next = (line_end + 1).min(end);
         match open {
             None => {
-                if let Some((ch, n, tagged)) = opener(line) {
-                    open = Some((ch, n, pos, next, tagged));
+                if let Some((ch, n, tag)) = opener(line) {
+                    open = Some((ch, n, pos, next, tag));
                 }
             }
-            Some((ch, n, fence_at, content, tagged)) => {
+            Some((ch, n, fence_at, content, tag)) => {
                 let close_at = if is_closer(line, ch, n) {
                     Some(pos)
                 } else if ch == b'`' {
@@ -105,7 +120,8 @@ pub(super) fn find_blocks(raw: &str, start: usize, end: usize) -> Vec<Block> {
                         start: content,
                         end: close_at.max(content),
                         closed: true,
-                        tagged,
+                        tagged: is_program_tag(tag),
+                        dsl_tag: is_dsl_tag(tag),
                     });
                     open = None;
                 }
@@ -113,13 +129,14 @@ pub(super) fn find_blocks(raw: &str, start: usize, end: usize) -> Vec<Block> {
         }
         pos = line_end + 1;
     }
-    if let Some((_, _, fence_at, content, tagged)) = open {
+    if let Some((_, _, fence_at, content, tag)) = open {
         blocks.push(Block {
             fence_at,
             start: content,
             end: end.max(content),
             closed: false,
-            tagged,
+            tagged: is_program_tag(tag),
+            dsl_tag: is_dsl_tag(tag),
         });
     }
     blocks

@@ -19,12 +19,83 @@ pub(super) struct Region {
     pub markers: usize,
     /// Whether it opens like JSON: `{"…`, `{key:`, `[{`, `["…`, `[]`, `{}`.
     pub jsonish: bool,
+    /// Its opening bracket.
+    pub open: u8,
+    /// Whether one of its markers is `steps` (a whole program, not one step).
+    pub has_steps: bool,
+    /// Start of the run of step objects this one ends (see [`Region::is_step_object`]):
+    /// its own start when it stands alone.
+    pub run_start: usize,
+    /// How many step objects that run holds.
+    pub run_len: usize,
+}
+
+impl Region {
+    /// A lone step object, `{"step": …, "skill": …}`: models that write one per line
+    /// (JSON Lines style) leave out the array, and such a run is wrapped in one.
+    pub(super) fn is_step_object(&self) -> bool {
+        self.open == b'{' && self.jsonish && self.markers > 0 && !self.has_steps
+    }
+}
+
+/// Whether `raw[a..b]` holds only whitespace and commas (what separates a run of objects).
+fn clean_gap(raw: &str, a: usize, b: usize) -> bool {
+    raw.get(a..b)
+        .is_some_and(|g| g.bytes().all(|c| c.is_ascii_whitespace() || c == b','))
+}
+
+/// The end of the run of step objects that follows `from` (only whitespace and commas
+/// between them), if there is at least one.
+pub(super) fn step_run_end(
+    raw: &str,
+    from: usize,
+    end: usize,
+) -> Result<Option<usize>, ExtractError> {
+    let bytes = raw.as_bytes();
+    let mut pos = from;
+    let mut run_end = None;
+    while pos < end {
+        let skip = bytes
+            .get(pos..end)
+            .and_then(|b| {
+                b.iter()
+                    .position(|c| !(c.is_ascii_whitespace() || *c == b','))
+            })
+            .unwrap_or(0);
+        pos += skip;
+        if bytes.get(pos) != Some(&b'{') {
+            break;
+        }
+        let r = scan_region(raw, pos, end)?;
+        if !r.is_step_object() {
+            break;
+        }
+        run_end = Some(r.end);
+        pos = r.end;
+    }
+    Ok(run_end)
+}
+
+/// Whether `word`, trimmed, is `target` (ASCII case ignored when `fold`). Runs on every
+/// string and bare word, so it trims only words that start or end with a space.
+fn is_word(word: &str, target: &str, fold: bool) -> bool {
+    let padded = |b: Option<&u8>| b.is_some_and(|b| b.is_ascii_whitespace() || *b >= 0x80);
+    let bytes = word.as_bytes();
+    let w = if word.len() > target.len() && (padded(bytes.first()) || padded(bytes.last())) {
+        word.trim()
+    } else {
+        word
+    };
+    if fold {
+        w.eq_ignore_ascii_case(target)
+    } else {
+        w == target
+    }
 }
 
 /// Whether a key or string is one of the words that mark a Repair program.
 fn is_marker(word: &str) -> bool {
-    let w = word.trim();
-    w.eq_ignore_ascii_case("skill") || w.eq_ignore_ascii_case("steps")
+    is_word(word, "skill", true) || is_word(word, "steps", true)
 }
 
 /// The closer's opener.
@@ -37,38 +108,92 @@ fn closer_of(open: u8) -> u8 {
     if open == b'{' { b'}' } else { b']' }
 }
 
+/// Tracks what a region looks like while its tokens go by: its markers, and whether it
+/// opens like JSON. Shared by the scanner and the fixer so that both judge alike.
+#[derive(Debug, Default, Clone, Copy)]
+struct Shape {
+    markers: usize,
+    /// How many of the markers are `steps`.
+    steps: usize,
+    /// The opening bracket of the region.
+    open: u8,
+    /// The first significant token inside the region, once seen.
+    first: Option<Tok>,
+    jsonish: Option<bool>,
+}
+
+impl Shape {
+    /// Observes token `t`; `depth` is the number of brackets open before it. Runs on every
+    /// token, so the common case (a short word, the opening already judged) is kept cheap.
+    #[inline]
+    fn see(&mut self, raw: &str, t: &Token, depth: usize) {
+        if matches!(t.tok, Tok::Str { .. } | Tok::Bare) {
+            let (a, b) = t.body();
+            if b - a >= 5
+                && let Some(w) = raw.get(a..b)
+                && is_marker(w)
+            {
+                self.markers += 1;
+                if is_word(w, "steps", true) {
+                    self.steps += 1;
+                }
+            }
+        }
+        if self.jsonish.is_none() {
+            self.judge_opening(t, depth);
+        }
+    }
+
+    /// Decides `jsonish` from the first tokens inside the region.
+    fn judge_opening(&mut self, t: &Token, depth: usize) {
+        if depth == 0 {
+            if let Tok::Open(b) = t.tok {
+                self.open = b;
+            }
+            return;
+        }
+        if matches!(t.tok, Tok::Space { .. } | Tok::Comment(_)) {
+            return;
+        }
+        match self.first {
+            None => {
+                self.jsonish = match t.tok {
+                    Tok::Str { .. } | Tok::Open(_) | Tok::Close(_) => Some(true),
+                    // `{key: …`: decided by the next token.
+                    Tok::Bare if self.open == b'{' => None,
+                    _ => Some(false),
+                };
+                self.first = Some(t.tok);
+            }
+            Some(_) => self.jsonish = Some(t.tok == Tok::Colon),
+        }
+    }
+
+    fn region(&self, start: usize, end: usize) -> Region {
+        Region {
+            start,
+            end,
+            markers: self.markers,
+            jsonish: self.jsonish.unwrap_or(false),
+            open: self.open,
+            has_steps: self.steps > 0,
+            run_start: start,
+            run_len: 1,
+        }
+    }
+}
+
 /// Scans the region opened by the bracket at `start` (which must be `{` or `[`).
 ///
 /// Errors with [`ExtractError::TooDeep`] as soon as the nesting passes [`MAX_NESTING`]: the
 /// scan stops there, so adversarial input cannot make it slow.
 pub(super) fn scan_region(raw: &str, start: usize, end: usize) -> Result<Region, ExtractError> {
     let mut stack: Vec<u8> = Vec::with_capacity(8);
-    let mut markers = 0usize;
-    // Significant tokens seen after the opening bracket, for the `jsonish` test.
-    let mut first: Option<Tok> = None;
-    let mut jsonish: Option<bool> = None;
-    let mut open_byte = b'{';
+    let mut shape = Shape::default();
     for t in Lexer::new(raw, start, end) {
-        let significant = !matches!(t.tok, Tok::Space { .. } | Tok::Comment(_));
-        if significant && !stack.is_empty() && jsonish.is_none() {
-            match first {
-                None => {
-                    let decided = match t.tok {
-                        Tok::Str { .. } | Tok::Open(_) | Tok::Close(_) => Some(true),
-                        Tok::Bare if open_byte == b'{' => None,
-                        _ => Some(false),
-                    };
-                    jsonish = decided;
-                    first = Some(t.tok);
-                }
-                Some(_) => jsonish = Some(t.tok == Tok::Colon),
-            }
-        }
+        shape.see(raw, &t, stack.len());
         match t.tok {
             Tok::Open(b) => {
-                if stack.is_empty() {
-                    open_byte = b;
-                }
                 stack.push(b);
                 if stack.len() > MAX_NESTING {
                     return Err(ExtractError::TooDeep {
@@ -82,38 +207,14 @@ pub(super) fn scan_region(raw: &str, start: usize, end: usize) -> Result<Region,
                 if let Some(k) = stack.iter().rposition(|&o| o == want) {
                     stack.truncate(k);
                     if stack.is_empty() {
-                        return Ok(Region {
-                            start,
-                            end: t.end,
-                            markers,
-                            jsonish: jsonish.unwrap_or(false),
-                        });
+                        return Ok(shape.region(start, t.end));
                     }
-                }
-            }
-            Tok::Str {
-                body_start,
-                body_end,
-                ..
-            } => {
-                if raw.get(body_start..body_end).is_some_and(is_marker) {
-                    markers += 1;
-                }
-            }
-            Tok::Bare => {
-                if raw.get(t.start..t.end).is_some_and(is_marker) {
-                    markers += 1;
                 }
             }
             _ => {}
         }
     }
-    Ok(Region {
-        start,
-        end,
-        markers,
-        jsonish: jsonish.unwrap_or(false),
-    })
+    Ok(shape.region(start, end))
 }
 
 /// What a scan of prose found: the regions the choice rule may pick, without storing them all.
@@ -136,6 +237,7 @@ pub(super) fn scan_regions(raw: &str, start: usize, end: usize) -> Result<Region
     let mut found = Regions::default();
     let bytes = raw.as_bytes();
     let mut i = start;
+    let mut prev: Option<Region> = None;
     while i < end {
         let Some(rel) = bytes
             .get(i..end)
@@ -144,7 +246,16 @@ pub(super) fn scan_regions(raw: &str, start: usize, end: usize) -> Result<Region
             break;
         };
         let at = i + rel;
-        let r = scan_region(raw, at, end)?;
+        let mut r = scan_region(raw, at, end)?;
+        if let Some(p) = prev
+            && r.is_step_object()
+            && p.is_step_object()
+            && clean_gap(raw, p.end, r.start)
+        {
+            r.run_start = p.run_start;
+            r.run_len = p.run_len + 1;
+        }
+        prev = Some(r);
         found.first.get_or_insert(r);
         if r.jsonish {
             found.last_jsonish = Some(r);
@@ -195,10 +306,12 @@ enum Slot {
     Value,
 }
 
-/// The fixer's result: strict JSON text (not yet validated) and its offset map.
+/// The fixer's result: strict JSON text (not yet validated), its offset map, and the region
+/// of the raw text it came from.
 pub(super) struct Fixed {
     pub text: String,
     pub map: OffsetMap,
+    pub region: Region,
 }
 
 struct Fixer<'a, 'f> {
@@ -208,20 +321,30 @@ struct Fixer<'a, 'f> {
     map: OffsetMap,
     stack: Vec<Frame>,
     pending_comma: Option<usize>,
-    pending_ws: String,
-    pending_ws_raw: usize,
+    /// Raw text emitted unchanged but not yet copied into `out` (see `emit_raw`).
+    span: (usize, usize),
+    /// Whitespace held back until the next token: raw ranges, and whether each is plain.
+    pending_ws: Vec<(usize, usize, bool)>,
+    shape: Shape,
+    region_end: usize,
     /// The last significant token was a scalar that the end of the input may have cut.
     partial_last: bool,
     done: bool,
+    /// The output is wrapped in an array of the fixer's own (a run of step objects).
+    wrapped: bool,
+    /// How many objects were completed inside that array.
+    wrapped_count: usize,
     fixes: &'f mut Fixes,
 }
 
 /// Rewrites the bracket region `raw[start..end]` as strict JSON in one pass, recording every
-/// repair in `fixes`. The result is validated by the caller.
+/// repair in `fixes`; with `wrap`, the region is a run of step objects and is put in an
+/// array. The result is validated by the caller.
 pub(super) fn fix_json(
     raw: &str,
     start: usize,
     end: usize,
+    wrap: bool,
     fixes: &mut Fixes,
 ) -> Result<Fixed, ExtractError> {
     let mut f = Fixer {
@@ -231,39 +354,94 @@ pub(super) fn fix_json(
         map: OffsetMap::starting_at(start, raw.len()),
         stack: Vec::with_capacity(8),
         pending_comma: None,
-        pending_ws: String::new(),
-        pending_ws_raw: start,
+        span: (start, start),
+        pending_ws: Vec::new(),
+        shape: Shape::default(),
+        region_end: end,
         partial_last: false,
         done: false,
+        wrapped: wrap,
+        wrapped_count: 0,
         fixes,
     };
+    if wrap {
+        // The array the run of objects should have been in; it is closed in `finish`.
+        f.emit_synth("[", start);
+        f.stack.push(Frame {
+            open: b'[',
+            st: St::First,
+            elem_out: f.out_len(),
+            elem_raw: start,
+            key_is_steps: false,
+            holds_steps: true,
+        });
+    }
     for t in Lexer::new(raw, start, end) {
+        f.shape.see(raw, &t, f.stack.len());
+        f.token(t)?;
         if f.done {
+            // The value that started at `start` is complete: what follows is not part of it.
+            f.region_end = t.end;
             break;
         }
-        f.token(t)?;
     }
     f.finish();
+    f.materialize();
+    if wrap {
+        let count = f.wrapped_count;
+        f.fixes.push(FixKind::UnbalancedBracket, start, || {
+            format!("wrapped the {count} step objects in `[` … `]` (they were not in an array)")
+        });
+    }
+    let region = f.shape.region(start, f.region_end);
     Ok(Fixed {
         text: f.out,
         map: f.map,
+        region,
     })
 }
 
 impl Fixer<'_, '_> {
-    fn slice(&self, a: usize, b: usize) -> &str {
-        self.raw.get(a..b).unwrap_or("")
+    /// Length of the output, the raw span not yet copied included.
+    fn out_len(&self) -> usize {
+        self.out.len() + (self.span.1 - self.span.0)
     }
 
+    /// Copies the pending raw span into the output.
+    fn materialize(&mut self) {
+        let (a, b) = self.span;
+        if a < b {
+            let s = self.raw.get(a..b).unwrap_or("");
+            self.out.push_str(s);
+        }
+        self.span = (b, b);
+    }
+
+    /// Emits `raw[a..b]` unchanged. Consecutive raw pieces are only recorded as one span and
+    /// copied when something else must be written: an answer without fixes is copied once.
+    #[inline]
     fn emit_raw(&mut self, a: usize, b: usize) {
+        if self.span.0 < self.span.1 && self.span.1 == a {
+            self.span.1 = b;
+            return;
+        }
+        self.materialize();
         self.map.mark(self.out.len(), a);
-        let s = self.raw.get(a..b).unwrap_or("");
-        self.out.push_str(s);
+        self.span = (a, b);
     }
 
+    /// Emits text of the fixer's own, standing for the raw text at `raw_at`.
     fn emit_synth(&mut self, s: &str, raw_at: usize) {
+        self.materialize();
         self.map.mark(self.out.len(), raw_at);
         self.out.push_str(s);
+    }
+
+    /// The output, for writing into directly (everything pending copied first).
+    fn out_at(&mut self, raw_at: usize) -> &mut String {
+        self.materialize();
+        self.map.mark(self.out.len(), raw_at);
+        &mut self.out
     }
 
     /// Emits the held-back comma and whitespace before a token at `at`; `insert_comma`
@@ -278,27 +456,32 @@ impl Fixer<'_, '_> {
     }
 
     fn flush_ws(&mut self) {
-        if !self.pending_ws.is_empty() {
-            self.map.mark(self.out.len(), self.pending_ws_raw);
-            self.out.push_str(&self.pending_ws);
-            self.pending_ws.clear();
+        if self.pending_ws.is_empty() {
+            return;
         }
+        // Taken out and put back, so that its allocation is reused for every token.
+        let mut ws = std::mem::take(&mut self.pending_ws);
+        for &(a, b, plain) in &ws {
+            if plain {
+                self.emit_raw(a, b);
+            } else {
+                let s = self.raw.get(a..b).unwrap_or("");
+                self.out_at(a)
+                    .extend(s.chars().map(|c| if c.is_ascii() { c } else { ' ' }));
+            }
+        }
+        ws.clear();
+        self.pending_ws = ws;
     }
 
     fn token(&mut self, t: Token) -> Result<(), ExtractError> {
+        if t.ws < t.start {
+            self.pending_ws.push((t.ws, t.start, true));
+        }
         match t.tok {
             Tok::Space { plain } => {
-                if self.pending_ws.is_empty() {
-                    self.pending_ws_raw = t.start;
-                }
-                let s = self.raw.get(t.start..t.end).unwrap_or("");
-                if plain {
-                    self.pending_ws.push_str(s);
-                } else {
-                    for c in s.chars() {
-                        self.pending_ws
-                            .push(if c.is_ascii_whitespace() { c } else { ' ' });
-                    }
+                self.pending_ws.push((t.start, t.end, plain));
+                if !plain {
                     self.fixes.push(FixKind::Whitespace, t.start, || {
                         "replaced a non-ASCII space with a plain space".to_string()
                     });
@@ -324,12 +507,10 @@ impl Fixer<'_, '_> {
             Tok::Close(b) => self.on_close(t, b),
             Tok::Colon => self.on_colon(t),
             Tok::Comma => self.on_comma(t),
-            Tok::Str {
-                quote,
-                body_start,
-                body_end,
-                closed,
-            } => self.on_string(t, quote, body_start, body_end, closed),
+            Tok::Str { quote, close } => {
+                let (a, b) = t.body();
+                self.on_string(t, quote, a, b, close > 0);
+            }
             Tok::Bare => self.on_bare(t),
             Tok::Space { .. } | Tok::Comment(_) => {}
         }
@@ -351,7 +532,7 @@ impl Fixer<'_, '_> {
                         format!("inserted a missing comma before {}", snippet(token, 24))
                     });
                 }
-                let elem_out = self.out.len();
+                let elem_out = self.out_len();
                 if let Some(f) = self.stack.last_mut() {
                     f.elem_out = elem_out;
                     f.elem_raw = t.start;
@@ -408,7 +589,7 @@ impl Fixer<'_, '_> {
         self.stack.push(Frame {
             open: b,
             st: St::First,
-            elem_out: self.out.len(),
+            elem_out: self.out_len(),
             elem_raw: t.end,
             key_is_steps: false,
             holds_steps,
@@ -443,6 +624,9 @@ impl Fixer<'_, '_> {
             self.emit_raw(raw_at, raw_at + 1);
         }
         self.stack.pop();
+        if self.wrapped && self.stack.len() == 1 {
+            self.wrapped_count += 1;
+        }
         self.value_done();
     }
 
@@ -525,6 +709,7 @@ impl Fixer<'_, '_> {
                     self.emit_raw(t.start, t.end);
                 } else {
                     self.emit_synth("\"", t.start);
+                    self.materialize();
                     self.map.mark(self.out.len(), body_start);
                     write_body(&mut self.out, body, body_start, true, self.fixes);
                     self.emit_synth("\"", body_end);
@@ -551,6 +736,7 @@ impl Fixer<'_, '_> {
                     });
                 }
                 self.emit_synth("\"", t.start);
+                self.materialize();
                 self.map.mark(self.out.len(), body_start);
                 write_body(&mut self.out, body, body_start, false, self.fixes);
                 self.emit_synth("\"", body_end);
@@ -558,7 +744,7 @@ impl Fixer<'_, '_> {
         }
         match slot {
             Slot::Key => {
-                let steps = body.trim() == "steps";
+                let steps = is_word(body, "steps", false);
                 if let Some(f) = self.stack.last_mut() {
                     f.st = St::Colon;
                     f.key_is_steps = steps;
@@ -573,13 +759,14 @@ impl Fixer<'_, '_> {
 
     fn on_bare(&mut self, t: Token) {
         let slot = self.place(t, false);
-        let word = self.slice(t.start, t.end).to_string();
+        let raw = self.raw;
+        let word = raw.get(t.start..t.end).unwrap_or("");
         match slot {
             Slot::Key => {
                 self.fixes.push(FixKind::UnquotedKey, t.start, || {
-                    format!("added quotes around the key `{}`", snippet(&word, 24))
+                    format!("added quotes around the key `{}`", snippet(word, 24))
                 });
-                self.emit_quoted(&word, t.start);
+                self.emit_quoted(word, t.start);
                 let steps = word == "steps";
                 if let Some(f) = self.stack.last_mut() {
                     f.st = St::Colon;
@@ -588,30 +775,27 @@ impl Fixer<'_, '_> {
                 self.partial_last = true;
             }
             Slot::Value => {
-                let python = match word.as_str() {
+                let python = match word {
                     "True" => Some("true"),
                     "False" => Some("false"),
                     "None" => Some("null"),
                     _ => None,
                 };
-                if matches!(word.as_str(), "true" | "false" | "null") {
+                if matches!(word, "true" | "false" | "null") {
                     self.emit_raw(t.start, t.end);
                 } else if let Some(js) = python {
                     self.fixes.push(FixKind::PythonLiteral, t.start, || {
                         format!("replaced Python `{word}` with JSON `{js}`")
                     });
                     self.emit_synth(js, t.start);
-                } else if is_json_number(&word) {
+                } else if is_json_number(word) {
                     self.emit_raw(t.start, t.end);
                     self.partial_last = true;
                 } else {
                     self.fixes.push(FixKind::UnquotedString, t.start, || {
-                        format!(
-                            "added quotes around the bare value `{}`",
-                            snippet(&word, 24)
-                        )
+                        format!("added quotes around the bare value `{}`", snippet(word, 24))
                     });
-                    self.emit_quoted(&word, t.start);
+                    self.emit_quoted(word, t.start);
                     self.partial_last = true;
                 }
                 self.value_done();
@@ -621,10 +805,10 @@ impl Fixer<'_, '_> {
 
     fn emit_quoted(&mut self, word: &str, at: usize) {
         self.emit_synth("\"", at);
-        self.map.mark(self.out.len(), at);
+        let out = self.out_at(at);
         // A bare word has no escapes: a backslash in it is a literal backslash.
         for c in word.chars() {
-            push_escaped(&mut self.out, c);
+            push_escaped(out, c);
         }
         self.emit_synth("\"", at + word.len());
     }
@@ -633,6 +817,19 @@ impl Fixer<'_, '_> {
     /// inventing values for it (see the module documentation of `lenient`).
     fn finish(&mut self) {
         if self.done || self.stack.is_empty() {
+            return;
+        }
+        if self.wrapped
+            && self.stack.len() == 1
+            && !self.partial_last
+            && self.stack.first().is_some_and(|f| f.st != St::Value)
+        {
+            // The wrapping array is all that is open: nothing was cut, close it quietly.
+            self.pending_comma = None;
+            self.pending_ws.clear();
+            self.stack.clear();
+            self.emit_synth("]", self.end);
+            self.done = true;
             return;
         }
         let n = self.stack.len();
@@ -683,6 +880,7 @@ impl Fixer<'_, '_> {
     }
 
     fn cut_output(&mut self, at: usize) {
+        self.materialize();
         // `at` is a length the output had earlier, so it is a character boundary.
         if self.out.is_char_boundary(at) {
             self.out.truncate(at);

@@ -12,6 +12,9 @@
 //!   the end of its line when its closing quote is missing, so one stray apostrophe cannot
 //!   swallow the rest of the answer.
 //! - `//`, `/* */` and `#` start comments outside strings.
+//!
+//! Tokens are small plain values (a few bytes of kind, three offsets), built once where they
+//! are returned: copying a token assembled piecemeal stalled the CPU on every token.
 
 /// Which quote character opened a string token.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -26,6 +29,16 @@ pub(super) enum Quote {
     SmartSingle,
 }
 
+impl Quote {
+    /// Byte length of the opening quote (the typographic ones are U+201x: three bytes).
+    fn open_len(self) -> usize {
+        match self {
+            Quote::Double | Quote::Single => 1,
+            Quote::SmartDouble | Quote::SmartSingle => 3,
+        }
+    }
+}
+
 /// Which comment syntax a comment token used.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub(super) enum CommentStyle {
@@ -37,7 +50,7 @@ pub(super) enum CommentStyle {
     Hash,
 }
 
-/// One token; `start..end` is its byte range in the text being lexed.
+/// What a token is.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub(super) enum Tok {
     /// `{` or `[` (the byte is kept).
@@ -48,14 +61,9 @@ pub(super) enum Tok {
     Colon,
     /// `,`.
     Comma,
-    /// A quoted string; `body` is the range between the quotes; `closed` is false when the
-    /// closing quote is missing (end of input, or end of line for single quotes).
-    Str {
-        quote: Quote,
-        body_start: usize,
-        body_end: usize,
-        closed: bool,
-    },
+    /// A quoted string. `close` is the byte length of its closing quote, 0 when the closing
+    /// quote is missing (end of input, or end of line for single quotes).
+    Str { quote: Quote, close: u8 },
     /// Anything else up to a structural character: a number, `true`, an unquoted key or
     /// value. Trailing whitespace is not part of it.
     Bare,
@@ -65,12 +73,29 @@ pub(super) enum Tok {
     Space { plain: bool },
 }
 
-/// A token with its byte range.
+/// A token with its byte range `start..end` in the text being lexed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub(super) struct Token {
     pub tok: Tok,
     pub start: usize,
     pub end: usize,
+    /// Start of the ASCII whitespace before the token (`ws..start`), folded into it because
+    /// whitespace is the commonest token of all; equal to `start` when there is none.
+    pub ws: usize,
+}
+
+impl Token {
+    /// For a string: the range between its quotes.
+    pub(super) fn body(&self) -> (usize, usize) {
+        match self.tok {
+            Tok::Str { quote, close } => {
+                let a = (self.start + quote.open_len()).min(self.end);
+                let b = self.end.saturating_sub(usize::from(close)).max(a);
+                (a, b)
+            }
+            _ => (self.start, self.end),
+        }
+    }
 }
 
 /// Lexes `text[pos..end]`.
@@ -105,6 +130,41 @@ pub(super) fn is_smart_double(c: char) -> bool {
 /// The typographic single quotes accepted as string delimiters.
 pub(super) fn is_smart_single(c: char) -> bool {
     matches!(c, '\u{2018}' | '\u{2019}')
+}
+
+/// Position of the first byte of `hay` equal to one of `needles`.
+///
+/// Eight bytes at a time with the classic zero-byte test (a SWAR search, no `unsafe`): string
+/// bodies are most of a program's bytes, and this is the loop that crosses them.
+#[inline(always)]
+pub(super) fn find_any<const N: usize>(hay: &[u8], needles: [u8; N]) -> Option<usize> {
+    const LO: u64 = 0x0101_0101_0101_0101;
+    const HI: u64 = 0x8080_8080_8080_8080;
+    let patterns = needles.map(|n| LO * u64::from(n));
+    let mut chunks = hay.chunks_exact(8);
+    let mut base = 0;
+    for chunk in &mut chunks {
+        let Ok(bytes) = <[u8; 8]>::try_from(chunk) else {
+            break;
+        };
+        let x = u64::from_le_bytes(bytes);
+        let mut hits = 0u64;
+        for p in patterns {
+            let z = x ^ p;
+            // High bit set in the lowest byte that is zero (higher ones may be false hits,
+            // which `trailing_zeros` never looks at).
+            hits |= z.wrapping_sub(LO) & !z & HI;
+        }
+        if hits != 0 {
+            return Some(base + (hits.trailing_zeros() / 8) as usize);
+        }
+        base += 8;
+    }
+    chunks
+        .remainder()
+        .iter()
+        .position(|b| needles.contains(b))
+        .map(|k| base + k)
 }
 
 impl<'a> Lexer<'a> {
@@ -144,31 +204,54 @@ impl<'a> Lexer<'a> {
     fn lex_space(&self, start: usize) -> (usize, bool) {
         let mut i = start;
         let mut plain = true;
-        while let Some(b) = self.byte(i) {
-            if matches!(b, b' ' | b'\t' | b'\n' | b'\r') {
-                i += 1;
-            } else if b >= 0x80 {
-                match self.char_at(i) {
-                    Some(c) if is_space(c) => {
-                        plain = false;
-                        i = self.next_boundary(i);
-                    }
-                    _ => break,
+        loop {
+            let rest = self.text.as_bytes().get(i..self.end).unwrap_or(&[]);
+            i += rest
+                .iter()
+                .position(|&b| !matches!(b, b' ' | b'\t' | b'\n' | b'\r'))
+                .unwrap_or(rest.len());
+            match self.byte(i) {
+                Some(b) if b >= 0x80 && self.char_at(i).is_some_and(is_space) => {
+                    plain = false;
+                    i = self.next_boundary(i);
                 }
-            } else {
-                break;
+                _ => return (i, plain),
             }
         }
-        (i, plain)
     }
 
-    fn lex_string(&self, start: usize, quote: Quote) -> Token {
-        let body_start = self.next_boundary(start);
+    /// Lexes a string opened at `start`: its kind and end.
+    fn lex_string(&self, start: usize, quote: Quote) -> (Tok, usize) {
+        let body_start = (start + quote.open_len()).min(self.end);
         let single = matches!(quote, Quote::Single | Quote::SmartSingle);
+        let smart = matches!(quote, Quote::SmartSingle | Quote::SmartDouble);
+        let ascii_close = if single { b'\'' } else { b'"' };
+        // A single-quoted string stops at the end of its line; typographic quotes start
+        // with 0xE2. Searching for a needle that cannot matter is harmless (`\n` in a
+        // double-quoted string, say): the match below skips it.
+        let needles = match (single, smart) {
+            (false, false) => [ascii_close, b'\\', b'\\', b'\\'],
+            (true, false) => [ascii_close, b'\\', b'\n', b'\n'],
+            (false, true) => [ascii_close, b'\\', 0xE2, 0xE2],
+            (true, true) => [ascii_close, b'\\', b'\n', 0xE2],
+        };
+        let unclosed = |end| (Tok::Str { quote, close: 0 }, end);
         let mut i = body_start;
-        while let Some(b) = self.byte(i) {
-            match b {
-                b'\\' => {
+        loop {
+            // Jump to the next byte that can matter; the search is the hot loop of the lexer,
+            // and JSON's own strings need only two needles.
+            let rest = self.text.as_bytes().get(i..self.end).unwrap_or(&[]);
+            let found = if quote == Quote::Double {
+                find_any(rest, [b'"', b'\\'])
+            } else {
+                find_any(rest, needles)
+            };
+            let Some(k) = found else {
+                return unclosed(self.end);
+            };
+            i += k;
+            match self.byte(i) {
+                Some(b'\\') => {
                     // Skip the escaped character whole: it may be multi-byte.
                     let next = i + 1;
                     i = if next < self.end {
@@ -177,25 +260,9 @@ impl<'a> Lexer<'a> {
                         next
                     };
                 }
-                b'\n' if single => {
-                    return Token {
-                        tok: Tok::Str {
-                            quote,
-                            body_start,
-                            body_end: i,
-                            closed: false,
-                        },
-                        start,
-                        end: i,
-                    };
-                }
-                b'"' if matches!(quote, Quote::Double | Quote::SmartDouble) => {
-                    return self.closed_string(start, quote, body_start, i, i + 1);
-                }
-                b'\'' if single => {
-                    return self.closed_string(start, quote, body_start, i, i + 1);
-                }
-                0xE2 => {
+                // Only searched for in single-quoted strings.
+                Some(b'\n') => return unclosed(i),
+                Some(0xE2) => {
                     let c = self.char_at(i).unwrap_or('\u{fffd}');
                     let closes = match quote {
                         Quote::SmartDouble => is_smart_double(c),
@@ -204,74 +271,58 @@ impl<'a> Lexer<'a> {
                     };
                     let after = self.next_boundary(i);
                     if closes {
-                        return self.closed_string(start, quote, body_start, i, after);
+                        let close = u8::try_from(after - i).unwrap_or(3);
+                        return (Tok::Str { quote, close }, after);
                     }
                     i = after;
                 }
-                _ if b >= 0x80 => i = self.next_boundary(i),
-                _ => i += 1,
+                Some(_) => return (Tok::Str { quote, close: 1 }, (i + 1).min(self.end)),
+                None => return unclosed(self.end),
             }
-        }
-        let end = i.min(self.end);
-        Token {
-            tok: Tok::Str {
-                quote,
-                body_start,
-                body_end: end,
-                closed: false,
-            },
-            start,
-            end,
-        }
-    }
-
-    fn closed_string(
-        &self,
-        start: usize,
-        quote: Quote,
-        body_start: usize,
-        body_end: usize,
-        end: usize,
-    ) -> Token {
-        Token {
-            tok: Tok::Str {
-                quote,
-                body_start,
-                body_end,
-                closed: true,
-            },
-            start,
-            end: end.min(self.end),
-        }
-    }
-
-    /// Whether a bare word stops before the character at `i`.
-    fn bare_stops_at(&self, i: usize) -> bool {
-        match self.byte(i) {
-            None => true,
-            Some(b'{' | b'}' | b'[' | b']' | b':' | b',' | b'"' | b'\n' | b'\r' | b'#') => true,
-            Some(b'/') => matches!(self.byte(i + 1), Some(b'/' | b'*')),
-            Some(0xE2) => self.char_at(i).is_some_and(is_smart_double),
-            Some(_) => false,
         }
     }
 
     fn lex_bare(&self, start: usize) -> usize {
         // The first character is consumed unconditionally so that the lexer always advances.
         let mut i = self.next_boundary(start);
-        let mut last_non_space = i;
-        while !self.bare_stops_at(i) {
-            let is_sp = match self.byte(i) {
-                Some(b' ' | b'\t') => true,
-                Some(b) if b >= 0x80 => self.char_at(i).is_some_and(is_space),
-                _ => false,
+        loop {
+            let rest = self.text.as_bytes().get(i..self.end).unwrap_or(&[]);
+            let Some(k) = rest.iter().position(|&b| {
+                matches!(
+                    b,
+                    b'{' | b'}'
+                        | b'['
+                        | b']'
+                        | b':'
+                        | b','
+                        | b'"'
+                        | b'\n'
+                        | b'\r'
+                        | b'#'
+                        | b'/'
+                        | 0xE2
+                )
+            }) else {
+                i = self.end;
+                break;
             };
-            i = self.next_boundary(i);
-            if !is_sp {
-                last_non_space = i;
+            i += k;
+            let stops = match self.byte(i) {
+                Some(b'/') => matches!(self.byte(i + 1), Some(b'/' | b'*')),
+                Some(0xE2) => self.char_at(i).is_some_and(is_smart_double),
+                _ => true,
+            };
+            if stops {
+                break;
             }
+            i = self.next_boundary(i);
         }
-        last_non_space
+        // Trailing whitespace belongs to the next token.
+        let word = self.text.get(start..i).unwrap_or("");
+        match word.trim_end_matches(is_space).len() {
+            0 => i,
+            n => start + n,
+        }
     }
 }
 
@@ -279,85 +330,63 @@ impl Iterator for Lexer<'_> {
     type Item = Token;
 
     fn next(&mut self) -> Option<Token> {
-        let start = self.pos;
-        let b = self.byte(start)?;
-        let simple = |tok, len: usize| Token {
-            tok,
-            start,
-            end: start + len,
-        };
-        let token = match b {
-            b' ' | b'\t' | b'\n' | b'\r' => {
-                let (end, plain) = self.lex_space(start);
-                Token {
-                    tok: Tok::Space { plain },
-                    start,
-                    end,
-                }
+        let ws = self.pos;
+        let rest = self.text.as_bytes().get(ws..self.end)?;
+        let skip = rest
+            .iter()
+            .position(|&b| !matches!(b, b' ' | b'\t' | b'\n' | b'\r'))
+            .unwrap_or(rest.len());
+        let mut start = ws + skip;
+        let (tok, end) = match self.byte(start) {
+            // Whitespace at the very end stands alone.
+            None if skip > 0 => {
+                start = ws;
+                (Tok::Space { plain: true }, self.end)
             }
-            b'{' | b'[' => simple(Tok::Open(b), 1),
-            b'}' | b']' => simple(Tok::Close(b), 1),
-            b':' => simple(Tok::Colon, 1),
-            b',' => simple(Tok::Comma, 1),
-            b'"' => self.lex_string(start, Quote::Double),
-            b'\'' => self.lex_string(start, Quote::Single),
-            b'#' => {
-                let end = self.line_end(start);
-                Token {
-                    tok: Tok::Comment(CommentStyle::Hash),
-                    start,
-                    end,
-                }
+            None => return None,
+            Some(b @ (b'{' | b'[')) => (Tok::Open(b), start + 1),
+            Some(b @ (b'}' | b']')) => (Tok::Close(b), start + 1),
+            Some(b':') => (Tok::Colon, start + 1),
+            Some(b',') => (Tok::Comma, start + 1),
+            Some(b'"') => self.lex_string(start, Quote::Double),
+            Some(b'\'') => self.lex_string(start, Quote::Single),
+            Some(b'#') => (Tok::Comment(CommentStyle::Hash), self.line_end(start)),
+            Some(b'/') if self.byte(start + 1) == Some(b'/') => {
+                (Tok::Comment(CommentStyle::Line), self.line_end(start))
             }
-            b'/' if self.byte(start + 1) == Some(b'/') => {
-                let end = self.line_end(start);
-                Token {
-                    tok: Tok::Comment(CommentStyle::Line),
-                    start,
-                    end,
-                }
-            }
-            b'/' if self.byte(start + 1) == Some(b'*') => {
+            Some(b'/') if self.byte(start + 1) == Some(b'*') => {
                 let end = self
                     .text
                     .get(start + 2..self.end)
                     .and_then(|rest| rest.find("*/"))
                     .map_or(self.end, |k| start + 2 + k + 2);
-                Token {
-                    tok: Tok::Comment(CommentStyle::Block),
-                    start,
-                    end,
-                }
+                (Tok::Comment(CommentStyle::Block), end)
             }
-            _ if b >= 0x80 => match self.char_at(start) {
+            Some(b) if b >= 0x80 => match self.char_at(start) {
                 Some(c) if is_space(c) => {
-                    let (end, plain) = self.lex_space(start);
-                    Token {
-                        tok: Tok::Space { plain },
-                        start,
-                        end,
-                    }
+                    // The ASCII whitespace before it joins the space token.
+                    start = ws;
+                    let (end, plain) = self.lex_space(ws);
+                    (Tok::Space { plain }, end)
                 }
                 Some(c) if is_smart_double(c) => self.lex_string(start, Quote::SmartDouble),
                 Some(c) if is_smart_single(c) => self.lex_string(start, Quote::SmartSingle),
-                _ => Token {
-                    tok: Tok::Bare,
-                    start,
-                    end: self.lex_bare(start),
-                },
+                _ => (Tok::Bare, self.lex_bare(start)),
             },
-            _ => Token {
-                tok: Tok::Bare,
-                start,
-                end: self.lex_bare(start),
-            },
+            Some(_) => (Tok::Bare, self.lex_bare(start)),
         };
         // Every token is non-empty, so the lexer always terminates.
-        self.pos = token.end.max(start + 1).min(self.end);
-        if self.pos < self.end && !self.text.is_char_boundary(self.pos) {
-            self.pos = self.next_boundary(self.pos);
+        let mut pos = end.max(start + 1).min(self.end);
+        if pos < self.end && !self.text.is_char_boundary(pos) {
+            pos = self.next_boundary(pos);
         }
-        Some(token)
+        self.pos = pos;
+        Some(Token {
+            tok,
+            start,
+            end,
+            ws: ws.min(start),
+        })
     }
 }
 

@@ -10,15 +10,18 @@
 //! 1. **Limits.** Whitespace-only input is [`ExtractError::Empty`]; more than
 //!    [`MAX_INPUT_BYTES`] is [`ExtractError::TooLarge`].
 //! 2. **Strict JSON.** If the trimmed text is valid JSON, it is the program: [`Form::Json`],
-//!    no fixes. Brackets are counted first (outside strings), so nesting deeper than
-//!    [`MAX_NESTING`] is [`ExtractError::TooDeep`] before serde_json sees it.
+//!    no fixes (a JSON scalar too: the checker rejects it with a better message). Brackets
+//!    are counted first (outside strings), so nesting deeper than [`MAX_NESTING`] never
+//!    reaches serde_json and ends as [`ExtractError::TooDeep`]. The same strict test is
+//!    tried on the content of a code fence before any repair.
 //! 3. **Code fences.** Markdown blocks fenced by three or more backticks or tildes are found
 //!    (a block left open at the end, as in a cut-off answer, runs to the end). When there are
 //!    several, the choice is by rank, and the last of the best rank wins:
 //!    tagged `json`/`json5`/`jsonc`/`repair`/`dsl` and looking like a program (mentions
 //!    `skill`/`steps`, or has a skill-call line) > tagged > looking like a program > any.
 //!    Stripping the fences is a [`FixKind::CodeFence`] fix; text outside the chosen block is
-//!    ignored without a further fix.
+//!    ignored without a further fix. A block tagged `repair`/`dsl` is read as Repair text
+//!    when it has a skill-call line and does not start with a bracket.
 //! 4. **JSON or DSL.** In the chosen text (the block, or the whole answer):
 //!    - bracket regions are scanned: from each `{` or `[` to its matching closer, strings,
 //!      escapes and comments respected (a region that never closes runs to the end);
@@ -28,7 +31,10 @@
 //!      program; else the last program region; else that first region, whatever it holds,
 //!      so that serde_json can say what is wrong) or when any program region exists (the
 //!      last one: corrections come last). A region that contains a marker but opens like
-//!      prose (`[see below … {"skill": …`) is searched again from inside;
+//!      prose (`[see below … {"skill": …`) is searched again from inside. Step objects
+//!      written one after another without an array (JSON Lines style, separated only by
+//!      whitespace or commas) are taken together and wrapped in `[` … `]`
+//!      ([`FixKind::UnbalancedBracket`]) rather than keeping one and losing the rest;
 //!    - otherwise DSL, when some line is a skill call `ident(…)` (or `task kind(…)`, or a
 //!      listed call `1. ident(…)`). Outside a fence, the maximal run of program-like lines
 //!      (calls, comments, blank lines between) with the most calls is kept, the last of
@@ -63,9 +69,16 @@
 //!
 //! Fuzzy skill names are not repaired here: the checker suggests them ("did you mean …").
 //!
-//! Every fix carries the byte offset in the original answer where it applies. Of one kind at
-//! most [`MAX_FIXES_PER_KIND`] are listed one by one; one more fix of that kind summarises
-//! the rest, so that a pathological answer cannot produce a million warnings.
+//! Every fix carries the byte offset in the original answer where it applies, and
+//! [`Extracted::raw_offset`] maps any position of the extracted text back to the answer.
+//! Of one kind at most [`MAX_FIXES_PER_KIND`] are listed one by one; one more fix of that
+//! kind summarises the rest, so that a pathological answer cannot produce a million warnings.
+//!
+//! # Cost
+//!
+//! A clean answer costs a bracket count and one serde_json validation; a fenced answer with
+//! a fix adds one lexer pass that writes the repaired text (consecutive unchanged tokens are
+//! copied as one slice) and a second validation. A 10-step program is a few microseconds.
 
 mod dsl;
 mod fence;
@@ -145,7 +158,8 @@ pub enum FixKind {
     InvalidEscape,
     /// Escaped a raw line break, tab or other control character inside a string.
     ControlCharacter,
-    /// Inserted a missing closer before another closer, or removed an unmatched closer.
+    /// Inserted a missing closer before another closer, removed an unmatched closer, or
+    /// wrapped step objects written one after another (no array) in `[` … `]`.
     UnbalancedBracket,
     /// Replaced a non-ASCII space (no-break space, zero-width space…) with a plain space.
     Whitespace,
@@ -387,6 +401,22 @@ impl Fixes {
         }
     }
 
+    /// A point to go back to with [`Fixes::restore`].
+    fn mark(&self) -> FixesMark {
+        FixesMark {
+            len: self.list.len(),
+            counts: self.counts,
+            first_unlisted: self.first_unlisted,
+        }
+    }
+
+    /// Forgets every fix recorded since `mark` (a speculative repair was not used).
+    fn restore(&mut self, mark: FixesMark) {
+        self.list.truncate(mark.len);
+        self.counts = mark.counts;
+        self.first_unlisted = mark.first_unlisted;
+    }
+
     /// Forgets the character fixes at or after `offset` (their text was dropped). Fixes of
     /// one pass arrive in offset order, so the unlisted ones are dropped when the first of
     /// them lies after `offset`.
@@ -416,7 +446,10 @@ impl Fixes {
                 let more = count - MAX_FIXES_PER_KIND;
                 self.list.push(LenientFix {
                     kind,
-                    message: format!("{more} more `{kind}` repairs of the same kind, not listed"),
+                    message: format!(
+                        "{more} more `{kind}` repair{} like the ones above, not listed one by one",
+                        if more == 1 { "" } else { "s" }
+                    ),
                     offset: self.first_unlisted.get(i).copied().unwrap_or(0),
                 });
             }
@@ -427,6 +460,14 @@ impl Fixes {
         self.list.sort_by_key(|f| f.offset);
         self.list
     }
+}
+
+/// What [`Fixes::mark`] saves.
+#[derive(Debug, Clone, Copy)]
+struct FixesMark {
+    len: usize,
+    counts: [usize; FixKind::ALL.len()],
+    first_unlisted: [usize; FixKind::ALL.len()],
 }
 
 /// 1-based line and column (in characters) of byte `pos` in `raw`.
@@ -478,12 +519,19 @@ pub fn extract(raw: &str) -> Result<Extracted, ExtractError> {
     if ts >= te {
         return Err(ExtractError::Empty);
     }
-    if let Some(strict) = strict(raw, ts, te)? {
-        return Ok(strict);
+    if strict(raw, ts, te) {
+        return Ok(Extracted {
+            text: raw.get(ts..te).unwrap_or("").to_string(),
+            form: Form::Json,
+            fixes: Vec::new(),
+            offset: ts,
+            map: OffsetMap::starting_at(ts, raw.len()),
+        });
     }
     let mut fixes = Fixes::default();
     let blocks = fence::find_blocks(raw, ts, te);
     let chosen = fence::choose(raw, &blocks).and_then(|i| blocks.get(i).copied());
+    let prefer_dsl = chosen.is_some_and(|b| b.dsl_tag);
     let (cs, ce, fenced) = match chosen {
         Some(b) => {
             let (cs, ce) = trim(raw, b.start, b.end);
@@ -515,7 +563,23 @@ pub fn extract(raw: &str) -> Result<Extracted, ExtractError> {
             reason: EMPTY_BLOCK.to_string(),
         });
     }
-    let found = program(raw, cs, ce, fenced, fixes);
+    if fenced
+        && raw
+            .as_bytes()
+            .get(cs)
+            .is_some_and(|&b| b == b'{' || b == b'[')
+        && strict(raw, cs, ce)
+    {
+        // The most common answer of all: valid JSON in a fence.
+        return Ok(Extracted {
+            text: raw.get(cs..ce).unwrap_or("").to_string(),
+            form: Form::Json,
+            fixes: fixes.finish(raw.len()),
+            offset: cs,
+            map: OffsetMap::starting_at(cs, raw.len()),
+        });
+    }
+    let found = program(raw, cs, ce, fenced, prefer_dsl, fixes);
     if !fenced && !blocks.is_empty() && matches!(found, Err(ExtractError::NoProgram { .. })) {
         // Every code block was empty, and nothing outside them is a program either.
         return Err(ExtractError::NoProgram {
@@ -538,27 +602,58 @@ fn fence_tail_has_text(raw: &str, close_at: usize, end: usize) -> bool {
         .is_some_and(|s| !s.trim().is_empty())
 }
 
-/// Step 2: the trimmed answer as strict JSON.
-fn strict(raw: &str, ts: usize, te: usize) -> Result<Option<Extracted>, ExtractError> {
-    let Some(text) = raw.get(ts..te) else {
-        return Ok(None);
+/// Step 2: whether `raw[start..end]` is strict JSON. Nesting is counted first by a quick
+/// byte scan; text nested deeper than [`MAX_NESTING`] is never handed to serde_json (the
+/// lenient path then reports [`ExtractError::TooDeep`] with its exact rules).
+fn strict(raw: &str, start: usize, end: usize) -> bool {
+    let Some(text) = raw.get(start..end) else {
+        return false;
     };
-    if matches!(text.as_bytes().first(), Some(b'{' | b'[')) {
-        let region = json::scan_region(raw, ts, te)?;
-        if region.end != te {
-            return Ok(None);
+    // Only a text that starts with a bracket can nest; a scalar (or prose, which fails at
+    // its first character) goes straight to serde_json.
+    let nests = matches!(text.as_bytes().first(), Some(b'{' | b'['));
+    (!nests || strict_depth_ok(text.as_bytes()))
+        && serde_json::from_str::<serde::de::IgnoredAny>(text).is_ok()
+}
+
+/// Whether the brackets of strict JSON text, counted outside `"` strings, stay within
+/// [`MAX_NESTING`]. One tight pass; strings are skipped with a search.
+fn strict_depth_ok(bytes: &[u8]) -> bool {
+    let mut depth = 0usize;
+    let mut i = 0;
+    loop {
+        let rest = bytes.get(i..).unwrap_or(&[]);
+        let Some(k) = lex::find_any(rest, [b'"', b'{', b'[', b'}', b']']) else {
+            return true;
+        };
+        i += k;
+        match bytes.get(i) {
+            Some(b'"') => {
+                // Skip the string: to the next unescaped quote.
+                i += 1;
+                loop {
+                    let rest = bytes.get(i..).unwrap_or(&[]);
+                    match lex::find_any(rest, [b'"', b'\\']) {
+                        Some(k) if rest.get(k) == Some(&b'\\') => i += k + 2,
+                        Some(k) => {
+                            i += k;
+                            break;
+                        }
+                        None => return true,
+                    }
+                }
+            }
+            Some(b'{' | b'[') => {
+                depth += 1;
+                if depth > MAX_NESTING {
+                    return false;
+                }
+            }
+            Some(_) => depth = depth.saturating_sub(1),
+            None => return true,
         }
+        i += 1;
     }
-    if serde_json::from_str::<serde::de::IgnoredAny>(text).is_err() {
-        return Ok(None);
-    }
-    Ok(Some(Extracted {
-        text: text.to_string(),
-        form: Form::Json,
-        fixes: Vec::new(),
-        offset: ts,
-        map: OffsetMap::starting_at(ts, raw.len()),
-    }))
 }
 
 /// Steps 4 to 6 on the chosen text `raw[cs..ce]` (trimmed, non-empty).
@@ -567,42 +662,53 @@ fn program(
     cs: usize,
     ce: usize,
     fenced: bool,
+    prefer_dsl: bool,
     mut fixes: Fixes,
 ) -> Result<Extracted, ExtractError> {
     let text = raw.get(cs..ce).unwrap_or("");
-    let starts_bracket = matches!(text.as_bytes().first(), Some(b'{' | b'['));
+    if matches!(text.as_bytes().first(), Some(b'{' | b'[')) {
+        // The text starts with a value: repair it at once (the repair pass is also the scan
+        // of this first region); only when it is not a program and something follows can a
+        // later region replace it.
+        let mark = fixes.mark();
+        let first = json::fix_json(raw, cs, ce, false, &mut fixes)?;
+        let r = first.region;
+        if r.jsonish && r.markers > 0 {
+            if r.is_step_object()
+                && let Some(run_end) = json::step_run_end(raw, r.end, ce)?
+            {
+                // One step object after another, with no array around them.
+                fixes.restore(mark);
+                let wrapped = json::fix_json(raw, cs, run_end, true, &mut fixes)?;
+                return finish_json(raw, wrapped, cs, ce, fixes);
+            }
+            return finish_json(raw, first, cs, ce, fixes);
+        }
+        let mut rest = if r.end < ce {
+            json::scan_regions(raw, r.end, ce)?
+        } else {
+            json::Regions::default()
+        };
+        if r.markers > 0 {
+            // It opens like prose but holds a marker: it may have swallowed the program.
+            rest.first_swallowing = Some(r);
+        }
+        if let Some(later) = program_region(raw, &rest, ce)? {
+            fixes.restore(mark);
+            return json_program(raw, later, cs, ce, fixes);
+        }
+        return finish_json(raw, first, cs, ce, fixes);
+    }
+    if prefer_dsl && let Some(found) = dsl_program(raw, cs, ce, fenced, &mut fixes) {
+        // A block tagged `repair` with skill calls is Repair text, whatever its strings hold.
+        return Ok(found);
+    }
     let regions = if text.contains(['{', '[']) {
         json::scan_regions(raw, cs, ce)?
     } else {
         json::Regions::default()
     };
-    let is_program = |r: &json::Region| r.jsonish && r.markers > 0;
-    let mut program_region = match regions.first {
-        Some(first) if starts_bracket && is_program(&first) => Some(first),
-        _ => regions.last_program,
-    };
-    if program_region.is_none()
-        && let Some(swallowing) = regions.first_swallowing
-    {
-        // A prose bracket (`[see below`) that never closed swallowed the program: look
-        // again from just inside it. Bounded: this happens at most twice.
-        let mut from = swallowing.start + 1;
-        for _ in 0..2 {
-            let again = json::scan_regions(raw, from, ce)?;
-            if again.last_program.is_some() {
-                program_region = again.last_program;
-                break;
-            }
-            match again.first_swallowing {
-                Some(s) => from = s.start + 1,
-                None => break,
-            }
-        }
-    }
-    if program_region.is_none() && starts_bracket {
-        program_region = regions.first;
-    }
-    if let Some(r) = program_region {
+    if let Some(r) = program_region(raw, &regions, ce)? {
         return json_program(raw, r, cs, ce, fixes);
     }
     if let Some(found) = dsl_program(raw, cs, ce, fenced, &mut fixes) {
@@ -617,6 +723,30 @@ fn program(
                  per line"
             .to_string(),
     })
+}
+
+/// The program region among `regions` (which end at `ce`): the last one that opens like JSON
+/// and has a marker; failing that, one found again from inside a region that has a marker
+/// but opens like prose (a `[see below` that never closed swallowed the program).
+fn program_region(
+    raw: &str,
+    regions: &json::Regions,
+    ce: usize,
+) -> Result<Option<json::Region>, ExtractError> {
+    if regions.last_program.is_some() {
+        return Ok(regions.last_program);
+    }
+    let mut swallowing = regions.first_swallowing;
+    // Bounded: each search is linear, and there are at most two.
+    for _ in 0..2 {
+        let Some(s) = swallowing else { break };
+        let again = json::scan_regions(raw, s.start + 1, ce)?;
+        if again.last_program.is_some() {
+            return Ok(again.last_program);
+        }
+        swallowing = again.first_swallowing;
+    }
+    Ok(None)
 }
 
 /// Records a [`FixKind::Prose`] fix when `start..end` is not all of `cs..ce`.
@@ -644,8 +774,23 @@ fn json_program(
     ce: usize,
     mut fixes: Fixes,
 ) -> Result<Extracted, ExtractError> {
+    // A run of step objects (one per line, no array) is wrapped in an array.
+    let wrap = r.run_len > 1;
+    let start = if wrap { r.run_start } else { r.start };
+    let fixed = json::fix_json(raw, start, r.end, wrap, &mut fixes)?;
+    finish_json(raw, fixed, cs, ce, fixes)
+}
+
+/// Validates repaired JSON and packs it, noting the prose around it in `cs..ce`.
+fn finish_json(
+    raw: &str,
+    fixed: json::Fixed,
+    cs: usize,
+    ce: usize,
+    mut fixes: Fixes,
+) -> Result<Extracted, ExtractError> {
+    let r = fixed.region;
     note_prose(&mut fixes, cs, ce, r.start, r.end, "JSON program");
-    let fixed = json::fix_json(raw, r.start, r.end, &mut fixes)?;
     if let Err(e) = serde_json::from_str::<serde::de::IgnoredAny>(&fixed.text) {
         let at = fixed
             .map

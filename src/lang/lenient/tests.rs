@@ -1044,7 +1044,7 @@ mod props {
         }
 
         fn string(&mut self, s: &str) {
-            if self.pick() % 2 == 0 {
+            if self.pick().is_multiple_of(2) {
                 self.out.push('\'');
                 for c in s.chars() {
                     match c {
@@ -1074,7 +1074,7 @@ mod props {
                         self.gap();
                         self.value(item);
                     }
-                    if !items.is_empty() && self.pick() % 2 == 0 {
+                    if !items.is_empty() && self.pick().is_multiple_of(2) {
                         self.out.push(',');
                     }
                     self.gap();
@@ -1092,7 +1092,7 @@ mod props {
                         self.gap();
                         self.value(item);
                     }
-                    if !map.is_empty() && self.pick() % 2 == 0 {
+                    if !map.is_empty() && self.pick().is_multiple_of(2) {
                         self.out.push(',');
                     }
                     self.gap();
@@ -1105,7 +1105,18 @@ mod props {
     }
 
     proptest! {
-        #![proptest_config(ProptestConfig::with_cases(256))]
+        // 256 cases by default; PROPTEST_CASES=10000 for a longer soak.
+        #![proptest_config(ProptestConfig::default())]
+
+        #[test]
+        fn swar_search_matches_the_naive_one(
+            hay in prop::collection::vec(prop::sample::select(vec![0u8, 1, b'"', b'\\', 0x80, 0xE2, 0xFF, b'a']), 0..100),
+            a in any::<u8>(),
+            b in prop::sample::select(vec![b'"', b'\\', 0xE2, 0]),
+        ) {
+            let naive = hay.iter().position(|&x| x == a || x == b);
+            prop_assert_eq!(super::super::lex::find_any(&hay, [a, b]), naive);
+        }
 
         #[test]
         fn never_panics_on_strings(raw in any::<String>()) {
@@ -1195,4 +1206,49 @@ mod props {
             }
         }
     }
+}
+
+#[test]
+fn a_leading_unclosed_bracket_does_not_swallow_the_program() {
+    let raw = format!("[Note: the plan follows\n{PROGRAM}");
+    let (v, k) = json_of(&raw);
+    assert_eq!(v, program_value());
+    assert_eq!(k, ["prose"]);
+}
+
+#[test]
+fn step_objects_one_per_line_are_wrapped_in_an_array() {
+    let raw = "{\"step\": 1, \"skill\": \"relocalize_object\", \"arguments\": {\"object\": \"coke_can\"}}\n{\"step\": 2, \"skill\": \"retry_grasp\", \"arguments\": {\"object\": \"coke_can\"}}\n";
+    let ex = ok(raw);
+    assert_eq!(
+        value(&ex),
+        json!([
+            {"step": 1, "skill": "relocalize_object", "arguments": {"object": "coke_can"}},
+            {"step": 2, "skill": "retry_grasp", "arguments": {"object": "coke_can"}}
+        ])
+    );
+    assert_eq!(kinds(&ex), ["unbalanced-bracket", "missing-comma"]);
+    assert!(ex.fixes[0].message.contains("wrapped the 2 step objects"));
+    // In prose, with commas, and the last one cut off.
+    let raw = "Steps:\n{'skill': 'a'},\n{'skill': 'b'},\n{'skill': 'c', 'arg";
+    let (v, k) = json_of(raw);
+    assert_eq!(v, json!([{"skill": "a"}, {"skill": "b"}]));
+    assert_eq!(k[0], "prose");
+    assert!(
+        k.contains(&"unbalanced-bracket") && k.contains(&"truncated"),
+        "{k:?}"
+    );
+    // A whole program followed by a lone step is not a run: the program wins.
+    let raw = format!("{PROGRAM}\n{{\"step\": 3, \"skill\": \"x\"}}");
+    let (v, k) = json_of(&raw);
+    assert_eq!(v, program_value());
+    assert_eq!(k, ["prose"]);
+}
+
+#[test]
+fn a_repair_fence_is_read_as_repair_text() {
+    let raw = "```repair\nsay(\"{\\\"skill\\\": 1}\")\nrelease_object()\n```";
+    let ex = ok(raw);
+    assert_eq!(ex.form, Form::Dsl);
+    assert_eq!(ex.text, "say(\"{\\\"skill\\\": 1}\")\nrelease_object()");
 }
