@@ -1,1 +1,4 @@
 //! vlamotor: test, select, repair and export for Vision-Language-Action robot policies.
+
+pub mod motion;
+pub mod robot;

@@ -1,0 +1,1 @@
+//! Collision-free motion for the robot: collision model, planner, time parameterisation.
