@@ -8,18 +8,22 @@ use nalgebra::{Isometry3, Matrix6xX, Translation3, UnitQuaternion, Vector3};
 use super::chain::{Chain, JointKind};
 use super::{JointConfig, Pose, Robot};
 
-/// The motion of joint `i` at position `q`, as a transform in the joint frame.
+/// Transform from the previous chain frame to joint `i`'s frame at position `q`: the fixed
+/// origin followed by the joint's motion, composed without a full isometry product.
 #[inline]
-fn joint_motion(chain: &Chain, i: usize, q: f64) -> Pose {
+fn joint_transform(chain: &Chain, i: usize, q: f64) -> Pose {
     let joint = &chain.joints[i];
     match joint.kind {
         JointKind::Revolute => Isometry3::from_parts(
-            Translation3::identity(),
-            UnitQuaternion::from_axis_angle(&joint.axis, q),
+            joint.origin.translation,
+            joint.origin.rotation * UnitQuaternion::from_axis_angle(&joint.axis, q),
         ),
         JointKind::Prismatic => {
-            let d = joint.axis.into_inner() * q;
-            Isometry3::translation(d.x, d.y, d.z)
+            let d = joint.origin.rotation * (joint.axis.into_inner() * q);
+            Isometry3::from_parts(
+                Translation3::from(joint.origin.translation.vector + d),
+                joint.origin.rotation,
+            )
         }
     }
 }
@@ -39,7 +43,7 @@ impl Robot {
         let mut pose = Pose::identity();
         for i in 0..chain.dof() {
             let qi = q.get(i).copied().unwrap_or(0.0);
-            pose = pose * chain.joints[i].origin * joint_motion(chain, i, qi);
+            pose *= joint_transform(chain, i, qi);
         }
         pose * chain.tip_offset
     }
@@ -53,7 +57,7 @@ impl Robot {
         out.push(pose);
         for i in 0..chain.dof() {
             let qi = q.get(i).copied().unwrap_or(0.0);
-            pose = pose * chain.joints[i].origin * joint_motion(chain, i, qi);
+            pose *= joint_transform(chain, i, qi);
             out.push(pose);
         }
         for k in 0..chain.side_frames.len() {
@@ -107,7 +111,7 @@ impl Robot {
                 big_axes[i] = axis;
                 big_origins[i] = frame.translation.vector;
             }
-            pose = frame * joint_motion(chain, i, qi);
+            pose *= joint_transform(chain, i, qi);
         }
         let tip = pose * chain.tip_offset;
         let p = tip.translation.vector;
