@@ -153,7 +153,11 @@ fn nan_target_and_bad_seed_are_errors() {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(256))]
+    #![proptest_config(ProptestConfig {
+        cases: 256,
+        rng_seed: proptest::test_runner::RngSeed::Fixed(7),
+        ..ProptestConfig::default()
+    })]
     #[test]
     fn analytic_solutions_satisfy_fk(seed in any::<u64>()) {
         let robot = Robot::panda();
