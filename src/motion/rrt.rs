@@ -1,0 +1,227 @@
+//! RRT-Connect in joint space (Kuffner & LaValle 2000), seeded and deterministic.
+//!
+//! Two trees grow from the start and from the goal(s); each iteration extends one tree by
+//! one step towards a uniform random sample, then greedily connects the other tree to the
+//! new node, and the trees swap roles. Several goal configurations (IK solutions of a pose
+//! goal) are all roots of the goal tree. Edges are checked by [`edge_free`] at a fixed joint
+//! resolution. Nearest neighbours are a linear scan: tabletop trees stay at tens to hundreds
+//! of nodes, where a scan beats any index.
+
+use super::collision::CollisionWorld;
+use crate::robot::JointConfig;
+use crate::robot::random::Rng;
+
+/// Parameters of one RRT-Connect run.
+#[derive(Debug, Clone)]
+pub struct RrtOptions {
+    /// Largest extension per iteration, radians (Euclidean in joint space).
+    pub step: f64,
+    /// Largest joint change between two collision-checked configurations on an edge, radians.
+    pub resolution: f64,
+    /// Iterations before giving up.
+    pub max_iterations: usize,
+    /// Seed of the sampler.
+    pub seed: u64,
+}
+
+impl Default for RrtOptions {
+    fn default() -> Self {
+        Self {
+            step: 0.6,
+            resolution: 0.02,
+            max_iterations: 20_000,
+            seed: 1,
+        }
+    }
+}
+
+/// Whether the straight joint-space edge `a`–`b` is collision-free, checking configurations
+/// no more than `resolution` apart in any joint (the endpoints included).
+pub fn edge_free(world: &CollisionWorld, a: &[f64], b: &[f64], resolution: f64) -> bool {
+    let span = a
+        .iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0, f64::max);
+    let n = (span / resolution.max(1e-6)).ceil().max(1.0) as usize;
+    let mut q = vec![0.0; a.len()];
+    let mut free_at = |k: usize| {
+        let t = k as f64 / n as f64;
+        for i in 0..a.len() {
+            q[i] = a[i] + (b[i] - a[i]) * t;
+        }
+        world.is_free_slice(&q)
+    };
+    // The start is a tree node (already free). The end first, then the interior coarse to
+    // fine: every k in 1..n is an odd multiple of exactly one power of two, visited at that
+    // level. Collisions in the middle of an edge are found after few checks.
+    if !free_at(n) {
+        return false;
+    }
+    let mut step = n.next_power_of_two();
+    while step >= 1 {
+        let mut k = step;
+        while k < n {
+            if !free_at(k) {
+                return false;
+            }
+            k += 2 * step;
+        }
+        step /= 2;
+    }
+    true
+}
+
+struct Tree {
+    nodes: Vec<Vec<f64>>,
+    parents: Vec<usize>,
+}
+
+const ROOT: usize = usize::MAX;
+
+impl Tree {
+    fn nearest(&self, q: &[f64]) -> usize {
+        let mut best = (f64::INFINITY, 0);
+        for (i, n) in self.nodes.iter().enumerate() {
+            let d: f64 = n.iter().zip(q).map(|(a, b)| (a - b) * (a - b)).sum();
+            if d < best.0 {
+                best = (d, i);
+            }
+        }
+        best.1
+    }
+
+    fn path_to_root(&self, mut i: usize) -> Vec<Vec<f64>> {
+        let mut out = Vec::new();
+        while i != ROOT {
+            out.push(self.nodes[i].clone());
+            i = self.parents[i];
+        }
+        out
+    }
+}
+
+enum Extend {
+    Trapped,
+    Advanced(usize),
+    Reached(usize),
+}
+
+fn extend(world: &CollisionWorld, tree: &mut Tree, target: &[f64], o: &RrtOptions) -> Extend {
+    let near = tree.nearest(target);
+    let from = &tree.nodes[near];
+    let dist = from
+        .iter()
+        .zip(target)
+        .map(|(a, b)| (a - b) * (a - b))
+        .sum::<f64>()
+        .sqrt();
+    let (new, reached) = if dist <= o.step {
+        (target.to_vec(), true)
+    } else {
+        let s = o.step / dist;
+        (
+            from.iter()
+                .zip(target)
+                .map(|(a, b)| a + (b - a) * s)
+                .collect(),
+            false,
+        )
+    };
+    if !edge_free(world, from, &new, o.resolution) {
+        return Extend::Trapped;
+    }
+    tree.nodes.push(new);
+    tree.parents.push(near);
+    let id = tree.nodes.len() - 1;
+    if reached {
+        Extend::Reached(id)
+    } else {
+        Extend::Advanced(id)
+    }
+}
+
+/// Outcome of a search: the raw path and how much work it took.
+#[derive(Debug, Clone)]
+pub struct RrtResult {
+    /// Waypoints from start to one of the goals.
+    pub path: Vec<JointConfig>,
+    /// Iterations used (0 when the direct edge was free).
+    pub iterations: usize,
+    /// Nodes in both trees.
+    pub nodes: usize,
+}
+
+/// Search a collision-free path from `start` to any of `goals` (all assumed free).
+/// `None` after `max_iterations`.
+pub fn rrt_connect(
+    world: &CollisionWorld,
+    start: &JointConfig,
+    goals: &[JointConfig],
+    options: &RrtOptions,
+) -> Option<RrtResult> {
+    let to_cfg = |v: &[f64]| JointConfig::from_row_slice(v);
+    // The direct edge first: many tabletop motions need no search at all.
+    for g in goals {
+        if edge_free(world, start.as_slice(), g.as_slice(), options.resolution) {
+            return Some(RrtResult {
+                path: vec![start.clone(), g.clone()],
+                iterations: 0,
+                nodes: 2,
+            });
+        }
+    }
+    let limits = world.robot().limits();
+    let mut rng = Rng::new(options.seed);
+    let mut a = Tree {
+        nodes: vec![start.as_slice().to_vec()],
+        parents: vec![ROOT],
+    };
+    let mut b = Tree {
+        nodes: goals.iter().map(|g| g.as_slice().to_vec()).collect(),
+        parents: vec![ROOT; goals.len()],
+    };
+    if goals.is_empty() {
+        return None;
+    }
+    let mut a_is_start = true;
+    let mut sample = vec![0.0; start.len()];
+    for iteration in 1..=options.max_iterations {
+        for (v, l) in sample.iter_mut().zip(limits) {
+            *v = rng.uniform(l.lower, l.upper);
+        }
+        let new = match extend(world, &mut a, &sample, options) {
+            Extend::Trapped => None,
+            Extend::Advanced(i) | Extend::Reached(i) => Some(i),
+        };
+        if let Some(new) = new {
+            let target = a.nodes[new].clone();
+            // Connect: extend b towards the new node until it gets there or is blocked.
+            loop {
+                match extend(world, &mut b, &target, options) {
+                    Extend::Advanced(_) => continue,
+                    Extend::Trapped => break,
+                    Extend::Reached(j) => {
+                        let mut from_a = a.path_to_root(new);
+                        from_a.reverse();
+                        let from_b = b.path_to_root(j);
+                        // Both halves contain the meeting configuration: drop one copy.
+                        let mut path: Vec<Vec<f64>> = from_a;
+                        path.extend(from_b.into_iter().skip(1));
+                        if !a_is_start {
+                            path.reverse();
+                        }
+                        return Some(RrtResult {
+                            path: path.iter().map(|v| to_cfg(v)).collect(),
+                            iterations: iteration,
+                            nodes: a.nodes.len() + b.nodes.len(),
+                        });
+                    }
+                }
+            }
+        }
+        std::mem::swap(&mut a, &mut b);
+        a_is_start = !a_is_start;
+    }
+    None
+}
