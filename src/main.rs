@@ -22,6 +22,8 @@ fn main() -> ExitCode {
         Command::Schema(args) => cli::skills::schema(args),
         Command::Explain(args) => cli::skills::explain(args),
         Command::Robot(args) => cli::robot::run(args),
+        Command::Plan(args) => cli::plan::run(args),
+        Command::Bench(command) => cli::bench::run(command),
     };
     match result {
         Ok(outcome) => outcome.exit_code(),

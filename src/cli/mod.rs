@@ -1,9 +1,11 @@
 //! Argument definitions shared by all subcommands, and one module per command group.
 
+pub mod bench;
 pub mod check;
 pub mod common;
 pub mod fmt;
 pub mod output;
+pub mod plan;
 pub mod robot;
 pub mod skills;
 
@@ -34,6 +36,11 @@ pub enum Command {
     /// Forward and inverse kinematics of the robot, for debugging a scene.
     #[command(subcommand)]
     Robot(robot::RobotCommand),
+    /// Plan a collision-free motion in a scene and print it as JSON.
+    Plan(plan::PlanArgs),
+    /// Benchmarks: IK and motion planning on problem files.
+    #[command(subcommand)]
+    Bench(bench::BenchCommand),
 }
 
 /// How a command that prints data renders it.

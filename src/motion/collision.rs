@@ -186,6 +186,9 @@ pub enum CollisionError {
     /// A shape size or pose was not finite and positive.
     #[error("obstacle `{0}` has a size or pose that is not a finite positive number")]
     BadShape(String),
+    /// The scene's robot could not be loaded.
+    #[error("{0}")]
+    Robot(crate::robot::RobotError),
 }
 
 #[derive(Debug, Clone)]
@@ -606,8 +609,15 @@ impl CollisionWorld {
 
     /// [`CollisionWorld::is_free`] on a plain slice.
     pub fn is_free_slice(&self, q: &[f64]) -> bool {
+        self.is_free_padded(q, 0.0)
+    }
+
+    /// Whether `q` is free with `pad` metres of clearance beyond the margin. Edge checks pad
+    /// the configurations between their ends, so that the motion between two checked
+    /// configurations (which the discrete check does not see) keeps the margin.
+    pub fn is_free_padded(&self, q: &[f64], pad: f64) -> bool {
         let mut free = true;
-        self.visit(q, &mut |_, _, _, _| {
+        self.visit_padded(q, pad, &mut |_, _, _, _| {
             free = false;
             false
         });
@@ -646,16 +656,26 @@ impl CollisionWorld {
     /// Call `f(link, other, kind, distance)` for each pair closer than the margin; stop when
     /// `f` returns false.
     fn visit(&self, q: &[f64], f: &mut dyn FnMut(&str, &str, ContactKind, f64) -> bool) {
+        self.visit_padded(q, 0.0, f)
+    }
+
+    fn visit_padded(
+        &self,
+        q: &[f64],
+        pad: f64,
+        f: &mut dyn FnMut(&str, &str, ContactKind, f64) -> bool,
+    ) {
         SCRATCH.with(|cell| match cell.try_borrow_mut() {
-            Ok(mut scratch) => self.visit_with(q, &mut scratch, f),
+            Ok(mut scratch) => self.visit_with(q, pad, &mut scratch, f),
             // Re-entered from inside a callback: use fresh buffers.
-            Err(_) => self.visit_with(q, &mut Scratch::default(), f),
+            Err(_) => self.visit_with(q, pad, &mut Scratch::default(), f),
         })
     }
 
     fn visit_with(
         &self,
         q: &[f64],
+        pad: f64,
         scratch: &mut Scratch,
         f: &mut dyn FnMut(&str, &str, ContactKind, f64) -> bool,
     ) {
@@ -674,7 +694,7 @@ impl CollisionWorld {
         );
         bounds.clear();
         bounds.extend(world.iter().map(|p| p.bounding_sphere()));
-        let m = self.margin;
+        let m = self.margin + pad.max(0.0);
         for (o, obstacle) in self.obstacles.iter().enumerate() {
             let mask = &self.mounted[o];
             for (i, p) in world.iter().enumerate() {

@@ -102,7 +102,7 @@ pub fn linear_path(
         if jump > options.max_joint_jump {
             return Err(LinearFailure::Jump { fraction: s, jump });
         }
-        if !edge_free(world, q.as_slice(), next.as_slice(), resolution) {
+        if !edge_free(world, q.as_slice(), next.as_slice(), resolution, 0.0) {
             let contact = world.check(&next);
             return Err(LinearFailure::Collision {
                 fraction: s,

@@ -14,12 +14,14 @@
 //! Everything is deterministic for the seeds in [`PlannerOptions`]. Kinematics is f64
 //! nalgebra; parry (f32 glam) is reached only through [`convert`].
 
+pub mod bench;
 pub mod collision;
 pub mod convert;
 pub mod geometry;
 pub mod linear;
 pub mod planner;
 pub mod rrt;
+pub mod scene;
 pub mod smoothing;
 pub mod trajectory;
 

@@ -77,19 +77,19 @@ pub enum PlanError {
     #[error("bad configuration: {0}")]
     BadInput(#[from] RobotError),
     /// The start configuration is already in contact.
-    #[error("collision: the start configuration is in collision ({} with {}, {:.4} m)", .0.link, .0.other, .0.distance)]
+    #[error("the start configuration is in collision ({} with {}, {:.4} m)", .0.link, .0.other, .0.distance)]
     StartInCollision(Contact),
     /// The goal configuration is in contact.
-    #[error("collision: the goal configuration is in collision ({} with {}, {:.4} m)", .0.link, .0.other, .0.distance)]
+    #[error("the goal configuration is in collision ({} with {}, {:.4} m)", .0.link, .0.other, .0.distance)]
     GoalInCollision(Contact),
     /// The goal pose has no IK solution.
     #[error("{0}")]
     Ik(IkError),
     /// The goal pose has IK solutions, but all are in collision.
-    #[error("collision: every IK solution for the goal pose is in collision (first: {} with {})", .0.link, .0.other)]
+    #[error("every IK solution for the goal pose is in collision (first: {} with {})", .0.link, .0.other)]
     GoalPoseInCollision(Contact),
     /// The search gave up.
-    #[error("no-path: no collision-free path found in {iterations} iterations")]
+    #[error("no collision-free path found in {iterations} iterations")]
     NoPath {
         /// Iterations spent.
         iterations: usize,
@@ -103,25 +103,22 @@ fn describe_linear(f: &LinearFailure) -> String {
     match f {
         LinearFailure::Ik { fraction, error } => {
             format!(
-                "ik-unreachable: the straight line leaves the workspace at {:.0} % ({error})",
+                "the straight line leaves the workspace at {:.0} % ({error})",
                 fraction * 100.0
             )
         }
         LinearFailure::Jump { fraction, jump } => format!(
-            "no-path: the straight line needs a joint jump of {jump:.3} rad at {:.0} % (singularity or joint limit)",
+            "the straight line needs a joint jump of {jump:.3} rad at {:.0} % (singularity or joint limit)",
             fraction * 100.0
         ),
         LinearFailure::Collision { fraction, contact } => match contact {
             Some(c) => format!(
-                "collision: the straight line hits {} with {} at {:.0} %",
+                "the straight line hits {} with {} at {:.0} %",
                 c.link,
                 c.other,
                 fraction * 100.0
             ),
-            None => format!(
-                "collision: the straight line collides at {:.0} %",
-                fraction * 100.0
-            ),
+            None => format!("the straight line collides at {:.0} %", fraction * 100.0),
         },
     }
 }
@@ -238,6 +235,7 @@ impl<'w> Planner<'w> {
             &found.path,
             o.shortcut_iterations,
             o.rrt.resolution,
+            o.rrt.edge_pad,
             o.rrt.seed ^ 0x5107,
         );
         stats.smooth_us = tm.elapsed().as_secs_f64() * 1e6;
@@ -287,7 +285,13 @@ impl<'w> Planner<'w> {
             return Some((0, Some(c)));
         }
         for (i, w) in path.windows(2).enumerate() {
-            if !edge_free(self.world, w[0].as_slice(), w[1].as_slice(), resolution) {
+            if !edge_free(
+                self.world,
+                w[0].as_slice(),
+                w[1].as_slice(),
+                resolution,
+                0.0,
+            ) {
                 let span = (&w[1] - &w[0]).amax();
                 let n = (span / resolution).ceil().max(1.0) as usize;
                 let contact = (0..=n).find_map(|k| {

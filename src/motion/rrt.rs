@@ -20,6 +20,9 @@ pub struct RrtOptions {
     pub resolution: f64,
     /// Iterations before giving up.
     pub max_iterations: usize,
+    /// Extra clearance (metres) required of the configurations between an edge's ends, to
+    /// cover the motion between two checks (see [`edge_free`]).
+    pub edge_pad: f64,
     /// Seed of the sampler.
     pub seed: u64,
 }
@@ -30,14 +33,18 @@ impl Default for RrtOptions {
             step: 0.6,
             resolution: 0.02,
             max_iterations: 20_000,
+            edge_pad: 0.002,
             seed: 1,
         }
     }
 }
 
 /// Whether the straight joint-space edge `a`–`b` is collision-free, checking configurations
-/// no more than `resolution` apart in any joint (the endpoints included).
-pub fn edge_free(world: &CollisionWorld, a: &[f64], b: &[f64], resolution: f64) -> bool {
+/// no more than `resolution` apart in any joint. `b` is checked with the world's margin, the
+/// configurations strictly between the ends with `pad` metres more: a discrete check cannot
+/// see between its samples, and the pad keeps the path valid when it is re-checked at a finer
+/// resolution (`a` is assumed checked already: it is a tree node or the previous waypoint).
+pub fn edge_free(world: &CollisionWorld, a: &[f64], b: &[f64], resolution: f64, pad: f64) -> bool {
     let span = a
         .iter()
         .zip(b)
@@ -50,7 +57,7 @@ pub fn edge_free(world: &CollisionWorld, a: &[f64], b: &[f64], resolution: f64) 
         for i in 0..a.len() {
             q[i] = a[i] + (b[i] - a[i]) * t;
         }
-        world.is_free_slice(&q)
+        world.is_free_padded(&q, if k == n { 0.0 } else { pad })
     };
     // The start is a tree node (already free). The end first, then the interior coarse to
     // fine: every k in 1..n is an odd multiple of exactly one power of two, visited at that
@@ -128,7 +135,7 @@ fn extend(world: &CollisionWorld, tree: &mut Tree, target: &[f64], o: &RrtOption
             false,
         )
     };
-    if !edge_free(world, from, &new, o.resolution) {
+    if !edge_free(world, from, &new, o.resolution, o.edge_pad) {
         return Extend::Trapped;
     }
     tree.nodes.push(new);
@@ -163,7 +170,13 @@ pub fn rrt_connect(
     let to_cfg = |v: &[f64]| JointConfig::from_row_slice(v);
     // The direct edge first: many tabletop motions need no search at all.
     for g in goals {
-        if edge_free(world, start.as_slice(), g.as_slice(), options.resolution) {
+        if edge_free(
+            world,
+            start.as_slice(),
+            g.as_slice(),
+            options.resolution,
+            options.edge_pad,
+        ) {
             return Some(RrtResult {
                 path: vec![start.clone(), g.clone()],
                 iterations: 0,

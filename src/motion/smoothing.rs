@@ -10,12 +10,14 @@ use super::rrt::edge_free;
 use crate::robot::JointConfig;
 use crate::robot::random::Rng;
 
-/// Shorten `path` with `iterations` random shortcut attempts checked at `resolution`.
+/// Shorten `path` with `iterations` random shortcut attempts, edges checked as by
+/// [`edge_free`] at `resolution` with `pad`.
 pub fn shortcut(
     world: &CollisionWorld,
     path: &[JointConfig],
     iterations: usize,
     resolution: f64,
+    pad: f64,
     seed: u64,
 ) -> Vec<JointConfig> {
     let mut path = path.to_vec();
@@ -25,7 +27,15 @@ pub fn shortcut(
     let mut i = 0;
     while i + 1 < path.len() {
         let mut j = path.len() - 1;
-        while j > i + 1 && !edge_free(world, path[i].as_slice(), path[j].as_slice(), resolution) {
+        while j > i + 1
+            && !edge_free(
+                world,
+                path[i].as_slice(),
+                path[j].as_slice(),
+                resolution,
+                pad,
+            )
+        {
             j -= 1;
         }
         greedy.push(path[j].clone());
@@ -47,7 +57,12 @@ pub fn shortcut(
         let (t1, t2) = (rng.next_f64(), rng.next_f64());
         let p1 = &path[s1] + (&path[s1 + 1] - &path[s1]) * t1;
         let p2 = &path[s2] + (&path[s2 + 1] - &path[s2]) * t2;
-        if edge_free(world, p1.as_slice(), p2.as_slice(), resolution) {
+        // The shortcut's corners are new waypoints on checked edges; they must keep the
+        // padded margin themselves, as the configurations between edge ends do.
+        if world.is_free_padded(p1.as_slice(), pad)
+            && world.is_free_padded(p2.as_slice(), pad)
+            && edge_free(world, p1.as_slice(), p2.as_slice(), resolution, pad)
+        {
             let mut next = path[..=s1].to_vec();
             next.push(p1);
             next.push(p2);

@@ -93,7 +93,7 @@ pub struct Residual {
 pub enum IkError {
     /// No configuration within limits reaches the pose within tolerance.
     #[error(
-        "ik-unreachable: no joint configuration reaches the pose (best residual {:.4} m, {:.4} rad)",
+        "no joint configuration reaches the pose (best residual {:.4} m, {:.4} rad)",
         residual.position, residual.orientation
     )]
     Unreachable {

@@ -38,7 +38,7 @@ impl Rng {
     /// A uniform index in `0..n` (`n > 0`).
     pub fn below(&mut self, n: usize) -> usize {
         // Multiply-shift keeps the bias below 2^-32 for any realistic `n` without a loop.
-        ((self.next_u64() >> 32) * n as u64 >> 32) as usize
+        (((self.next_u64() >> 32) * n as u64) >> 32) as usize
     }
 }
 

@@ -1,0 +1,180 @@
+//! `vlamotor bench ...`: IK and planning benchmarks on problem files.
+
+use std::path::{Path, PathBuf};
+
+use clap::{Args, Subcommand};
+use miette::{IntoDiagnostic, Result, miette};
+
+use vlamotor::motion::PlannerOptions;
+use vlamotor::motion::bench::{
+    BenchSummary, PlanProblem, PoseTarget, load_problem, random_ik_problems, run_ik, run_plan,
+    tabletop_problems,
+};
+use vlamotor::robot::{IkOptions, Robot};
+
+use super::Format;
+use super::output::{Outcome, print_json};
+
+/// Subcommands of `vlamotor bench`.
+#[derive(Debug, Subcommand)]
+pub enum BenchCommand {
+    /// Inverse kinematics on random reachable poses or a problem file.
+    Ik(BenchIkArgs),
+    /// Motion planning on a problem file.
+    Plan(BenchPlanArgs),
+}
+
+/// Arguments of `bench ik`.
+#[derive(Debug, Args)]
+pub struct BenchIkArgs {
+    /// Number of random reachable poses (FK of uniform in-limit configurations).
+    #[arg(long, default_value_t = 10_000)]
+    pub n: usize,
+    /// Seed of the random poses.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// A JSON array of `{"position", "quaternion"}` targets instead of random poses.
+    #[arg(long, value_name = "FILE", conflicts_with_all = ["n", "seed"])]
+    pub problems: Option<PathBuf>,
+    /// Write the random targets to FILE (for anchors on the same problems) and exit.
+    #[arg(long, value_name = "FILE")]
+    pub write_problems: Option<PathBuf>,
+    /// Disable the closed-form Panda solver (damped least squares only).
+    #[arg(long)]
+    pub numeric_only: bool,
+    /// Output format.
+    #[arg(long, value_enum, default_value_t)]
+    pub format: Format,
+}
+
+/// Arguments of `bench plan`.
+#[derive(Debug, Args)]
+pub struct BenchPlanArgs {
+    /// A JSON array of `{"scene", "start", "goal"}` problems.
+    #[arg(long, value_name = "FILE", required_unless_present = "write_problems")]
+    pub problems: Option<PathBuf>,
+    /// Generate `--n` tabletop pre-grasp problems into FILE and exit.
+    #[arg(long, value_name = "FILE")]
+    pub write_problems: Option<PathBuf>,
+    /// Number of problems to generate.
+    #[arg(long, default_value_t = 100)]
+    pub n: usize,
+    /// Seed of the generator.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Safety margin, metres.
+    #[arg(long, default_value_t = 0.0)]
+    pub margin: f64,
+    /// Output format.
+    #[arg(long, value_enum, default_value_t)]
+    pub format: Format,
+}
+
+fn read_json<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| miette!("cannot read {}: {e}", path.display()))?;
+    serde_json::from_str(&text).map_err(|e| miette!("{}: {e}", path.display()))
+}
+
+fn write_json<T: serde::Serialize>(path: &Path, value: &T) -> Result<()> {
+    let text = serde_json::to_string_pretty(value).into_diagnostic()?;
+    std::fs::write(path, text + "\n").map_err(|e| miette!("cannot write {}: {e}", path.display()))
+}
+
+fn report(what: &str, summary: &BenchSummary, format: Format) -> Result<Outcome> {
+    match format {
+        Format::Json => print_json(summary)?,
+        Format::Human => {
+            println!(
+                "{what}: {}/{} solved ({:.2} %), mean {:.1} µs, median {:.1} µs, p99 {:.1} µs",
+                summary.solved,
+                summary.n,
+                summary.success_rate * 100.0,
+                summary.mean_us,
+                summary.median_us,
+                summary.p99_us
+            );
+            if let Some(v) = summary.valid_paths {
+                println!(
+                    "  {v}/{} paths valid under the exact capsule model at 1/4 resolution",
+                    summary.solved
+                );
+            }
+            if let Some(c) = summary.collision_check_us {
+                println!(
+                    "  one collision check: {c:.2} µs (random configurations), {:.2} µs (collision-free ones)",
+                    summary.collision_check_free_us.unwrap_or(0.0)
+                );
+            }
+            if let Some(s) = summary.searched {
+                println!("  {s} problems needed a search (direct edge blocked)");
+            }
+            for (i, f) in &summary.failures {
+                println!("  problem {i}: {f}");
+            }
+        }
+    }
+    let valid = summary.valid_paths.is_none_or(|v| v == summary.solved);
+    Ok(if summary.solved == summary.n && valid {
+        Outcome::Ok
+    } else {
+        Outcome::Findings
+    })
+}
+
+fn ik(args: BenchIkArgs) -> Result<Outcome> {
+    let robot = Robot::panda();
+    let targets = match &args.problems {
+        Some(path) => read_json::<Vec<PoseTarget>>(path)?,
+        None => random_ik_problems(&robot, args.n, args.seed),
+    };
+    if let Some(path) = &args.write_problems {
+        write_json(path, &targets)?;
+        eprintln!("wrote {} targets to {}", targets.len(), path.display());
+        return Ok(Outcome::Ok);
+    }
+    let poses = targets
+        .iter()
+        .enumerate()
+        .map(|(i, t)| t.to_pose().map_err(|e| miette!("problem {i}: {e}")))
+        .collect::<Result<Vec<_>>>()?;
+    let options = IkOptions {
+        use_analytic: !args.numeric_only,
+        ..IkOptions::default()
+    };
+    let summary = run_ik(&robot, &poses, &robot.ready_pose(), &options);
+    report("ik", &summary, args.format)
+}
+
+fn plan(args: BenchPlanArgs) -> Result<Outcome> {
+    if let Some(path) = &args.write_problems {
+        let problems = tabletop_problems(args.n, args.seed);
+        write_json(path, &problems)?;
+        eprintln!("wrote {} problems to {}", problems.len(), path.display());
+        return Ok(Outcome::Ok);
+    }
+    let Some(path) = &args.problems else {
+        return Err(miette!(
+            "give --problems FILE (or --write-problems FILE to generate)"
+        ));
+    };
+    let problems: Vec<PlanProblem> = read_json(path)?;
+    let base = path.parent().unwrap_or(Path::new("."));
+    let loaded = problems
+        .iter()
+        .enumerate()
+        .map(|(i, p)| {
+            load_problem(p, i, base, args.margin).map_err(|e| miette!("problem {i}: {e}"))
+        })
+        .collect::<Result<Vec<_>>>()?;
+    let summary = run_plan(&loaded, &PlannerOptions::default());
+    report("plan", &summary, args.format)
+}
+
+/// Run one `bench` subcommand.
+pub fn run(command: BenchCommand) -> Result<Outcome> {
+    match command {
+        BenchCommand::Ik(args) => ik(args),
+        BenchCommand::Plan(args) => plan(args),
+    }
+}
