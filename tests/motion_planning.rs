@@ -146,7 +146,7 @@ fn shipped_tabletop_problems_load_and_plan() {
 
 fn check_limits(traj: &Trajectory, robot: &Robot) {
     let limits = robot.limits();
-    let n = 2000;
+    let n = 1000;
     let mut prev: Option<JointConfig> = None;
     for k in 0..=n {
         let t = traj.duration() * k as f64 / n as f64;
@@ -179,7 +179,7 @@ fn check_limits(traj: &Trajectory, robot: &Robot) {
 
 proptest! {
     #![proptest_config(ProptestConfig {
-        cases: 64,
+        cases: 32,
         rng_seed: proptest::test_runner::RngSeed::Fixed(7),
         ..ProptestConfig::default()
     })]

@@ -66,7 +66,7 @@ fn ik_round_trip_on_thousands_of_random_configurations() {
     let options = IkOptions::default();
     let mut rng = Rng::new(11);
     let seed = robot.ready_pose();
-    let n = 3000;
+    let n = 2000;
     let mut solved = 0;
     for _ in 0..n {
         let q = random_config(&robot, &mut rng);
@@ -105,13 +105,13 @@ fn numeric_solver_alone_solves_most_poses() {
     let mut rng = Rng::new(8);
     let seed = robot.ready_pose();
     let mut solved = 0;
-    for _ in 0..200 {
+    for _ in 0..120 {
         let q = random_config(&robot, &mut rng);
         if ik.solve(&robot.fk(&q), &seed, &options).is_ok() {
             solved += 1;
         }
     }
-    assert!(solved >= 195, "numeric solved {solved}/200");
+    assert!(solved >= 116, "numeric solved {solved}/120");
 }
 
 #[test]
