@@ -15,6 +15,14 @@ use vlamotor::robot::{IkOptions, Robot};
 use super::Format;
 use super::output::{Outcome, print_json};
 
+/// `println!` that ignores a closed stdout (`| head`): a closed pipe is not an error here.
+macro_rules! outln {
+    ($($t:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stdout(), $($t)*);
+    }};
+}
+
 /// Subcommands of `vlamotor bench`.
 #[derive(Debug, Subcommand)]
 pub enum BenchCommand {
@@ -85,7 +93,7 @@ fn report(what: &str, summary: &BenchSummary, format: Format) -> Result<Outcome>
     match format {
         Format::Json => print_json(summary)?,
         Format::Human => {
-            println!(
+            outln!(
                 "{what}: {}/{} solved ({:.2} %), mean {:.1} µs, median {:.1} µs, p99 {:.1} µs",
                 summary.solved,
                 summary.n,
@@ -95,22 +103,22 @@ fn report(what: &str, summary: &BenchSummary, format: Format) -> Result<Outcome>
                 summary.p99_us
             );
             if let Some(v) = summary.valid_paths {
-                println!(
+                outln!(
                     "  {v}/{} paths valid under the exact capsule model at 1/4 resolution",
                     summary.solved
                 );
             }
             if let Some(c) = summary.collision_check_us {
-                println!(
+                outln!(
                     "  one collision check: {c:.2} µs (random configurations), {:.2} µs (collision-free ones)",
                     summary.collision_check_free_us.unwrap_or(0.0)
                 );
             }
             if let Some(s) = summary.searched {
-                println!("  {s} problems needed a search (direct edge blocked)");
+                outln!("  {s} problems needed a search (direct edge blocked)");
             }
             for (i, f) in &summary.failures {
-                println!("  problem {i}: {f}");
+                outln!("  problem {i}: {f}");
             }
         }
     }

@@ -12,6 +12,14 @@ use vlamotor::robot::{Ik, IkOptions, JointConfig, Pose, Robot};
 use super::Format;
 use super::output::{Outcome, print_json};
 
+/// `println!` that ignores a closed stdout (`| head`): a closed pipe is not an error here.
+macro_rules! outln {
+    ($($t:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stdout(), $($t)*);
+    }};
+}
+
 /// Subcommands of `vlamotor robot`.
 #[derive(Debug, Subcommand)]
 pub enum RobotCommand {
@@ -172,17 +180,20 @@ fn fk(args: FkArgs) -> Result<Outcome> {
             let t = tip.translation.vector;
             let q = tip.rotation.coords;
             let (r, p, y) = tip.rotation.euler_angles();
-            println!("{} at {}", robot.chain().tip_link, robot.chain().robot_name);
-            println!("  position    {:>9.4} {:>9.4} {:>9.4} m", t.x, t.y, t.z);
-            println!(
+            outln!("{} at {}", robot.chain().tip_link, robot.chain().robot_name);
+            outln!("  position    {:>9.4} {:>9.4} {:>9.4} m", t.x, t.y, t.z);
+            outln!(
                 "  quaternion  {:>9.4} {:>9.4} {:>9.4} {:>9.4} (x y z w)",
-                q.x, q.y, q.z, q.w
+                q.x,
+                q.y,
+                q.z,
+                q.w
             );
-            println!("  rpy         {:>9.4} {:>9.4} {:>9.4} rad", r, p, y);
-            println!("links:");
+            outln!("  rpy         {:>9.4} {:>9.4} {:>9.4} rad", r, p, y);
+            outln!("links:");
             for (name, pose) in &links {
                 let t = pose.translation.vector;
-                println!("  {name:<20} {:>9.4} {:>9.4} {:>9.4}", t.x, t.y, t.z);
+                outln!("  {name:<20} {:>9.4} {:>9.4} {:>9.4}", t.x, t.y, t.z);
             }
         }
     }
@@ -214,10 +225,13 @@ fn ik(args: IkArgs) -> Result<Outcome> {
                 Format::Human => {
                     for s in &solutions {
                         let j: Vec<String> = s.joints.iter().map(|v| format!("{v:.4}")).collect();
-                        println!("joints {}", j.join(","));
-                        println!(
+                        outln!("joints {}", j.join(","));
+                        outln!(
                             "  error {:.2e} m, {:.2e} rad; {:.3} rad from the seed ({:?})",
-                            s.position_error, s.orientation_error, s.distance_to_seed, s.method
+                            s.position_error,
+                            s.orientation_error,
+                            s.distance_to_seed,
+                            s.method
                         );
                     }
                 }
