@@ -38,14 +38,24 @@ impl Region {
     }
 }
 
-/// Whether `raw[a..b]` holds only whitespace and commas (what separates a run of objects).
-fn clean_gap(raw: &str, a: usize, b: usize) -> bool {
-    raw.get(a..b)
-        .is_some_and(|g| g.bytes().all(|c| c.is_ascii_whitespace() || c == b','))
+/// Whether a line between two step objects is only a separator: empty, commas, or a list
+/// marker (`-`, `*`, `+`, `•`, `1.`, `2)`), as in a bulleted or numbered list of steps.
+fn separator_line(line: &str) -> bool {
+    let t = line.trim().trim_matches(',').trim();
+    let digits = t.bytes().take_while(u8::is_ascii_digit).count();
+    t.is_empty()
+        || matches!(t, "-" | "*" | "+" | "•")
+        || (digits > 0 && digits + 1 == t.len() && (t.ends_with('.') || t.ends_with(')')))
 }
 
-/// The end of the run of step objects that follows `from` (only whitespace and commas
-/// between them), if there is at least one.
+/// Whether `raw[a..b]` only separates two objects of a run (see [`separator_line`]).
+fn clean_gap(raw: &str, a: usize, b: usize) -> bool {
+    raw.get(a..b)
+        .is_some_and(|g| g.split('\n').all(separator_line))
+}
+
+/// The end of the run of step objects that follows `from` (only separators between them),
+/// if there is at least one.
 pub(super) fn step_run_end(
     raw: &str,
     from: usize,
@@ -55,18 +65,17 @@ pub(super) fn step_run_end(
     let mut pos = from;
     let mut run_end = None;
     while pos < end {
-        let skip = bytes
+        let Some(next) = bytes
             .get(pos..end)
-            .and_then(|b| {
-                b.iter()
-                    .position(|c| !(c.is_ascii_whitespace() || *c == b','))
-            })
-            .unwrap_or(0);
-        pos += skip;
-        if bytes.get(pos) != Some(&b'{') {
+            .and_then(|b| b.iter().position(|&c| c == b'{'))
+            .map(|k| pos + k)
+        else {
+            break;
+        };
+        if !clean_gap(raw, pos, next) {
             break;
         }
-        let r = scan_region(raw, pos, end)?;
+        let r = scan_region(raw, next, end)?;
         if !r.is_step_object() {
             break;
         }
@@ -511,6 +520,8 @@ impl Fixer<'_, '_> {
                 let (a, b) = t.body();
                 self.on_string(t, quote, a, b, close > 0);
             }
+            // List markers (`-`, `1.`) between the objects of a wrapped run.
+            Tok::Bare if self.wrapped && self.stack.len() == 1 => {}
             Tok::Bare => self.on_bare(t),
             Tok::Space { .. } | Tok::Comment(_) => {}
         }
@@ -579,7 +590,10 @@ impl Fixer<'_, '_> {
             None => true,
             Some(p) => b == b'[' && p.open == b'{' && p.key_is_steps,
         };
-        if !self.stack.is_empty() {
+        if self.stack.is_empty() {
+            // Whitespace before the root (after a leading comment) is not part of the text.
+            self.pending_ws.clear();
+        } else {
             self.place(t, true);
             if let Some(p) = self.stack.last_mut() {
                 p.st = St::Value;
@@ -791,6 +805,12 @@ impl Fixer<'_, '_> {
                 } else if is_json_number(word) {
                     self.emit_raw(t.start, t.end);
                     self.partial_last = true;
+                } else if let Some(number) = normalize_number(word) {
+                    self.fixes.push(FixKind::NumberFormat, t.start, || {
+                        format!("rewrote the number `{word}` as `{number}`")
+                    });
+                    self.emit_synth(&number, t.start);
+                    self.partial_last = true;
                 } else {
                     self.fixes.push(FixKind::UnquotedString, t.start, || {
                         format!("added quotes around the bare value `{}`", snippet(word, 24))
@@ -986,6 +1006,47 @@ fn write_body(
             c => out.push(c),
         }
     }
+}
+
+/// A number JSON does not accept but a model may write (`.5`, `5.`, `+5`, `007`), in JSON's
+/// spelling; `None` for anything else (hexadecimal, `NaN`… stay bare values).
+fn normalize_number(word: &str) -> Option<String> {
+    let (neg, rest) = match word.as_bytes().first() {
+        Some(b'-') => (true, word.get(1..)?),
+        Some(b'+') => (false, word.get(1..)?),
+        _ => (false, word),
+    };
+    let (mantissa, exponent) = match rest.find(['e', 'E']) {
+        Some(k) => (rest.get(..k)?, Some(rest.get(k + 1..)?)),
+        None => (rest, None),
+    };
+    let (int, frac) = match mantissa.split_once('.') {
+        Some((i, f)) => (i, f),
+        None => (mantissa, ""),
+    };
+    let all_digits = |s: &str| s.bytes().all(|b| b.is_ascii_digit());
+    if (int.is_empty() && frac.is_empty()) || !all_digits(int) || !all_digits(frac) {
+        return None;
+    }
+    let mut out = String::with_capacity(word.len() + 1);
+    if neg {
+        out.push('-');
+    }
+    let int = int.trim_start_matches('0');
+    out.push_str(if int.is_empty() { "0" } else { int });
+    if !frac.is_empty() {
+        out.push('.');
+        out.push_str(frac);
+    }
+    if let Some(e) = exponent {
+        let digits = e.strip_prefix(['+', '-']).unwrap_or(e);
+        if digits.is_empty() || !all_digits(digits) {
+            return None;
+        }
+        out.push('e');
+        out.push_str(e);
+    }
+    (is_json_number(&out) && out != word).then_some(out)
 }
 
 /// JSON's number grammar: `-?(0|[1-9][0-9]*)(\.[0-9]+)?([eE][+-]?[0-9]+)?`.

@@ -27,14 +27,15 @@
 //!      escapes and comments respected (a region that never closes runs to the end);
 //!    - a region is a *program* when it opens like JSON (`{"`, `{key:`, `[{`, `["`, `{}`,
 //!      `[]`) and contains the word `skill` or `steps` as a key or string;
-//!    - JSON wins when the text starts with a bracket (the region starting there, if it is a
-//!      program; else the last program region; else that first region, whatever it holds,
-//!      so that serde_json can say what is wrong) or when any program region exists (the
-//!      last one: corrections come last). A region that contains a marker but opens like
-//!      prose (`[see below … {"skill": …`) is searched again from inside. Step objects
-//!      written one after another without an array (JSON Lines style, separated only by
-//!      whitespace or commas) are taken together and wrapped in `[` … `]`
-//!      ([`FixKind::UnbalancedBracket`]) rather than keeping one and losing the rest;
+//!    - JSON wins when the text starts with a bracket, leading comments aside (the region
+//!      starting there, if it is a program; else the last program region; else that first
+//!      region, whatever it holds, so that serde_json can say what is wrong) or when any
+//!      program region exists (the last one: corrections come last). A region that contains
+//!      a marker but opens like prose (`[see below … {"skill": …`) is searched again from
+//!      inside. Step objects written one after another without an array (JSON Lines style,
+//!      or a bulleted or numbered list: separated only by whitespace, commas and list
+//!      markers) are taken together and wrapped in `[` … `]` ([`FixKind::UnbalancedBracket`])
+//!      rather than keeping one and losing the rest;
 //!    - otherwise DSL, when some line is a skill call `ident(…)` (or `task kind(…)`, or a
 //!      listed call `1. ident(…)`). Outside a fence, the maximal run of program-like lines
 //!      (calls, comments, blank lines between) with the most calls is kept, the last of
@@ -49,8 +50,9 @@
 //!    inserted between two values or before a key; a missing `:` inserted between a key and
 //!    its value; single-quoted and typographically quoted strings rewritten with `"` (inner
 //!    `"` escaped, `\'` unescaped); unquoted keys and bare values (`6 cm`) quoted; Python
-//!    `True`/`False`/`None` made JSON; invalid escapes and raw control characters in strings
-//!    escaped; mismatched closers repaired (a missing `}` before `]` inserted, an unmatched
+//!    `True`/`False`/`None` made JSON; numbers JSON refuses (`.5`, `5.`, `+5`, `007`)
+//!    rewritten; invalid escapes and raw control characters in strings escaped; mismatched
+//!    closers repaired (a missing `}` before `]` inserted, an unmatched
 //!    closer removed); non-ASCII spaces made plain.
 //!
 //!    **Truncation.** When the text ends with brackets open, the answer was cut off. Values
@@ -156,6 +158,8 @@ pub enum FixKind {
     PythonLiteral,
     /// Repaired a backslash that is not a JSON escape (`\'`, `\d`).
     InvalidEscape,
+    /// Rewrote a number JSON does not accept (`.5`, `5.`, `+5`, `007`).
+    NumberFormat,
     /// Escaped a raw line break, tab or other control character inside a string.
     ControlCharacter,
     /// Inserted a missing closer before another closer, removed an unmatched closer, or
@@ -169,7 +173,7 @@ pub enum FixKind {
 
 impl FixKind {
     /// Every kind, in declaration order.
-    pub const ALL: [FixKind; 17] = [
+    pub const ALL: [FixKind; 18] = [
         FixKind::CodeFence,
         FixKind::Prose,
         FixKind::TrailingComma,
@@ -183,6 +187,7 @@ impl FixKind {
         FixKind::UnquotedString,
         FixKind::PythonLiteral,
         FixKind::InvalidEscape,
+        FixKind::NumberFormat,
         FixKind::ControlCharacter,
         FixKind::UnbalancedBracket,
         FixKind::Whitespace,
@@ -205,6 +210,7 @@ impl FixKind {
             FixKind::UnquotedString => "unquoted-string",
             FixKind::PythonLiteral => "python-literal",
             FixKind::InvalidEscape => "invalid-escape",
+            FixKind::NumberFormat => "number-format",
             FixKind::ControlCharacter => "control-character",
             FixKind::UnbalancedBracket => "unbalanced-bracket",
             FixKind::Whitespace => "whitespace",
@@ -666,7 +672,9 @@ fn program(
     mut fixes: Fixes,
 ) -> Result<Extracted, ExtractError> {
     let text = raw.get(cs..ce).unwrap_or("");
-    if matches!(text.as_bytes().first(), Some(b'{' | b'[')) {
+    // A comment before the value (`// the corrected plan`) does not make it prose.
+    let first_code = skip_comments(raw, cs, ce);
+    if matches!(raw.as_bytes().get(first_code), Some(b'{' | b'[')) {
         // The text starts with a value: repair it at once (the repair pass is also the scan
         // of this first region); only when it is not a program and something follows can a
         // later region replace it.
@@ -723,6 +731,25 @@ fn program(
                  per line"
             .to_string(),
     })
+}
+
+/// The first position of `raw[start..end]` that is neither whitespace nor inside a leading
+/// `//`, `#` or `/* */` comment.
+fn skip_comments(raw: &str, start: usize, end: usize) -> usize {
+    let mut pos = start;
+    loop {
+        let (s, _) = trim(raw, pos, end);
+        pos = s;
+        let rest = raw.get(pos..end).unwrap_or("");
+        let skip = if rest.starts_with("//") || rest.starts_with('#') {
+            rest.find('\n').unwrap_or(rest.len())
+        } else if let Some(body) = rest.strip_prefix("/*") {
+            body.find("*/").map_or(rest.len(), |k| k + 4)
+        } else {
+            return pos;
+        };
+        pos += skip;
+    }
 }
 
 /// The program region among `regions` (which end at `ce`): the last one that opens like JSON
@@ -810,7 +837,8 @@ fn finish_json(
         text: fixed.text,
         form: Form::Json,
         fixes: fixes.finish(raw.len()),
-        offset: r.start,
+        // Where the first character of the text comes from (a leading comment skipped).
+        offset: fixed.map.raw_offset(0),
         map: fixed.map,
     })
 }

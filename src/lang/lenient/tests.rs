@@ -1141,6 +1141,27 @@ mod props {
         }
 
         #[test]
+        fn mutated_realistic_answers_keep_the_invariants(
+            case in 0..CASES.len(),
+            edits in prop::collection::vec((0.0f64..1.0, 0usize..12, soup()), 1..6),
+        ) {
+            let mut raw = CASES.get(case).map_or("", |c| c.raw).to_string();
+            for (at, cut, insert) in edits {
+                let mut a = ((raw.len() as f64) * at) as usize;
+                while !raw.is_char_boundary(a) {
+                    a -= 1;
+                }
+                let mut b = (a + cut).min(raw.len());
+                while !raw.is_char_boundary(b) {
+                    b += 1;
+                }
+                let tail = insert.get(..insert.len().min(40)).unwrap_or("");
+                raw.replace_range(a..b, tail);
+            }
+            invariants(&raw);
+        }
+
+        #[test]
         fn strict_json_comes_back_unchanged(v in json_value(), pretty in any::<bool>()) {
             let text = if pretty {
                 serde_json::to_string_pretty(&v).unwrap_or_default()
@@ -1251,4 +1272,52 @@ fn a_repair_fence_is_read_as_repair_text() {
     let ex = ok(raw);
     assert_eq!(ex.form, Form::Dsl);
     assert_eq!(ex.text, "say(\"{\\\"skill\\\": 1}\")\nrelease_object()");
+}
+
+#[test]
+fn number_formats_json_does_not_accept() {
+    let (v, k) =
+        json_of("{\"a\": .06, \"b\": 5., \"c\": +2, \"d\": -007.50, \"e\": 1.e3, \"f\": 0x1F}");
+    assert_eq!(
+        v,
+        json!({"a": 0.06, "b": 5, "c": 2, "d": -7.5, "e": 1e3, "f": "0x1F"})
+    );
+    assert_eq!(
+        k,
+        [
+            "number-format",
+            "number-format",
+            "number-format",
+            "number-format",
+            "number-format",
+            "unquoted-string"
+        ]
+    );
+}
+
+#[test]
+fn a_comment_before_the_json_is_a_comment_not_prose() {
+    let raw = format!("```json\n// the corrected plan\n{PROGRAM}\n```");
+    let ex = ok(&raw);
+    assert_eq!(ex.text, PROGRAM);
+    assert_eq!(ex.offset, raw.find('{').unwrap_or(0));
+    assert_eq!(kinds(&ex), ["code-fence", "comment"]);
+    let raw = format!("# Repair program\n{PROGRAM}");
+    let (_, k) = json_of(&raw);
+    assert_eq!(k, ["comment"]);
+}
+
+#[test]
+fn bulleted_and_numbered_step_objects_are_wrapped() {
+    let raw = "Steps:\n- {\"skill\": \"relocalize_object\", \"arguments\": {\"object\": \"coke_can\"}}\n- {\"skill\": \"retry_grasp\", \"arguments\": {\"object\": \"coke_can\"}}";
+    let (v, k) = json_of(raw);
+    assert_eq!(
+        v,
+        json!([{"skill": "relocalize_object", "arguments": {"object": "coke_can"}},
+               {"skill": "retry_grasp", "arguments": {"object": "coke_can"}}])
+    );
+    assert_eq!(k, ["prose", "unbalanced-bracket", "missing-comma"]);
+    let raw = "1. {\"skill\": \"a\"}\n2. {\"skill\": \"b\"}\n3. {\"skill\": \"c\"}";
+    let (v, _) = json_of(raw);
+    assert_eq!(v, json!([{"skill": "a"}, {"skill": "b"}, {"skill": "c"}]));
 }
