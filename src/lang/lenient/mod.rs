@@ -608,9 +608,11 @@ fn fence_tail_has_text(raw: &str, close_at: usize, end: usize) -> bool {
         .is_some_and(|s| !s.trim().is_empty())
 }
 
-/// Step 2: whether `raw[start..end]` is strict JSON. Nesting is counted first by a quick
-/// byte scan; text nested deeper than [`MAX_NESTING`] is never handed to serde_json (the
-/// lenient path then reports [`ExtractError::TooDeep`] with its exact rules).
+/// Step 2: whether `raw[start..end]` is strict JSON. A quick byte scan comes first: it
+/// counts nesting, so that text nested deeper than [`MAX_NESTING`] never reaches serde_json
+/// (the lenient path then reports [`ExtractError::TooDeep`] by its exact rules), and it
+/// spots the commonest lenient marks (a comma before a closer, a comment, a single quote),
+/// so that serde_json is not run just to fail.
 fn strict(raw: &str, start: usize, end: usize) -> bool {
     let Some(text) = raw.get(start..end) else {
         return false;
@@ -618,18 +620,19 @@ fn strict(raw: &str, start: usize, end: usize) -> bool {
     // Only a text that starts with a bracket can nest; a scalar (or prose, which fails at
     // its first character) goes straight to serde_json.
     let nests = matches!(text.as_bytes().first(), Some(b'{' | b'['));
-    (!nests || strict_depth_ok(text.as_bytes()))
+    (!nests || plausibly_strict(text.as_bytes()))
         && serde_json::from_str::<serde::de::IgnoredAny>(text).is_ok()
 }
 
-/// Whether the brackets of strict JSON text, counted outside `"` strings, stay within
-/// [`MAX_NESTING`]. One tight pass; strings are skipped with a search.
-fn strict_depth_ok(bytes: &[u8]) -> bool {
+/// Whether JSON text may be strict: its brackets, counted outside `"` strings, stay within
+/// [`MAX_NESTING`], and outside strings it has no `'`, `/`, `#`, nor a comma before a
+/// closer. One pass; strings are skipped with a search.
+fn plausibly_strict(bytes: &[u8]) -> bool {
     let mut depth = 0usize;
     let mut i = 0;
     loop {
         let rest = bytes.get(i..).unwrap_or(&[]);
-        let Some(k) = lex::find_any(rest, [b'"', b'{', b'[', b'}', b']']) else {
+        let Some(k) = lex::find_any(rest, [b'"', b'{', b'[', b'}', b']', b'\'', b'/', b'#']) else {
             return true;
         };
         i += k;
@@ -655,7 +658,14 @@ fn strict_depth_ok(bytes: &[u8]) -> bool {
                     return false;
                 }
             }
-            Some(_) => depth = depth.saturating_sub(1),
+            Some(b'}' | b']') => {
+                let before = bytes.get(..i).unwrap_or(&[]);
+                if before.iter().rev().find(|b| !b.is_ascii_whitespace()) == Some(&b',') {
+                    return false;
+                }
+                depth = depth.saturating_sub(1);
+            }
+            Some(_) => return false,
             None => return true,
         }
         i += 1;
