@@ -123,6 +123,14 @@ pub(super) fn program(
             fixes.restore(mark);
             return json_program(raw, later, cs, ce, fixes);
         }
+        if r.end < ce {
+            // `[Repaired plan]` followed by skill calls: a bracketed title, not JSON.
+            let mut dsl_fixes = fixes.clone();
+            dsl_fixes.restore(mark);
+            if let Some(found) = dsl_program(raw, cs, ce, fenced, &mut dsl_fixes) {
+                return Ok(found);
+            }
+        }
         return finish_json(raw, first, cs, ce, fixes);
     }
     if prefer_dsl && let Some(found) = dsl_program(raw, cs, ce, fenced, &mut fixes) {

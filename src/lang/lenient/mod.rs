@@ -28,8 +28,9 @@
 //!    - a region is a *program* when it opens like JSON (`{"`, `{key:`, `[{`, `["`, `{}`,
 //!      `[]`) and contains the word `skill` or `steps` as a key or string;
 //!    - JSON wins when the text starts with a bracket, leading comments aside (the region
-//!      starting there, if it is a program; else the last program region; else that first
-//!      region, whatever it holds, so that serde_json can say what is wrong) or when any
+//!      starting there, if it is a program; else the last program region; else, unless
+//!      Repair lines follow it (`[Repaired plan]` and skill calls), that first region,
+//!      whatever it holds, so that serde_json can say what is wrong) or when any
 //!      program region exists (the last one: corrections come last). A region that contains
 //!      a marker but opens like prose (`[see below … {"skill": …`) is searched again from
 //!      inside. Step objects written one after another without an array (JSON Lines style,
@@ -381,7 +382,7 @@ pub enum ExtractError {
 }
 
 /// Collects fixes, capping each kind at [`MAX_FIXES_PER_KIND`] listed entries.
-#[derive(Debug, Default)]
+#[derive(Debug, Default, Clone)]
 struct Fixes {
     list: Vec<LenientFix>,
     counts: [usize; FixKind::ALL.len()],

@@ -26,6 +26,7 @@ enum St {
     Next,
 }
 
+/// One open container.
 #[derive(Debug, Clone, Copy)]
 struct Frame {
     open: u8,
@@ -55,6 +56,7 @@ pub(super) struct Fixed {
     pub region: Region,
 }
 
+/// The repair pass's state.
 struct Fixer<'a, 'f> {
     raw: &'a str,
     end: usize,

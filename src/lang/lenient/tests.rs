@@ -1321,3 +1321,15 @@ fn bulleted_and_numbered_step_objects_are_wrapped() {
     let (v, _) = json_of(raw);
     assert_eq!(v, json!([{"skill": "a"}, {"skill": "b"}, {"skill": "c"}]));
 }
+
+#[test]
+fn a_bracketed_title_before_skill_calls_is_not_json() {
+    let raw = "[Repaired plan]\nrelocalize_object(coke_can)\nretry_grasp(coke_can)";
+    let ex = ok(raw);
+    assert_eq!(ex.form, Form::Dsl);
+    assert_eq!(
+        ex.text,
+        "relocalize_object(coke_can)\nretry_grasp(coke_can)"
+    );
+    assert_eq!(kinds(&ex), ["prose"]);
+}
