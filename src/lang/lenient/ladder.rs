@@ -19,8 +19,8 @@ pub(super) fn fence_tail_has_text(raw: &str, close_at: usize, end: usize) -> boo
 /// Step 2: whether `raw[start..end]` is strict JSON. A quick byte scan comes first: it
 /// counts nesting, so that text nested deeper than [`MAX_NESTING`] never reaches serde_json
 /// (the lenient path then reports [`ExtractError::TooDeep`] by its exact rules), and it
-/// spots the commonest lenient marks (a comma before a closer, a comment, a single quote),
-/// so that serde_json is not run just to fail.
+/// spots a comma before a closer, the commonest lenient mark, which serde_json would only
+/// find where it is, often at the end (a comment or a single quote makes it fail at once).
 pub(super) fn strict(raw: &str, start: usize, end: usize) -> bool {
     let Some(text) = raw.get(start..end) else {
         return false;
@@ -33,14 +33,14 @@ pub(super) fn strict(raw: &str, start: usize, end: usize) -> bool {
 }
 
 /// Whether JSON text may be strict: its brackets, counted outside `"` strings, stay within
-/// [`MAX_NESTING`], and outside strings it has no `'`, `/`, `#`, nor a comma before a
-/// closer. One pass; strings are skipped with a search.
+/// [`MAX_NESTING`], and no closer follows a comma. One pass; strings are skipped with a
+/// search.
 fn plausibly_strict(bytes: &[u8]) -> bool {
     let mut depth = 0usize;
     let mut i = 0;
     loop {
         let rest = bytes.get(i..).unwrap_or(&[]);
-        let Some(k) = lex::find_any(rest, [b'"', b'{', b'[', b'}', b']', b'\'', b'/', b'#']) else {
+        let Some(k) = lex::find_any(rest, [b'"', b'{', b'[', b'}', b']']) else {
             return true;
         };
         i += k;
@@ -73,8 +73,7 @@ fn plausibly_strict(bytes: &[u8]) -> bool {
                 }
                 depth = depth.saturating_sub(1);
             }
-            Some(_) => return false,
-            None => return true,
+            Some(_) | None => return true,
         }
         i += 1;
     }

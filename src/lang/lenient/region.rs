@@ -15,7 +15,8 @@ pub(super) struct Region {
     pub start: usize,
     /// Position just after the closing bracket, or the end of the text when unclosed.
     pub end: usize,
-    /// How many `skill` / `steps` words (keys or strings) it contains.
+    /// How many `skill` / `steps` words (keys or strings) it contains; counting stops once
+    /// the region is sure to be taken for a program, so only `> 0` is meaningful.
     pub markers: usize,
     /// Whether it opens like JSON: `{"…`, `{key:`, `[{`, `["…`, `[]`, `{}`.
     pub jsonish: bool,
@@ -129,6 +130,9 @@ pub(super) struct Shape {
     /// The first significant token inside the region, once seen.
     first: Option<Tok>,
     jsonish: Option<bool>,
+    /// Nothing more can change what the region is taken for (a program with `steps`, or
+    /// an array with a marker): the rest of its tokens need not be looked at.
+    settled: bool,
 }
 
 impl Shape {
@@ -136,6 +140,9 @@ impl Shape {
     /// token, so the common case (a short word, the opening already judged) is kept cheap.
     #[inline]
     pub(super) fn see(&mut self, raw: &str, t: &Token, depth: usize) {
+        if self.settled {
+            return;
+        }
         if matches!(t.tok, Tok::Str { .. } | Tok::Bare) {
             let (a, b) = t.body();
             if b - a >= 5
@@ -151,6 +158,8 @@ impl Shape {
         if self.jsonish.is_none() {
             self.judge_opening(t, depth);
         }
+        self.settled =
+            self.jsonish.is_some() && self.markers > 0 && (self.steps > 0 || self.open == b'[');
     }
 
     /// Decides `jsonish` from the first tokens inside the region.

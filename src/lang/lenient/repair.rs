@@ -146,6 +146,7 @@ pub(super) fn fix_json(
 
 impl Fixer<'_, '_> {
     /// Length of the output, the raw span not yet copied included.
+    #[inline(always)]
     fn out_len(&self) -> usize {
         self.out.len() + (self.span.1 - self.span.0)
     }
@@ -162,12 +163,16 @@ impl Fixer<'_, '_> {
 
     /// Emits `raw[a..b]` unchanged. Consecutive raw pieces are only recorded as one span and
     /// copied when something else must be written: an answer without fixes is copied once.
-    #[inline]
+    #[inline(always)]
     fn emit_raw(&mut self, a: usize, b: usize) {
         if self.span.0 < self.span.1 && self.span.1 == a {
             self.span.1 = b;
-            return;
+        } else {
+            self.start_span(a, b);
         }
+    }
+
+    fn start_span(&mut self, a: usize, b: usize) {
         self.materialize();
         self.map.mark(self.out.len(), a);
         self.span = (a, b);
@@ -199,12 +204,8 @@ impl Fixer<'_, '_> {
     }
 
     fn flush_ws(&mut self) {
-        if self.pending_ws.is_empty() {
-            return;
-        }
-        // Taken out and put back, so that its allocation is reused for every token.
-        let mut ws = std::mem::take(&mut self.pending_ws);
-        for &(a, b, plain) in &ws {
+        let mut i = 0;
+        while let Some(&(a, b, plain)) = self.pending_ws.get(i) {
             if plain {
                 self.emit_raw(a, b);
             } else {
@@ -212,9 +213,9 @@ impl Fixer<'_, '_> {
                 self.out_at(a)
                     .extend(s.chars().map(|c| if c.is_ascii() { c } else { ' ' }));
             }
+            i += 1;
         }
-        ws.clear();
-        self.pending_ws = ws;
+        self.pending_ws.clear();
     }
 
     fn token(&mut self, t: Token) -> Result<(), ExtractError> {
