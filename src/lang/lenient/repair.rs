@@ -1,274 +1,15 @@
-//! Bracket regions in prose, and the one-pass fixer that turns lenient JSON into strict JSON.
+//! The one-pass repair that turns lenient JSON into strict JSON.
 //!
-//! Both walk the tokens of [`super::lex::Lexer`] with the same bracket rule, so the region
-//! the scanner cuts out is exactly the value the fixer closes:
-//! a closer pops the innermost matching opener (implicitly closing anything opened after it);
-//! a closer that matches no open bracket is ignored.
+//! A small state machine over the tokens of [`super::lex::Lexer`] (one frame per open
+//! bracket) writes the output as it goes. Commas and whitespace are held back until the next
+//! token shows whether the comma was trailing (dropped) or a comma was missing (inserted
+//! before the whitespace). Text that needs no change is copied in long slices. Anything the
+//! machine cannot repair without inventing a value is written as it is, so that serde_json,
+//! which validates the result, names the real problem at the right place.
 
 use super::lex::{CommentStyle, Lexer, Quote, Tok, Token};
+use super::region::{Region, Shape, closer_of, is_word, opener_of};
 use super::{ExtractError, FixKind, Fixes, MAX_NESTING, OffsetMap, line_col, snippet};
-
-/// A top-level bracket region: from a `{` or `[` to its matching closer (or the end).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub(super) struct Region {
-    /// Position of the opening bracket.
-    pub start: usize,
-    /// Position just after the closing bracket, or the end of the text when unclosed.
-    pub end: usize,
-    /// How many `skill` / `steps` words (keys or strings) it contains.
-    pub markers: usize,
-    /// Whether it opens like JSON: `{"…`, `{key:`, `[{`, `["…`, `[]`, `{}`.
-    pub jsonish: bool,
-    /// Its opening bracket.
-    pub open: u8,
-    /// Whether one of its markers is `steps` (a whole program, not one step).
-    pub has_steps: bool,
-    /// Start of the run of step objects this one ends (see [`Region::is_step_object`]):
-    /// its own start when it stands alone.
-    pub run_start: usize,
-    /// How many step objects that run holds.
-    pub run_len: usize,
-}
-
-impl Region {
-    /// A lone step object, `{"step": …, "skill": …}`: models that write one per line
-    /// (JSON Lines style) leave out the array, and such a run is wrapped in one.
-    pub(super) fn is_step_object(&self) -> bool {
-        self.open == b'{' && self.jsonish && self.markers > 0 && !self.has_steps
-    }
-}
-
-/// Whether `raw[a..b]` holds only whitespace and commas (what separates a run of objects).
-fn clean_gap(raw: &str, a: usize, b: usize) -> bool {
-    raw.get(a..b)
-        .is_some_and(|g| g.bytes().all(|c| c.is_ascii_whitespace() || c == b','))
-}
-
-/// The end of the run of step objects that follows `from` (only whitespace and commas
-/// between them), if there is at least one.
-pub(super) fn step_run_end(
-    raw: &str,
-    from: usize,
-    end: usize,
-) -> Result<Option<usize>, ExtractError> {
-    let bytes = raw.as_bytes();
-    let mut pos = from;
-    let mut run_end = None;
-    while pos < end {
-        let skip = bytes
-            .get(pos..end)
-            .and_then(|b| {
-                b.iter()
-                    .position(|c| !(c.is_ascii_whitespace() || *c == b','))
-            })
-            .unwrap_or(0);
-        pos += skip;
-        if bytes.get(pos) != Some(&b'{') {
-            break;
-        }
-        let r = scan_region(raw, pos, end)?;
-        if !r.is_step_object() {
-            break;
-        }
-        run_end = Some(r.end);
-        pos = r.end;
-    }
-    Ok(run_end)
-}
-
-/// Whether `word`, trimmed, is `target` (ASCII case ignored when `fold`). Runs on every
-/// string and bare word, so it trims only words that start or end with a space.
-fn is_word(word: &str, target: &str, fold: bool) -> bool {
-    let padded = |b: Option<&u8>| b.is_some_and(|b| b.is_ascii_whitespace() || *b >= 0x80);
-    let bytes = word.as_bytes();
-    let w = if word.len() > target.len() && (padded(bytes.first()) || padded(bytes.last())) {
-        word.trim()
-    } else {
-        word
-    };
-    if fold {
-        w.eq_ignore_ascii_case(target)
-    } else {
-        w == target
-    }
-}
-
-/// Whether a key or string is one of the words that mark a Repair program.
-fn is_marker(word: &str) -> bool {
-    is_word(word, "skill", true) || is_word(word, "steps", true)
-}
-
-/// The closer's opener.
-fn opener_of(close: u8) -> u8 {
-    if close == b'}' { b'{' } else { b'[' }
-}
-
-/// The opener's closer.
-fn closer_of(open: u8) -> u8 {
-    if open == b'{' { b'}' } else { b']' }
-}
-
-/// Tracks what a region looks like while its tokens go by: its markers, and whether it
-/// opens like JSON. Shared by the scanner and the fixer so that both judge alike.
-#[derive(Debug, Default, Clone, Copy)]
-struct Shape {
-    markers: usize,
-    /// How many of the markers are `steps`.
-    steps: usize,
-    /// The opening bracket of the region.
-    open: u8,
-    /// The first significant token inside the region, once seen.
-    first: Option<Tok>,
-    jsonish: Option<bool>,
-}
-
-impl Shape {
-    /// Observes token `t`; `depth` is the number of brackets open before it. Runs on every
-    /// token, so the common case (a short word, the opening already judged) is kept cheap.
-    #[inline]
-    fn see(&mut self, raw: &str, t: &Token, depth: usize) {
-        if matches!(t.tok, Tok::Str { .. } | Tok::Bare) {
-            let (a, b) = t.body();
-            if b - a >= 5
-                && let Some(w) = raw.get(a..b)
-                && is_marker(w)
-            {
-                self.markers += 1;
-                if is_word(w, "steps", true) {
-                    self.steps += 1;
-                }
-            }
-        }
-        if self.jsonish.is_none() {
-            self.judge_opening(t, depth);
-        }
-    }
-
-    /// Decides `jsonish` from the first tokens inside the region.
-    fn judge_opening(&mut self, t: &Token, depth: usize) {
-        if depth == 0 {
-            if let Tok::Open(b) = t.tok {
-                self.open = b;
-            }
-            return;
-        }
-        if matches!(t.tok, Tok::Space { .. } | Tok::Comment(_)) {
-            return;
-        }
-        match self.first {
-            None => {
-                self.jsonish = match t.tok {
-                    Tok::Str { .. } | Tok::Open(_) | Tok::Close(_) => Some(true),
-                    // `{key: …`: decided by the next token.
-                    Tok::Bare if self.open == b'{' => None,
-                    _ => Some(false),
-                };
-                self.first = Some(t.tok);
-            }
-            Some(_) => self.jsonish = Some(t.tok == Tok::Colon),
-        }
-    }
-
-    fn region(&self, start: usize, end: usize) -> Region {
-        Region {
-            start,
-            end,
-            markers: self.markers,
-            jsonish: self.jsonish.unwrap_or(false),
-            open: self.open,
-            has_steps: self.steps > 0,
-            run_start: start,
-            run_len: 1,
-        }
-    }
-}
-
-/// Scans the region opened by the bracket at `start` (which must be `{` or `[`).
-///
-/// Errors with [`ExtractError::TooDeep`] as soon as the nesting passes [`MAX_NESTING`]: the
-/// scan stops there, so adversarial input cannot make it slow.
-pub(super) fn scan_region(raw: &str, start: usize, end: usize) -> Result<Region, ExtractError> {
-    let mut stack: Vec<u8> = Vec::with_capacity(8);
-    let mut shape = Shape::default();
-    for t in Lexer::new(raw, start, end) {
-        shape.see(raw, &t, stack.len());
-        match t.tok {
-            Tok::Open(b) => {
-                stack.push(b);
-                if stack.len() > MAX_NESTING {
-                    return Err(ExtractError::TooDeep {
-                        depth: stack.len(),
-                        max: MAX_NESTING,
-                    });
-                }
-            }
-            Tok::Close(b) => {
-                let want = opener_of(b);
-                if let Some(k) = stack.iter().rposition(|&o| o == want) {
-                    stack.truncate(k);
-                    if stack.is_empty() {
-                        return Ok(shape.region(start, t.end));
-                    }
-                }
-            }
-            _ => {}
-        }
-    }
-    Ok(shape.region(start, end))
-}
-
-/// What a scan of prose found: the regions the choice rule may pick, without storing them all.
-#[derive(Debug, Default, Clone, Copy)]
-pub(super) struct Regions {
-    /// The first region of all (used when the text itself starts with a bracket).
-    pub first: Option<Region>,
-    /// The last region that opens like JSON and contains a marker.
-    pub last_program: Option<Region>,
-    /// The first region that contains a marker but does not open like JSON (a prose bracket
-    /// such as `[see below` that swallowed the program).
-    pub first_swallowing: Option<Region>,
-    /// The last region that opens like JSON, marker or not.
-    pub last_jsonish: Option<Region>,
-}
-
-/// Scans `raw[start..end]` for top-level bracket regions, in one linear pass: after a region
-/// ends, the search resumes behind it, never inside it.
-pub(super) fn scan_regions(raw: &str, start: usize, end: usize) -> Result<Regions, ExtractError> {
-    let mut found = Regions::default();
-    let bytes = raw.as_bytes();
-    let mut i = start;
-    let mut prev: Option<Region> = None;
-    while i < end {
-        let Some(rel) = bytes
-            .get(i..end)
-            .and_then(|b| b.iter().position(|&c| c == b'{' || c == b'['))
-        else {
-            break;
-        };
-        let at = i + rel;
-        let mut r = scan_region(raw, at, end)?;
-        if let Some(p) = prev
-            && r.is_step_object()
-            && p.is_step_object()
-            && clean_gap(raw, p.end, r.start)
-        {
-            r.run_start = p.run_start;
-            r.run_len = p.run_len + 1;
-        }
-        prev = Some(r);
-        found.first.get_or_insert(r);
-        if r.jsonish {
-            found.last_jsonish = Some(r);
-            if r.markers > 0 {
-                found.last_program = Some(r);
-            }
-        } else if r.markers > 0 && found.first_swallowing.is_none() {
-            found.first_swallowing = Some(r);
-        }
-        i = r.end.max(at + 1);
-    }
-    Ok(found)
-}
 
 /// Parser state of one open container.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -285,6 +26,7 @@ enum St {
     Next,
 }
 
+/// One open container.
 #[derive(Debug, Clone, Copy)]
 struct Frame {
     open: u8,
@@ -314,6 +56,7 @@ pub(super) struct Fixed {
     pub region: Region,
 }
 
+/// The repair pass's state.
 struct Fixer<'a, 'f> {
     raw: &'a str,
     end: usize,
@@ -403,6 +146,7 @@ pub(super) fn fix_json(
 
 impl Fixer<'_, '_> {
     /// Length of the output, the raw span not yet copied included.
+    #[inline(always)]
     fn out_len(&self) -> usize {
         self.out.len() + (self.span.1 - self.span.0)
     }
@@ -419,12 +163,16 @@ impl Fixer<'_, '_> {
 
     /// Emits `raw[a..b]` unchanged. Consecutive raw pieces are only recorded as one span and
     /// copied when something else must be written: an answer without fixes is copied once.
-    #[inline]
+    #[inline(always)]
     fn emit_raw(&mut self, a: usize, b: usize) {
         if self.span.0 < self.span.1 && self.span.1 == a {
             self.span.1 = b;
-            return;
+        } else {
+            self.start_span(a, b);
         }
+    }
+
+    fn start_span(&mut self, a: usize, b: usize) {
         self.materialize();
         self.map.mark(self.out.len(), a);
         self.span = (a, b);
@@ -456,12 +204,8 @@ impl Fixer<'_, '_> {
     }
 
     fn flush_ws(&mut self) {
-        if self.pending_ws.is_empty() {
-            return;
-        }
-        // Taken out and put back, so that its allocation is reused for every token.
-        let mut ws = std::mem::take(&mut self.pending_ws);
-        for &(a, b, plain) in &ws {
+        let mut i = 0;
+        while let Some(&(a, b, plain)) = self.pending_ws.get(i) {
             if plain {
                 self.emit_raw(a, b);
             } else {
@@ -469,9 +213,9 @@ impl Fixer<'_, '_> {
                 self.out_at(a)
                     .extend(s.chars().map(|c| if c.is_ascii() { c } else { ' ' }));
             }
+            i += 1;
         }
-        ws.clear();
-        self.pending_ws = ws;
+        self.pending_ws.clear();
     }
 
     fn token(&mut self, t: Token) -> Result<(), ExtractError> {
@@ -511,6 +255,8 @@ impl Fixer<'_, '_> {
                 let (a, b) = t.body();
                 self.on_string(t, quote, a, b, close > 0);
             }
+            // List markers (`-`, `1.`) between the objects of a wrapped run.
+            Tok::Bare if self.wrapped && self.stack.len() == 1 => {}
             Tok::Bare => self.on_bare(t),
             Tok::Space { .. } | Tok::Comment(_) => {}
         }
@@ -579,7 +325,10 @@ impl Fixer<'_, '_> {
             None => true,
             Some(p) => b == b'[' && p.open == b'{' && p.key_is_steps,
         };
-        if !self.stack.is_empty() {
+        if self.stack.is_empty() {
+            // Whitespace before the root (after a leading comment) is not part of the text.
+            self.pending_ws.clear();
+        } else {
             self.place(t, true);
             if let Some(p) = self.stack.last_mut() {
                 p.st = St::Value;
@@ -791,6 +540,12 @@ impl Fixer<'_, '_> {
                 } else if is_json_number(word) {
                     self.emit_raw(t.start, t.end);
                     self.partial_last = true;
+                } else if let Some(number) = normalize_number(word) {
+                    self.fixes.push(FixKind::NumberFormat, t.start, || {
+                        format!("rewrote the number `{word}` as `{number}`")
+                    });
+                    self.emit_synth(&number, t.start);
+                    self.partial_last = true;
                 } else {
                     self.fixes.push(FixKind::UnquotedString, t.start, || {
                         format!("added quotes around the bare value `{}`", snippet(word, 24))
@@ -986,6 +741,47 @@ fn write_body(
             c => out.push(c),
         }
     }
+}
+
+/// A number JSON does not accept but a model may write (`.5`, `5.`, `+5`, `007`), in JSON's
+/// spelling; `None` for anything else (hexadecimal, `NaN`… stay bare values).
+fn normalize_number(word: &str) -> Option<String> {
+    let (neg, rest) = match word.as_bytes().first() {
+        Some(b'-') => (true, word.get(1..)?),
+        Some(b'+') => (false, word.get(1..)?),
+        _ => (false, word),
+    };
+    let (mantissa, exponent) = match rest.find(['e', 'E']) {
+        Some(k) => (rest.get(..k)?, Some(rest.get(k + 1..)?)),
+        None => (rest, None),
+    };
+    let (int, frac) = match mantissa.split_once('.') {
+        Some((i, f)) => (i, f),
+        None => (mantissa, ""),
+    };
+    let all_digits = |s: &str| s.bytes().all(|b| b.is_ascii_digit());
+    if (int.is_empty() && frac.is_empty()) || !all_digits(int) || !all_digits(frac) {
+        return None;
+    }
+    let mut out = String::with_capacity(word.len() + 1);
+    if neg {
+        out.push('-');
+    }
+    let int = int.trim_start_matches('0');
+    out.push_str(if int.is_empty() { "0" } else { int });
+    if !frac.is_empty() {
+        out.push('.');
+        out.push_str(frac);
+    }
+    if let Some(e) = exponent {
+        let digits = e.strip_prefix(['+', '-']).unwrap_or(e);
+        if digits.is_empty() || !all_digits(digits) {
+            return None;
+        }
+        out.push('e');
+        out.push_str(e);
+    }
+    (is_json_number(&out) && out != word).then_some(out)
 }
 
 /// JSON's number grammar: `-?(0|[1-9][0-9]*)(\.[0-9]+)?([eE][+-]?[0-9]+)?`.
