@@ -11,6 +11,7 @@
 
 pub mod check;
 pub mod diag;
+pub mod exec;
 pub mod fsio;
 pub mod lang;
 pub mod motion;

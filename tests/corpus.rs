@@ -7,7 +7,7 @@ use serde_json::Value as Json;
 
 use vlamotor::check::input::{detect_form, read_program};
 use vlamotor::check::vlm::{VlmOptions, vlm_check};
-use vlamotor::check::{CheckOptions, CheckReport, check_program};
+use vlamotor::check::{CheckOptions, CheckReport};
 use vlamotor::diag::render::{HumanOptions, Source, render_human, render_prompt};
 use vlamotor::lang::Form;
 use vlamotor::lang::json::read_json_program;
@@ -20,18 +20,11 @@ fn scene() -> Scene {
 }
 
 fn check_text(text: &str, name: &str, registry: &Registry, scene: &Scene) -> CheckReport {
-    let read = read_program(text, detect_form(name, text));
     let options = CheckOptions {
         scene: Some(scene),
         ..CheckOptions::default()
     };
-    match read.program {
-        Some(p) => check_program(&p, registry, &options, read.diagnostics),
-        None => CheckReport {
-            diagnostics: read.diagnostics,
-            program: None,
-        },
-    }
+    vlamotor::check::check_text(text, detect_form(name, text), registry, &options)
 }
 
 /// JSON values equal up to 1e-12 relative on numbers (degrees ⇄ radians).

@@ -635,3 +635,20 @@ impl CheckReport {
         })
     }
 }
+
+/// Read program text of `form` and check it: the one entry point for files and tools.
+pub fn check_text(
+    text: &str,
+    form: Form,
+    registry: &Registry,
+    options: &CheckOptions<'_>,
+) -> CheckReport {
+    let read = super::input::read_program(text, form);
+    match read.program {
+        Some(program) => check_program(&program, registry, options, read.diagnostics),
+        None => CheckReport {
+            diagnostics: read.diagnostics,
+            program: None,
+        },
+    }
+}

@@ -8,5 +8,5 @@ pub mod typestate;
 pub mod vlm;
 
 pub use checker::{
-    CheckOptions, CheckReport, CheckedProgram, CheckedStep, ResolvedTask, check_program,
+    CheckOptions, CheckReport, CheckedProgram, CheckedStep, ResolvedTask, check_program, check_text,
 };

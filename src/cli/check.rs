@@ -5,8 +5,8 @@ use std::path::PathBuf;
 use clap::Args;
 use miette::Result;
 
-use vlamotor::check::input::{MAX_PROGRAM_BYTES, detect_form, read_program};
-use vlamotor::check::{CheckReport, check_program};
+use vlamotor::check::input::{MAX_PROGRAM_BYTES, detect_form};
+use vlamotor::check::{CheckReport, check_text};
 use vlamotor::diag::render::{Source, counts, render_human};
 use vlamotor::fsio::read_text;
 
@@ -39,14 +39,7 @@ pub fn run(args: CheckArgs) -> Result<Outcome> {
     for path in &args.files {
         let text = read_text(path, MAX_PROGRAM_BYTES)?;
         let name = path.display().to_string();
-        let read = read_program(&text, detect_form(&name, &text));
-        let report = match read.program {
-            Some(program) => check_program(&program, &registry, &options, read.diagnostics),
-            None => CheckReport {
-                diagnostics: read.diagnostics,
-                program: None,
-            },
-        };
+        let report = check_text(&text, detect_form(&name, &text), &registry, &options);
         all_ok &= report.ok();
         let source = Source {
             name: &name,

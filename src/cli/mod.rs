@@ -4,6 +4,7 @@ pub mod bench;
 pub mod check;
 pub mod common;
 pub mod fmt;
+pub mod ground;
 pub mod output;
 pub mod plan;
 pub mod robot;
@@ -30,6 +31,8 @@ pub enum Command {
     VlmCheck(vlm::VlmCheckArgs),
     /// Format programs canonically, or convert between the DSL and JSON.
     Fmt(fmt::FmtArgs),
+    /// Ground a program in a scene: core operations, target poses, IK solutions, waypoints (JSON).
+    Ground(ground::GroundArgs),
     /// List the skill registry.
     Skills(skills::SkillsListArgs),
     /// Print the JSON Schema of the program form, built from the registry.

@@ -1,0 +1,79 @@
+//! `vlamotor ground`: the deterministic grounded plan of a program in a scene.
+
+use std::path::PathBuf;
+
+use clap::Args;
+use miette::{Result, miette};
+
+use vlamotor::check::check_text;
+use vlamotor::check::input::{MAX_PROGRAM_BYTES, detect_form};
+use vlamotor::diag::render::{Source, render_human};
+use vlamotor::exec::belief::Belief;
+use vlamotor::exec::{Interpreter, KinematicBackend};
+use vlamotor::fsio::read_text;
+use vlamotor::robot::Robot;
+use vlamotor::scene::Scene;
+
+use super::common::{SkillsArgs, human_options};
+use super::output::{Outcome, print_json};
+
+/// Arguments of `vlamotor ground`.
+#[derive(Debug, Args)]
+pub struct GroundArgs {
+    /// The program (`.repair` or `.json`).
+    #[arg(value_name = "PROGRAM")]
+    pub program: PathBuf,
+    /// The scene it runs in.
+    #[arg(long, value_name = "SCENE")]
+    pub scene: PathBuf,
+    /// The object the hand holds at the start.
+    #[arg(long, value_name = "OBJECT")]
+    pub holding: Option<String>,
+    #[command(flatten)]
+    pub skills: SkillsArgs,
+}
+
+/// Run `vlamotor ground`: check, then plan every step kinematically and print the plan as JSON.
+pub fn run(args: GroundArgs) -> Result<Outcome> {
+    let (registry, _) = args.skills.load()?;
+    let scene = Scene::from_path(&args.scene)?;
+    let text = read_text(&args.program, MAX_PROGRAM_BYTES)?;
+    let name = args.program.display().to_string();
+    let options = vlamotor::check::CheckOptions {
+        scene: Some(&scene),
+        task: None,
+        holding: args.holding.as_deref(),
+    };
+    let report = check_text(&text, detect_form(&name, &text), &registry, &options);
+    let Some(program) = report.program else {
+        eprint!(
+            "{}",
+            render_human(
+                &report.diagnostics,
+                Some(Source {
+                    name: &name,
+                    text: &text
+                }),
+                human_options()
+            )
+        );
+        return Err(miette!("{name} does not check; `vlamotor check` shows why"));
+    };
+    if args.holding.is_some() {
+        return Err(miette!(
+            "--holding is checked, but grounding from a held object needs a saved simulator state"
+        ));
+    }
+    let robot = Robot::panda();
+    let q = nalgebra::DVector::from_row_slice(&scene.robot.start_joints());
+    let objects = Belief::from_scene(&scene).objects.into_values().collect();
+    let backend = KinematicBackend::new(robot.clone(), q, objects);
+    let mut interpreter = Interpreter::new(&registry, &scene, robot, backend);
+    let trace = interpreter.run(&program);
+    print_json(&trace)?;
+    Ok(if trace.error.is_some() {
+        Outcome::Findings
+    } else {
+        Outcome::Ok
+    })
+}

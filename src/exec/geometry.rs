@@ -1,0 +1,248 @@
+//! Where the gripper goes: grasp, placement and alignment poses per shape.
+//!
+//! TCP convention (the Panda's): the TCP z axis points out of the fingers (the approach
+//! direction) and the fingers close along its y axis. The ready pose has the TCP looking
+//! straight down with x along +x, so a top grasp is a rotation of that about world z.
+
+use nalgebra::{Rotation3, UnitQuaternion, Vector3};
+
+use super::belief::{Approach, Belief, ObjectBelief};
+use crate::robot::Pose;
+use crate::scene::Shape;
+
+/// Largest opening of the Panda gripper.
+pub const MAX_OPENING: f64 = 0.08;
+
+/// How far below an object's top the TCP sits in a top grasp (at most half the height).
+const TOP_GRASP_DEPTH: f64 = 0.025;
+
+/// Margin added to an object's width for the default pre-grasp opening.
+const OPENING_MARGIN: f64 = 0.02;
+
+/// Gap left under a placed object so it is set down, not pushed into the support.
+const PLACE_CLEARANCE: f64 = 0.005;
+
+/// The top-down TCP orientation turned by `yaw` about world z.
+fn top_down(yaw: f64) -> UnitQuaternion<f64> {
+    UnitQuaternion::from_euler_angles(0.0, 0.0, yaw)
+        * UnitQuaternion::from_euler_angles(std::f64::consts::PI, 0.0, 0.0)
+}
+
+/// The hand yaw that closes the fingers along horizontal axis `axis`, folded into
+/// (centre − π/2, centre + π/2]: the gripper is symmetric, so of the two turns the one
+/// nearest `centre` is chosen.
+fn yaw_closing_along(axis: Vector3<f64>, centre: f64) -> f64 {
+    // At yaw θ the closing axis (TCP y) is (sin θ, −cos θ, 0).
+    let mut theta = axis.x.atan2(-axis.y);
+    while theta > centre + std::f64::consts::FRAC_PI_2 {
+        theta -= std::f64::consts::PI;
+    }
+    while theta <= centre - std::f64::consts::FRAC_PI_2 {
+        theta += std::f64::consts::PI;
+    }
+    theta
+}
+
+/// The hand yaw that looks radially out from the base at `position`: the arm reaches it by
+/// turning its first joint, leaving the wrist near its ready angle.
+fn radial_yaw(position: &Vector3<f64>) -> f64 {
+    if position.x.abs() + position.y.abs() < 1e-9 {
+        0.0
+    } else {
+        position.y.atan2(position.x)
+    }
+}
+
+/// The horizontal axis across which an object is narrowest (for boxes), in the base frame.
+fn narrow_axis(object: &ObjectBelief) -> Option<Vector3<f64>> {
+    let (c, s) = (object.yaw.cos(), object.yaw.sin());
+    match object.shape {
+        Shape::Box { size } | Shape::Container { size, .. } => Some(if size[0] <= size[1] {
+            Vector3::new(c, s, 0.0)
+        } else {
+            Vector3::new(-s, c, 0.0)
+        }),
+        Shape::Cylinder { .. } | Shape::Sphere { .. } => None,
+    }
+}
+
+/// The yaw a top grasp of `object` uses: across its narrow axis (the turn nearest the radial
+/// direction), or the radial direction itself for round shapes.
+pub fn grasp_yaw(object: &ObjectBelief) -> f64 {
+    let radial = radial_yaw(&object.position);
+    narrow_axis(object).map_or(radial, |axis| yaw_closing_along(axis, radial))
+}
+
+/// The TCP pose that grasps `object` with `plan`.
+pub fn grasp_pose(object: &ObjectBelief, belief: &Belief) -> Pose {
+    let plan = belief.grasp(&object.id);
+    let offset = UnitQuaternion::from_euler_angles(0.0, 0.0, object.yaw) * plan.point;
+    let centre = object.position + offset;
+    match plan.approach {
+        Approach::Top => {
+            let half_h = object.half_extents().z;
+            let z = object.top() - TOP_GRASP_DEPTH.min(half_h);
+            Pose::from_parts(
+                Vector3::new(centre.x, centre.y, z).into(),
+                top_down(grasp_yaw(object)),
+            )
+        }
+        side => {
+            let z_axis = side.vector();
+            let y_axis = z_axis.cross(&Vector3::z()).normalize();
+            let x_axis = y_axis.cross(&z_axis);
+            let rotation = Rotation3::from_basis_unchecked(&[x_axis, y_axis, z_axis]);
+            Pose::from_parts(
+                centre.into(),
+                UnitQuaternion::from_rotation_matrix(&rotation),
+            )
+        }
+    }
+}
+
+/// The object's width across the fingers for a grasp from `approach`.
+pub fn grasp_width(object: &ObjectBelief, approach: Approach) -> f64 {
+    match object.shape {
+        Shape::Cylinder { radius, .. } | Shape::Sphere { radius } => 2.0 * radius,
+        Shape::Box { size } | Shape::Container { size, .. } => match approach {
+            Approach::Top => size[0].min(size[1]),
+            side => {
+                // Extent of the box along the closing axis (horizontal, across the approach).
+                let closing = side.vector().cross(&Vector3::z());
+                let (c, s) = (object.yaw.cos(), object.yaw.sin());
+                let ax = Vector3::new(c, s, 0.0);
+                let ay = Vector3::new(-s, c, 0.0);
+                size[0] * closing.dot(&ax).abs() + size[1] * closing.dot(&ay).abs()
+            }
+        },
+    }
+}
+
+/// The planned pre-grasp opening: the width set by `set_opening`, else the object's width plus a margin.
+pub fn opening(object: &ObjectBelief, belief: &Belief) -> f64 {
+    belief.next_opening.unwrap_or_else(|| {
+        (grasp_width(object, belief.grasp(&object.id).approach) + OPENING_MARGIN).min(MAX_OPENING)
+    })
+}
+
+/// The TCP pose that sets the held object on (or into) `target`, including the placement offset.
+/// `None` when nothing is held.
+pub fn place_pose(target: &ObjectBelief, belief: &Belief) -> Option<Pose> {
+    let (held_id, tcp_in_object) = belief.held.as_ref()?;
+    let held = belief.objects.get(held_id)?;
+    let offset = belief
+        .place_offsets
+        .get(&target.id)
+        .copied()
+        .unwrap_or_else(Vector3::zeros);
+    let z = target.support_height() + held.half_extents().z + PLACE_CLEARANCE + offset.z;
+    let object_pose = Pose::from_parts(
+        Vector3::new(
+            target.position.x + offset.x,
+            target.position.y + offset.y,
+            z,
+        )
+        .into(),
+        UnitQuaternion::from_euler_angles(0.0, 0.0, held.yaw),
+    );
+    Some(object_pose * tcp_in_object)
+}
+
+/// `pose` turned about world z so that a top-down gripper closes across `object`'s narrow axis.
+pub fn aligned(pose: &Pose, object: &ObjectBelief) -> Pose {
+    let z_axis = pose.rotation * Vector3::z();
+    if z_axis.z < -0.7 {
+        return Pose::from_parts(pose.translation, top_down(grasp_yaw(object)));
+    }
+    // Not top-down: turn about world z by the yaw difference of the closing axes.
+    let y_axis = pose.rotation * Vector3::y();
+    let current = yaw_closing_along(
+        Vector3::new(y_axis.x, y_axis.y, 0.0),
+        radial_yaw(&pose.translation.vector),
+    );
+    let turn = UnitQuaternion::from_euler_angles(0.0, 0.0, grasp_yaw(object) - current);
+    Pose::from_parts(pose.translation, turn * pose.rotation)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::exec::belief::GraspPlan;
+
+    fn cube(yaw: f64) -> ObjectBelief {
+        ObjectBelief {
+            id: "c".into(),
+            shape: Shape::Box {
+                size: [0.04, 0.08, 0.05],
+            },
+            position: Vector3::new(0.5, 0.0, 0.025),
+            yaw,
+        }
+    }
+
+    fn belief_with(o: &ObjectBelief) -> Belief {
+        let mut b = Belief {
+            objects: Default::default(),
+            grasps: Default::default(),
+            next_opening: None,
+            place_offsets: Default::default(),
+            held: None,
+        };
+        b.objects.insert(o.id.clone(), o.clone());
+        b
+    }
+
+    #[test]
+    fn top_grasp_closes_across_the_narrow_side() {
+        for yaw in [0.0, 0.4, -1.2, 2.0] {
+            let c = cube(yaw);
+            let p = grasp_pose(&c, &belief_with(&c));
+            let closing = p.rotation * Vector3::y();
+            let narrow = Vector3::new(yaw.cos(), yaw.sin(), 0.0);
+            assert!(closing.dot(&narrow).abs() > 0.999, "yaw {yaw}");
+            assert!((p.rotation * Vector3::z()).z < -0.999, "points down");
+            assert!((p.translation.z - 0.025).abs() < 1e-12);
+        }
+        assert_eq!(opening(&cube(0.0), &belief_with(&cube(0.0))), 0.06);
+    }
+
+    #[test]
+    fn side_grasp_points_along_the_approach() {
+        let c = cube(0.0);
+        let mut b = belief_with(&c);
+        b.grasps.insert(
+            "c".into(),
+            GraspPlan {
+                point: Vector3::zeros(),
+                approach: Approach::Front,
+            },
+        );
+        let p = grasp_pose(&c, &b);
+        assert!(((p.rotation * Vector3::z()) - Vector3::x()).norm() < 1e-12);
+        assert!((grasp_width(&c, Approach::Front) - 0.08).abs() < 1e-12);
+    }
+
+    #[test]
+    fn placing_keeps_the_grasp_transform() {
+        let c = cube(0.0);
+        let plate = ObjectBelief {
+            id: "p".into(),
+            shape: Shape::Cylinder {
+                radius: 0.1,
+                height: 0.02,
+            },
+            position: Vector3::new(0.4, -0.2, 0.01),
+            yaw: 0.0,
+        };
+        let mut b = belief_with(&c);
+        b.objects.insert("p".into(), plate.clone());
+        let tcp = grasp_pose(&c, &b);
+        b.held = Some(("c".into(), c.pose().inv_mul(&tcp)));
+        b.place_offsets
+            .insert("p".into(), Vector3::new(0.0, -0.01, 0.0));
+        let place = place_pose(&plate, &b).unwrap();
+        let object_at = place * b.held.as_ref().unwrap().1.inverse();
+        assert!((object_at.translation.z - (0.02 + 0.025 + PLACE_CLEARANCE)).abs() < 1e-12);
+        assert!((object_at.translation.y - (-0.21)).abs() < 1e-12);
+    }
+}
