@@ -73,6 +73,9 @@ pub struct BenchPlanArgs {
     /// Safety margin, metres.
     #[arg(long, default_value_t = 0.0)]
     pub margin: f64,
+    /// Seed of the planner (RRT sampling and shortcuts).
+    #[arg(long, default_value_t = 1)]
+    pub planner_seed: u64,
     /// Output format.
     #[arg(long, value_enum, default_value_t)]
     pub format: Format,
@@ -166,6 +169,12 @@ fn plan(args: BenchPlanArgs) -> Result<Outcome> {
             "give --problems FILE (or --write-problems FILE to generate)"
         ));
     };
+    if !(args.margin.is_finite() && args.margin >= 0.0) {
+        return Err(miette!(
+            "--margin {} must be a non-negative length in metres",
+            args.margin
+        ));
+    }
     let problems: Vec<PlanProblem> = read_json(path)?;
     let base = path.parent().unwrap_or(Path::new("."));
     let loaded = problems
@@ -175,7 +184,9 @@ fn plan(args: BenchPlanArgs) -> Result<Outcome> {
             load_problem(p, i, base, args.margin).map_err(|e| miette!("problem {i}: {e}"))
         })
         .collect::<Result<Vec<_>>>()?;
-    let summary = run_plan(&loaded, &PlannerOptions::default());
+    let mut options = PlannerOptions::default();
+    options.rrt.seed = args.planner_seed;
+    let summary = run_plan(&loaded, &options);
     report("plan", &summary, args.format)
 }
 

@@ -321,6 +321,10 @@ pub fn collision_check_us(problems: &[LoadedProblem], per_scene: usize) -> (f64,
     (mean(total, count), mean(free_total, free_count))
 }
 
+/// Clearance the generator demands of every start and goal configuration, metres, so the
+/// problems stay feasible for planning margins up to this value.
+pub const GENERATOR_MARGIN: f64 = 0.01;
+
 /// Gripper-down orientation with the fingers across yaw `yaw`.
 fn down(yaw: f64) -> UnitQuaternion<f64> {
     UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw)
@@ -332,8 +336,8 @@ fn down(yaw: f64) -> UnitQuaternion<f64> {
 /// two boards) stands beside it half of the time. The start is the ready pose (one problem in
 /// three) or a pre-grasp pose on the other side of the wall, so most motions must pass over
 /// or around it. The goal is the gripper 8 cm above the target's top, pointing down, across
-/// the object's yaw. Problems whose start or goal has no collision-free IK solution are
-/// redrawn, so every problem is feasible.
+/// the object's yaw. Problems whose start or goal has no IK solution with
+/// [`GENERATOR_MARGIN`] of clearance are redrawn, so every problem is feasible.
 pub fn tabletop_problems(n: usize, seed: u64) -> Vec<PlanProblem> {
     let robot = Robot::panda();
     let ik = Ik::new(&robot);
@@ -409,7 +413,7 @@ pub fn tabletop_problems(n: usize, seed: u64) -> Vec<PlanProblem> {
         let Ok(parsed) = Scene::from_json_str(&scene.to_string(), "generated") else {
             continue;
         };
-        let Ok(world) = CollisionWorld::from_scene(&parsed, 0.0) else {
+        let Ok(world) = CollisionWorld::from_scene(&parsed, GENERATOR_MARGIN) else {
             continue;
         };
         let free_solution = |pose: &Pose| {
