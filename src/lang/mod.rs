@@ -7,9 +7,10 @@
 pub mod ast;
 pub mod decl;
 pub mod json;
+pub mod lenient;
 pub mod parser;
 pub mod printer;
 pub mod units;
 
 pub use ast::{Form, Program};
-pub use parser::{Parsed, parse_program};
+pub use parser::{Parsed, parse_program, parse_program_at};

@@ -40,6 +40,12 @@ pub struct Parsed {
 
 /// Parse DSL program text. Never fails: problems come back as diagnostics.
 pub fn parse_program(text: &str) -> Parsed {
+    parse_program_at(text, 0)
+}
+
+/// Parse DSL text that starts at byte `base` of a larger document (a program found inside a
+/// model's answer), so spans point into that document.
+pub fn parse_program_at(text: &str, base: usize) -> Parsed {
     enable_error_detail();
     let mut program = Program {
         form: Form::Dsl,
@@ -50,7 +56,7 @@ pub fn parse_program(text: &str) -> Parsed {
     };
     let mut diagnostics = Vec::new();
     let mut pending_comments: Vec<String> = Vec::new();
-    let mut offset = 0;
+    let mut offset = base;
     for raw_line in text.split('\n') {
         let line_start = offset;
         offset += raw_line.len() + 1;
@@ -348,18 +354,12 @@ pub(crate) fn syntax_diagnostic(
     let position = position.min(text.len());
     let found = found_at(text, position);
     let expected_text = join_alternatives(&expected);
-    let mut d = Diagnostic::new(
-        Code::Syntax,
-        match &expected_text {
-            Some(e) => format!("unexpected {found}; expected {e}"),
-            None => format!("unexpected {found}"),
-        },
-    )
-    .at(Location::Span(Span::new(
-        base + position,
-        base + position + next_char_len(text, position),
-    )))
-    .found(found.clone());
+    let mut d = Diagnostic::new(Code::Syntax, format!("unexpected {found}"))
+        .at(Location::Span(Span::new(
+            base + position,
+            base + position + next_char_len(text, position),
+        )))
+        .found(found.clone());
     if let Some(e) = expected_text {
         d = d.expected(e);
     }
@@ -495,11 +495,8 @@ mod tests {
             panic!()
         };
         assert_eq!(s.line_column(text), (2, 26));
-        assert!(
-            parsed.diagnostics[0].message.contains("`)`"),
-            "{}",
-            parsed.diagnostics[0].message
-        );
+        let expected = parsed.diagnostics[0].expected.as_deref().unwrap_or("");
+        assert!(expected.contains("`)`"), "{expected}");
         let Some(Location::Span(s)) = &parsed.diagnostics[1].location else {
             panic!()
         };
