@@ -97,6 +97,19 @@ fn linear_motion_is_straight_and_stops_at_the_table() {
     }
     let last = robot.fk(path.waypoints.last().unwrap());
     assert!((last.translation.vector - goal.translation.vector).norm() < 1e-4);
+    // Between the (thinned) waypoints the timed motion stays within 2 mm of the line.
+    let traj = &path.trajectory;
+    for k in 0..=200 {
+        let q = traj.sample(traj.duration() * k as f64 / 200.0).q;
+        let p = robot.fk(&q).translation.vector;
+        assert!((p.x - 0.45).hypot(p.y - 0.25) < 2e-3, "off the line at {p}");
+    }
+    assert!(
+        path.waypoints.len() < 10,
+        "{} waypoints",
+        path.waypoints.len()
+    );
+    assert!(planner.validate(&path.waypoints, 0.005).is_none());
     // Straight down into the table: refused with the contact named.
     let err = planner
         .move_linear(&start, &down_at(0.45, 0.25, -0.05))

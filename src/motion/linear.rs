@@ -6,6 +6,9 @@
 //! continuous branch; a joint jump larger than `max_joint_jump` between two steps means the
 //! line crosses a singularity or a joint limit and the motion is refused rather than letting
 //! the arm swing. Every step, and the joint-space edge between steps, is collision-checked.
+//! The dense steps are then thinned to the waypoints needed to stay within
+//! [`LinearOptions::joint_tolerance`] of them (so the tip stays within about a millimetre of
+//! the line between waypoints), because the timed motion comes to rest at each waypoint.
 
 use super::collision::{CollisionWorld, Contact};
 use super::rrt::edge_free;
@@ -20,6 +23,10 @@ pub struct LinearOptions {
     pub max_rot_step: f64,
     /// Largest change of any joint between two steps, radians.
     pub max_joint_jump: f64,
+    /// How far (radians, any joint) the returned waypoints may be thinned from the dense IK
+    /// solutions: the timed motion stops at every waypoint, so fewer waypoints is a faster,
+    /// smoother motion. 0 keeps every step.
+    pub joint_tolerance: f64,
 }
 
 impl Default for LinearOptions {
@@ -28,6 +35,7 @@ impl Default for LinearOptions {
             max_step: 0.005,
             max_rot_step: 0.05,
             max_joint_jump: 0.15,
+            joint_tolerance: 1e-3,
         }
     }
 }
@@ -112,5 +120,57 @@ pub fn linear_path(
         path.push(next.clone());
         q = next;
     }
-    Ok(path)
+    Ok(thin(world, &path, options.joint_tolerance, resolution))
+}
+
+/// Douglas–Peucker in joint space: keep the waypoints needed to stay within `tolerance` of
+/// the dense path, and only where the straight joint edge between kept waypoints is free.
+fn thin(
+    world: &CollisionWorld,
+    path: &[JointConfig],
+    tolerance: f64,
+    resolution: f64,
+) -> Vec<JointConfig> {
+    if path.len() <= 2 || tolerance <= 0.0 {
+        return path.to_vec();
+    }
+    let mut keep = vec![false; path.len()];
+    keep[0] = true;
+    keep[path.len() - 1] = true;
+    let mut stack = vec![(0, path.len() - 1)];
+    while let Some((a, b)) = stack.pop() {
+        if b <= a + 1 {
+            continue;
+        }
+        // Farthest interior waypoint from the chord a–b (max-joint deviation at the same
+        // fraction of the chord, by index: the steps are evenly spaced along the line).
+        let mut worst = (0.0, a + 1);
+        for k in a + 1..b {
+            let t = (k - a) as f64 / (b - a) as f64;
+            let on_chord = &path[a] + (&path[b] - &path[a]) * t;
+            let d = (&path[k] - on_chord).amax();
+            if d > worst.0 {
+                worst = (d, k);
+            }
+        }
+        let free = || {
+            edge_free(
+                world,
+                path[a].as_slice(),
+                path[b].as_slice(),
+                resolution,
+                0.0,
+            )
+        };
+        if worst.0 > tolerance || !free() {
+            keep[worst.1] = true;
+            stack.push((a, worst.1));
+            stack.push((worst.1, b));
+        }
+    }
+    path.iter()
+        .zip(&keep)
+        .filter(|(_, k)| **k)
+        .map(|(q, _)| q.clone())
+        .collect()
 }
