@@ -217,19 +217,25 @@ impl<'a> Ik<'a> {
             }
         }
 
-        // 2. Closed-form sweep over q7 for the Panda.
+        // 2. Closed-form sweep over q7 for the Panda; when the grid misses a narrow window of
+        //    feasible q7 (joint limits close in), sweep again ten times finer.
         if options.use_analytic
             && let Some(analytic) = robot.analytic()
         {
-            self.sweep(
-                analytic,
-                target,
-                &seed_q,
-                options,
-                want,
-                &mut found,
-                &mut best_residual,
-            );
+            for step in [options.q7_step, options.q7_step / 10.0] {
+                let sweep = Sweep {
+                    analytic,
+                    target,
+                    seed: &seed_q,
+                    step,
+                    options,
+                    want,
+                };
+                self.sweep(&sweep, &mut found, &mut best_residual);
+                if !found.is_empty() {
+                    break;
+                }
+            }
         }
 
         // 3. Random restarts.
@@ -270,20 +276,18 @@ impl<'a> Ik<'a> {
         Ok(unique)
     }
 
-    #[allow(clippy::too_many_arguments)]
-    fn sweep(
-        &self,
-        analytic: &super::analytic::PandaAnalytic,
-        target: &Pose,
-        seed: &[f64],
-        options: &IkOptions,
-        want: usize,
-        found: &mut Vec<IkSolution>,
-        best_residual: &mut Residual,
-    ) {
+    fn sweep(&self, sweep: &Sweep<'_>, found: &mut Vec<IkSolution>, best_residual: &mut Residual) {
+        let Sweep {
+            analytic,
+            target,
+            seed,
+            step,
+            options,
+            want,
+        } = *sweep;
         let robot = self.robot;
         let l7 = robot.limits()[6];
-        let step = options.q7_step.max(1e-3);
+        let step = step.max(1e-4);
         let steps = ((l7.upper - l7.lower) / step).ceil() as i64 + 1;
         let mut raw: Vec<[f64; 7]> = Vec::with_capacity(16);
         let mut hits_since_first: Option<usize> = None;
@@ -323,6 +327,17 @@ impl<'a> Ik<'a> {
             }
         }
     }
+}
+
+/// One pass of the q7 sweep: what to solve and on which grid.
+#[derive(Clone, Copy)]
+struct Sweep<'a> {
+    analytic: &'a super::analytic::PandaAnalytic,
+    target: &'a Pose,
+    seed: &'a [f64],
+    step: f64,
+    options: &'a IkOptions,
+    want: usize,
 }
 
 fn note(best: &mut Residual, p: f64, o: f64) {
