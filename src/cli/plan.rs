@@ -89,6 +89,7 @@ pub fn run(args: PlanArgs) -> Result<Outcome> {
                 "waypoints": path.waypoints.iter().map(|w| w.as_slice().to_vec()).collect::<Vec<_>>(),
                 "waypoint_times_s": path.trajectory.waypoint_times(),
                 "stats": path.stats,
+                "ignored_pairs": world.ignored(),
             });
             if let Some(dt) = args.sample.filter(|d| d.is_finite() && *d > 0.0) {
                 let n = (path.trajectory.duration() / dt).ceil() as usize;
