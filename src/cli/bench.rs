@@ -13,15 +13,7 @@ use vlamotor::motion::bench::{
 use vlamotor::robot::{IkOptions, Robot};
 
 use super::Format;
-use super::output::{Outcome, print_json};
-
-/// `println!` that ignores a closed stdout (`| head`): a closed pipe is not an error here.
-macro_rules! outln {
-    ($($t:tt)*) => {{
-        use std::io::Write as _;
-        let _ = writeln!(std::io::stdout(), $($t)*);
-    }};
-}
+use super::output::{Outcome, outln, print_json};
 
 /// Subcommands of `vlamotor bench`.
 #[derive(Debug, Subcommand)]

@@ -12,7 +12,7 @@ use vlamotor::fsio::read_text;
 
 use super::Format;
 use super::common::{ContextArgs, SkillsArgs, human_options};
-use super::output::{Outcome, print_json};
+use super::output::{Outcome, outln, print_json};
 
 /// Arguments of `vlamotor check`.
 #[derive(Debug, Args)]
@@ -60,14 +60,14 @@ pub fn run(args: CheckArgs) -> Result<Outcome> {
                 );
                 let (errors, warnings) = counts(&report.diagnostics);
                 if report.ok() {
-                    println!(
+                    outln!(
                         "{name}: ok ({} step{}, {warnings} warning{})",
                         step_count(&report),
                         plural(step_count(&report)),
                         plural(warnings)
                     );
                 } else {
-                    println!(
+                    outln!(
                         "{name}: {errors} error{}, {warnings} warning{}",
                         plural(errors),
                         plural(warnings)

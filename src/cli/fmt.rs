@@ -13,7 +13,7 @@ use vlamotor::lang::Form;
 use vlamotor::lang::printer::{to_dsl, to_json};
 
 use super::common::{SkillsArgs, human_options};
-use super::output::Outcome;
+use super::output::{Outcome, out, outln};
 
 /// The form to write.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -85,13 +85,13 @@ pub fn run(args: FmtArgs) -> Result<Outcome> {
         };
         if args.check {
             if formatted != text && !converting {
-                println!("{name}");
+                outln!("{name}");
                 outcome = Outcome::Findings;
             }
             continue;
         }
         if path == Path::new("-") || (converting && args.files.len() == 1) {
-            print!("{formatted}");
+            out!("{formatted}");
         } else {
             let out = if converting {
                 path.with_extension(match target {

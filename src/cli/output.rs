@@ -42,9 +42,28 @@ pub fn init_color() {
     }));
 }
 
+/// `println!` for data on stdout that ignores a closed pipe (`vlamotor ... | head`):
+/// the reader leaving early is not an error, and must not be a panic.
+macro_rules! outln {
+    ($($t:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stdout(), $($t)*);
+    }};
+}
+
+/// `print!` counterpart of [`outln`].
+macro_rules! out {
+    ($($t:tt)*) => {{
+        use std::io::Write as _;
+        let _ = write!(std::io::stdout(), $($t)*);
+    }};
+}
+
+pub(crate) use {out, outln};
+
 /// Print a serialisable value as pretty JSON on stdout.
 pub fn print_json<T: serde::Serialize + ?Sized>(value: &T) -> Result<()> {
     let text = serde_json::to_string_pretty(value).into_diagnostic()?;
-    println!("{text}");
+    outln!("{text}");
     Ok(())
 }

@@ -10,15 +10,7 @@ use vlamotor::motion::bench::PoseTarget;
 use vlamotor::robot::{Ik, IkOptions, JointConfig, Pose, Robot};
 
 use super::Format;
-use super::output::{Outcome, print_json};
-
-/// `println!` that ignores a closed stdout (`| head`): a closed pipe is not an error here.
-macro_rules! outln {
-    ($($t:tt)*) => {{
-        use std::io::Write as _;
-        let _ = writeln!(std::io::stdout(), $($t)*);
-    }};
-}
+use super::output::{Outcome, outln, print_json};
 
 /// Subcommands of `vlamotor robot`.
 #[derive(Debug, Subcommand)]

@@ -12,7 +12,7 @@ use vlamotor::skills::Registry;
 
 use super::Format;
 use super::common::{SkillsArgs, load_scene};
-use super::output::{Outcome, print_json};
+use super::output::{Outcome, outln, print_json};
 
 /// Arguments of `vlamotor skills`.
 #[derive(Debug, Args)]
@@ -48,8 +48,8 @@ pub fn list(args: SkillsListArgs) -> Result<Outcome> {
                         s
                     })
                     .collect();
-                println!("{}({})", def.name, params.join(", "));
-                println!(
+                outln!("{}({})", def.name, params.join(", "));
+                outln!(
                     "    {} · covers {} · {}",
                     def.category.as_str(),
                     def.covers.names().join(", "),
@@ -154,7 +154,7 @@ pub fn explain(args: ExplainArgs) -> Result<Outcome> {
     match args.code {
         None => {
             for code in Code::ALL {
-                println!(
+                outln!(
                     "{:20} {}",
                     code.as_str(),
                     code.explain().split(". ").next().unwrap_or("")
@@ -174,7 +174,7 @@ pub fn explain(args: ExplainArgs) -> Result<Outcome> {
                     "`{text}` is not a diagnostic code"
                 )
             })?;
-            println!("{}\n\n{}", code.as_str(), textwrap(code.explain(), 90));
+            outln!("{}\n\n{}", code.as_str(), textwrap(code.explain(), 90));
         }
     }
     Ok(Outcome::Ok)

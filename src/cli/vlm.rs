@@ -11,7 +11,7 @@ use vlamotor::diag::render::{Source, counts, render_human, render_prompt};
 use vlamotor::fsio::read_text;
 
 use super::common::{ContextArgs, SkillsArgs, human_options};
-use super::output::{Outcome, print_json};
+use super::output::{Outcome, out, outln, print_json};
 
 /// Output formats of `vlm-check`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum, Default)]
@@ -65,7 +65,7 @@ pub fn run(args: VlmCheckArgs) -> Result<Outcome> {
     let report = &verdict.report;
     match args.format {
         VlmFormat::Json => print_json(&report.to_json(Some(source)))?,
-        VlmFormat::Prompt => print!("{}", render_prompt(&report.diagnostics, Some(source))),
+        VlmFormat::Prompt => out!("{}", render_prompt(&report.diagnostics, Some(source))),
         VlmFormat::Human => {
             eprint!(
                 "{}",
@@ -78,13 +78,13 @@ pub fn run(args: VlmCheckArgs) -> Result<Outcome> {
                 None => "no program",
             };
             if report.ok() {
-                println!(
+                outln!(
                     "{name}: ok: {form}, {} steps, {warnings} warning{}",
                     report.program.as_ref().map_or(0, |p| p.steps.len()),
                     if warnings == 1 { "" } else { "s" }
                 );
             } else {
-                println!(
+                outln!(
                     "{name}: {form}: {errors} error{}, {warnings} warning{}",
                     if errors == 1 { "" } else { "s" },
                     if warnings == 1 { "" } else { "s" }
