@@ -282,3 +282,22 @@ proptest! {
         }
     }
 }
+
+#[test]
+fn overlap_is_a_contact_even_at_margin_zero() {
+    // A finger pad buried inside a box has distance 0; at margin 0 that must still collide
+    // (found by the OMPL anchor's cross-check: it did not).
+    let robot = Robot::panda();
+    let tcp = robot.fk(&robot.ready_pose()).translation.vector;
+    let mut w = CollisionWorld::new(robot.clone(), 0.0);
+    // A 8 mm cube inside one finger pad at the ready pose, clear of the rest of the arm.
+    w.add_box(
+        "inside",
+        Pose::translation(tcp.x, tcp.y + 0.045, tcp.z),
+        Vector3::new(0.004, 0.004, 0.004),
+    )
+    .unwrap();
+    let contacts = w.contacts(&robot.ready_pose());
+    assert!(!w.is_free(&robot.ready_pose()), "{contacts:?}");
+    assert!(contacts.iter().any(|c| c.other == "inside"));
+}

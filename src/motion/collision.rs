@@ -164,6 +164,9 @@ pub enum ContactKind {
     HeldRobot,
 }
 
+/// Smallest contact threshold: overlap (distance 0) counts as contact even at margin 0.
+const CONTACT_EPSILON: f64 = 1e-9;
+
 /// Two things closer than the safety margin.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct Contact {
@@ -581,7 +584,11 @@ impl CollisionWorld {
         for q in self.samples.iter().take(32) {
             let world = self.robot_prims(q.as_slice());
             for (i, p) in world.iter().enumerate() {
-                if mask[i] && obstacle.iter().all(|o| distance(p, o) >= self.margin) {
+                if mask[i]
+                    && obstacle
+                        .iter()
+                        .all(|o| distance(p, o) >= self.margin.max(CONTACT_EPSILON))
+                {
                     mask[i] = false;
                 }
             }
@@ -694,7 +701,9 @@ impl CollisionWorld {
         );
         bounds.clear();
         bounds.extend(world.iter().map(|p| p.bounding_sphere()));
-        let m = self.margin + pad.max(0.0);
+        // Distances are clamped at 0 for overlapping shapes, so the threshold must be above 0
+        // even at margin 0: touching or overlapping is always a contact.
+        let m = (self.margin + pad.max(0.0)).max(CONTACT_EPSILON);
         for (o, obstacle) in self.obstacles.iter().enumerate() {
             let mask = &self.mounted[o];
             for (i, p) in world.iter().enumerate() {
