@@ -13,6 +13,7 @@ pub mod check;
 pub mod diag;
 pub mod fsio;
 pub mod lang;
+pub mod render;
 pub mod scene;
 pub mod skills;
 pub mod task;

@@ -23,6 +23,8 @@ fn main() -> ExitCode {
         Command::Schema(args) => cli::skills::schema(args),
         Command::Explain(args) => cli::skills::explain(args),
         Command::Robot(args) => cli::robot::run(args),
+        Command::Render(args) => cli::render::run(args),
+        Command::Bench(command) => cli::bench::run(command),
     };
     match result {
         Ok(outcome) => outcome.exit_code(),

@@ -1,9 +1,11 @@
 //! Argument definitions shared by all subcommands, and one module per command group.
 
+pub mod bench;
 pub mod check;
 pub mod common;
 pub mod fmt;
 pub mod output;
+pub mod render;
 pub mod robot;
 pub mod skills;
 pub mod vlm;
@@ -37,6 +39,11 @@ pub enum Command {
     /// Forward and inverse kinematics of the robot, for debugging a scene.
     #[command(subcommand)]
     Robot(robot::RobotCommand),
+    /// Render RGB, depth and segmentation images of a scene.
+    Render(render::RenderArgs),
+    /// Benchmarks of the library's hot paths.
+    #[command(subcommand)]
+    Bench(bench::BenchCommand),
 }
 
 /// How a command that prints data renders it.
