@@ -16,7 +16,7 @@ fn render(c: &mut Criterion) {
     let mut group = c.benchmark_group("render");
     for (w, h) in [(224, 224), (64, 64)] {
         let camera = PinholeCamera::view(CameraView::Front, &scene, w, h).unwrap();
-        for (name, threads) in [("2 threads", 2), ("1 thread", 1)] {
+        for (name, threads) in [("auto threads", 0), ("2 threads", 2), ("1 thread", 1)] {
             let options = RenderOptions {
                 threads,
                 ..RenderOptions::default()

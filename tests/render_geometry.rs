@@ -409,3 +409,47 @@ fn contact_sheet_of_rendered_frames() {
     // The sixth cell is empty.
     assert_eq!(sheet.pixel(2 * cell_w + 20, cell_h + 20), [255, 255, 255]);
 }
+
+mod never_panics {
+    use super::*;
+    use proptest::prelude::*;
+
+    fn any_f64() -> impl Strategy<Value = f64> {
+        prop_oneof![
+            -3.0..3.0f64,
+            Just(0.0),
+            Just(f64::NAN),
+            Just(f64::INFINITY),
+            Just(1e300),
+            Just(-1e-300)
+        ]
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(200))]
+
+        /// Any camera a user can write gives an image or an error, never a panic.
+        #[test]
+        fn any_camera_renders_or_errs(
+            eye in proptest::array::uniform3(any_f64()),
+            target in proptest::array::uniform3(any_f64()),
+            fov in prop_oneof![any_f64(), -10.0..200.0f64],
+            width in 0u32..24, height in 0u32..24,
+            shift in proptest::array::uniform3(any_f64()),
+            rot in proptest::array::uniform3(prop_oneof![any_f64(), -400.0..400.0f64]),
+            scale in any_f64(),
+        ) {
+            let scene = put_into_scene();
+            let world = World::new(&scene, Some(&stand_in::panda_ready())).unwrap();
+            let camera = PinholeCamera::look_at(eye, target, fov, width, height)
+                .and_then(|c| c.perturbed(&CameraPerturbation { shift, rotation_deg: rot }));
+            if let Ok(camera) = camera {
+                let options = RenderOptions { lighting_scale: scale, ..RenderOptions::default() };
+                if let Ok(frame) = world.render(&camera, &options) {
+                    prop_assert_eq!(frame.rgb.data.len(), (width * height * 3) as usize);
+                    prop_assert!(frame.depth.data.iter().all(|d| *d >= 0.0 || d.is_nan()));
+                }
+            }
+        }
+    }
+}

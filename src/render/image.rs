@@ -54,7 +54,7 @@ impl RgbImage {
         }
     }
 
-    /// The pixel at column `x`, row `y`.
+    /// The pixel at column `x`, row `y`. Panics outside the image, like slice indexing.
     pub fn pixel(&self, x: u32, y: u32) -> [u8; 3] {
         let i = (y as usize * self.width as usize + x as usize) * 3;
         [self.data[i], self.data[i + 1], self.data[i + 2]]
@@ -122,7 +122,7 @@ impl DepthImage {
     /// The value of pixels that hit nothing.
     pub const NO_HIT: f32 = 0.0;
 
-    /// Depth in metres at column `x`, row `y` (0 = background).
+    /// Depth in metres at column `x`, row `y` (0 = background). Panics outside the image.
     pub fn at(&self, x: u32, y: u32) -> f32 {
         self.data[y as usize * self.width as usize + x as usize]
     }
@@ -150,7 +150,7 @@ impl DepthImage {
 }
 
 impl SegImage {
-    /// Instance id at column `x`, row `y`.
+    /// Instance id at column `x`, row `y`. Panics outside the image.
     pub fn at(&self, x: u32, y: u32) -> u16 {
         self.data[y as usize * self.width as usize + x as usize]
     }

@@ -142,6 +142,19 @@ pub enum RenderError {
         /// The limit.
         max: u32,
     },
+    /// An image buffer whose length does not match its width and height.
+    #[error("{what} is {width} × {height} pixels but holds {len} bytes")]
+    #[diagnostic(code(render::bad_buffer))]
+    BadBuffer {
+        /// Which image.
+        what: String,
+        /// Its width.
+        width: u32,
+        /// Its height.
+        height: u32,
+        /// Its data length.
+        len: usize,
+    },
     /// PNG encoding or decoding failed.
     #[error("PNG: {0}")]
     #[diagnostic(code(render::png))]

@@ -49,6 +49,16 @@ pub fn contact_sheet(
     if frames.is_empty() {
         return Err(RenderError::EmptySheet);
     }
+    for (k, (frame, _)) in frames.iter().enumerate() {
+        if frame.data.len() as u64 != u64::from(frame.width) * u64::from(frame.height) * 3 {
+            return Err(RenderError::BadBuffer {
+                what: format!("frame {k}"),
+                width: frame.width,
+                height: frame.height,
+                len: frame.data.len(),
+            });
+        }
+    }
     let n = frames.len() as u64;
     let columns = u64::from(
         options
@@ -185,6 +195,15 @@ mod tests {
         assert!(matches!(
             contact_sheet(&[], &SheetOptions::default()),
             Err(RenderError::EmptySheet)
+        ));
+        let broken = RgbImage {
+            width: 10,
+            height: 10,
+            data: vec![0; 5],
+        };
+        assert!(matches!(
+            contact_sheet(&[(&broken, "x")], &SheetOptions::default()),
+            Err(RenderError::BadBuffer { .. })
         ));
     }
 }

@@ -21,6 +21,8 @@ use super::{RenderError, RenderWarning};
 
 /// Side of a culling tile in pixels.
 const TILE: usize = 16;
+/// Images with fewer pixels than this render on one thread when the count is automatic.
+const SMALL_IMAGE: usize = 128 * 128;
 /// Share of light that reaches every surface regardless of orientation.
 const AMBIENT: f32 = 0.3;
 /// Share of light from the directional lamp at normal incidence.
@@ -33,8 +35,10 @@ pub struct RenderOptions {
     pub lighting_scale: f64,
     /// Cast shadow rays towards the light.
     pub shadows: bool,
-    /// Worker threads; 0 picks the machine's parallelism (at most 8), 1 renders on the
-    /// calling thread. The image is identical for every value.
+    /// Worker threads; 0 picks the machine's parallelism (at most 8), or the calling thread
+    /// alone for images under 128 × 128 pixels, where starting threads costs more than it
+    /// saves on a busy machine; 1 renders on the calling thread. The image is identical
+    /// for every value.
     pub threads: usize,
 }
 
@@ -149,6 +153,7 @@ impl World {
             })
             .collect();
         let threads = match options.threads {
+            0 if width * height < SMALL_IMAGE => 1,
             0 => std::thread::available_parallelism().map_or(1, |n| n.get().min(8)),
             n => n,
         }
