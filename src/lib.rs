@@ -2,7 +2,7 @@
 //!
 //! Layers, bottom first (a module imports only from layers below it):
 //! [`task`] and [`scene`] (vocabulary and data), then the language ([`lang`], [`skills`],
-//! [`check`]), the robot substrate (`robot`, `motion`), and what stands on them.
+//! [`check`]), the robot substrate ([`robot`], [`motion`]), and what stands on them.
 //! See ARCHITECTURE.md for the map.
 
 // `diag::Diagnostic` is the error of cold checking paths (a few hundred bytes); boxing it
@@ -11,8 +11,11 @@
 
 pub mod check;
 pub mod diag;
+pub mod exec;
 pub mod fsio;
 pub mod lang;
+pub mod motion;
+pub mod robot;
 pub mod render;
 pub mod scene;
 pub mod skills;

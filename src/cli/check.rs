@@ -5,14 +5,14 @@ use std::path::PathBuf;
 use clap::Args;
 use miette::Result;
 
-use vlamotor::check::input::{MAX_PROGRAM_BYTES, detect_form, read_program};
-use vlamotor::check::{CheckReport, check_program};
+use vlamotor::check::input::{MAX_PROGRAM_BYTES, detect_form};
+use vlamotor::check::{CheckReport, check_text};
 use vlamotor::diag::render::{Source, counts, render_human};
 use vlamotor::fsio::read_text;
 
 use super::Format;
 use super::common::{ContextArgs, SkillsArgs, human_options};
-use super::output::{Outcome, print_json};
+use super::output::{Outcome, outln, print_json};
 
 /// Arguments of `vlamotor check`.
 #[derive(Debug, Args)]
@@ -39,14 +39,7 @@ pub fn run(args: CheckArgs) -> Result<Outcome> {
     for path in &args.files {
         let text = read_text(path, MAX_PROGRAM_BYTES)?;
         let name = path.display().to_string();
-        let read = read_program(&text, detect_form(&name, &text));
-        let report = match read.program {
-            Some(program) => check_program(&program, &registry, &options, read.diagnostics),
-            None => CheckReport {
-                diagnostics: read.diagnostics,
-                program: None,
-            },
-        };
+        let report = check_text(&text, detect_form(&name, &text), &registry, &options);
         all_ok &= report.ok();
         let source = Source {
             name: &name,
@@ -67,14 +60,14 @@ pub fn run(args: CheckArgs) -> Result<Outcome> {
                 );
                 let (errors, warnings) = counts(&report.diagnostics);
                 if report.ok() {
-                    println!(
+                    outln!(
                         "{name}: ok ({} step{}, {warnings} warning{})",
                         step_count(&report),
                         plural(step_count(&report)),
                         plural(warnings)
                     );
                 } else {
-                    println!(
+                    outln!(
                         "{name}: {errors} error{}, {warnings} warning{}",
                         plural(errors),
                         plural(warnings)

@@ -4,7 +4,9 @@ pub mod bench;
 pub mod check;
 pub mod common;
 pub mod fmt;
+pub mod ground;
 pub mod output;
+pub mod plan;
 pub mod render;
 pub mod robot;
 pub mod skills;
@@ -30,6 +32,8 @@ pub enum Command {
     VlmCheck(vlm::VlmCheckArgs),
     /// Format programs canonically, or convert between the DSL and JSON.
     Fmt(fmt::FmtArgs),
+    /// Ground a program in a scene: core operations, target poses, IK solutions, waypoints (JSON).
+    Ground(ground::GroundArgs),
     /// List the skill registry.
     Skills(skills::SkillsListArgs),
     /// Print the JSON Schema of the program form, built from the registry.
@@ -39,9 +43,11 @@ pub enum Command {
     /// Forward and inverse kinematics of the robot, for debugging a scene.
     #[command(subcommand)]
     Robot(robot::RobotCommand),
+    /// Plan a collision-free motion in a scene and print it as JSON.
+    Plan(plan::PlanArgs),
     /// Render RGB, depth and segmentation images of a scene.
     Render(render::RenderArgs),
-    /// Benchmarks of the library's hot paths.
+    /// Benchmarks: IK, motion planning, rendering.
     #[command(subcommand)]
     Bench(bench::BenchCommand),
 }

@@ -10,25 +10,33 @@
 //! 1. **Limits.** Whitespace-only input is [`ExtractError::Empty`]; more than
 //!    [`MAX_INPUT_BYTES`] is [`ExtractError::TooLarge`].
 //! 2. **Strict JSON.** If the trimmed text is valid JSON, it is the program: [`Form::Json`],
-//!    no fixes. Brackets are counted first (outside strings), so nesting deeper than
-//!    [`MAX_NESTING`] is [`ExtractError::TooDeep`] before serde_json sees it.
+//!    no fixes (a JSON scalar too: the checker rejects it with a better message). Brackets
+//!    are counted first (outside strings), so nesting deeper than [`MAX_NESTING`] never
+//!    reaches serde_json and ends as [`ExtractError::TooDeep`]. The same strict test is
+//!    tried on the content of a code fence before any repair.
 //! 3. **Code fences.** Markdown blocks fenced by three or more backticks or tildes are found
 //!    (a block left open at the end, as in a cut-off answer, runs to the end). When there are
 //!    several, the choice is by rank, and the last of the best rank wins:
 //!    tagged `json`/`json5`/`jsonc`/`repair`/`dsl` and looking like a program (mentions
 //!    `skill`/`steps`, or has a skill-call line) > tagged > looking like a program > any.
 //!    Stripping the fences is a [`FixKind::CodeFence`] fix; text outside the chosen block is
-//!    ignored without a further fix.
+//!    ignored without a further fix. A block tagged `repair`/`dsl` is read as Repair text
+//!    when it has a skill-call line and does not start with a bracket.
 //! 4. **JSON or DSL.** In the chosen text (the block, or the whole answer):
 //!    - bracket regions are scanned: from each `{` or `[` to its matching closer, strings,
 //!      escapes and comments respected (a region that never closes runs to the end);
 //!    - a region is a *program* when it opens like JSON (`{"`, `{key:`, `[{`, `["`, `{}`,
 //!      `[]`) and contains the word `skill` or `steps` as a key or string;
-//!    - JSON wins when the text starts with a bracket (the region starting there, if it is a
-//!      program; else the last program region; else that first region, whatever it holds,
-//!      so that serde_json can say what is wrong) or when any program region exists (the
-//!      last one: corrections come last). A region that contains a marker but opens like
-//!      prose (`[see below … {"skill": …`) is searched again from inside;
+//!    - JSON wins when the text starts with a bracket, leading comments aside (the region
+//!      starting there, if it is a program; else the last program region; else, unless
+//!      Repair lines follow it (`[Repaired plan]` and skill calls), that first region,
+//!      whatever it holds, so that serde_json can say what is wrong) or when any
+//!      program region exists (the last one: corrections come last). A region that contains
+//!      a marker but opens like prose (`[see below … {"skill": …`) is searched again from
+//!      inside. Step objects written one after another without an array (JSON Lines style,
+//!      or a bulleted or numbered list: separated only by whitespace, commas and list
+//!      markers) are taken together and wrapped in `[` … `]` ([`FixKind::UnbalancedBracket`])
+//!      rather than keeping one and losing the rest;
 //!    - otherwise DSL, when some line is a skill call `ident(…)` (or `task kind(…)`, or a
 //!      listed call `1. ident(…)`). Outside a fence, the maximal run of program-like lines
 //!      (calls, comments, blank lines between) with the most calls is kept, the last of
@@ -43,8 +51,9 @@
 //!    inserted between two values or before a key; a missing `:` inserted between a key and
 //!    its value; single-quoted and typographically quoted strings rewritten with `"` (inner
 //!    `"` escaped, `\'` unescaped); unquoted keys and bare values (`6 cm`) quoted; Python
-//!    `True`/`False`/`None` made JSON; invalid escapes and raw control characters in strings
-//!    escaped; mismatched closers repaired (a missing `}` before `]` inserted, an unmatched
+//!    `True`/`False`/`None` made JSON; numbers JSON refuses (`.5`, `5.`, `+5`, `007`)
+//!    rewritten; invalid escapes and raw control characters in strings escaped; mismatched
+//!    closers repaired (a missing `}` before `]` inserted, an unmatched
 //!    closer removed); non-ASCII spaces made plain.
 //!
 //!    **Truncation.** When the text ends with brackets open, the answer was cut off. Values
@@ -63,14 +72,23 @@
 //!
 //! Fuzzy skill names are not repaired here: the checker suggests them ("did you mean …").
 //!
-//! Every fix carries the byte offset in the original answer where it applies. Of one kind at
-//! most [`MAX_FIXES_PER_KIND`] are listed one by one; one more fix of that kind summarises
-//! the rest, so that a pathological answer cannot produce a million warnings.
+//! Every fix carries the byte offset in the original answer where it applies, and
+//! [`Extracted::raw_offset`] maps any position of the extracted text back to the answer.
+//! Of one kind at most [`MAX_FIXES_PER_KIND`] are listed one by one; one more fix of that
+//! kind summarises the rest, so that a pathological answer cannot produce a million warnings.
+//!
+//! # Cost
+//!
+//! A clean answer costs a bracket count and one serde_json validation; a fenced answer with
+//! a fix adds one lexer pass that writes the repaired text (consecutive unchanged tokens are
+//! copied as one slice) and a second validation. A 10-step program is a few microseconds.
 
 mod dsl;
 mod fence;
-mod json;
+mod ladder;
 mod lex;
+mod region;
+mod repair;
 #[cfg(test)]
 mod tests;
 
@@ -143,9 +161,12 @@ pub enum FixKind {
     PythonLiteral,
     /// Repaired a backslash that is not a JSON escape (`\'`, `\d`).
     InvalidEscape,
+    /// Rewrote a number JSON does not accept (`.5`, `5.`, `+5`, `007`).
+    NumberFormat,
     /// Escaped a raw line break, tab or other control character inside a string.
     ControlCharacter,
-    /// Inserted a missing closer before another closer, or removed an unmatched closer.
+    /// Inserted a missing closer before another closer, removed an unmatched closer, or
+    /// wrapped step objects written one after another (no array) in `[` … `]`.
     UnbalancedBracket,
     /// Replaced a non-ASCII space (no-break space, zero-width space…) with a plain space.
     Whitespace,
@@ -155,7 +176,7 @@ pub enum FixKind {
 
 impl FixKind {
     /// Every kind, in declaration order.
-    pub const ALL: [FixKind; 17] = [
+    pub const ALL: [FixKind; 18] = [
         FixKind::CodeFence,
         FixKind::Prose,
         FixKind::TrailingComma,
@@ -169,6 +190,7 @@ impl FixKind {
         FixKind::UnquotedString,
         FixKind::PythonLiteral,
         FixKind::InvalidEscape,
+        FixKind::NumberFormat,
         FixKind::ControlCharacter,
         FixKind::UnbalancedBracket,
         FixKind::Whitespace,
@@ -191,6 +213,7 @@ impl FixKind {
             FixKind::UnquotedString => "unquoted-string",
             FixKind::PythonLiteral => "python-literal",
             FixKind::InvalidEscape => "invalid-escape",
+            FixKind::NumberFormat => "number-format",
             FixKind::ControlCharacter => "control-character",
             FixKind::UnbalancedBracket => "unbalanced-bracket",
             FixKind::Whitespace => "whitespace",
@@ -359,7 +382,7 @@ pub enum ExtractError {
 }
 
 /// Collects fixes, capping each kind at [`MAX_FIXES_PER_KIND`] listed entries.
-#[derive(Debug, Default)]
+#[derive(Debug, Default, Clone)]
 struct Fixes {
     list: Vec<LenientFix>,
     counts: [usize; FixKind::ALL.len()],
@@ -385,6 +408,22 @@ impl Fixes {
         {
             *first = offset;
         }
+    }
+
+    /// A point to go back to with [`Fixes::restore`].
+    fn mark(&self) -> FixesMark {
+        FixesMark {
+            len: self.list.len(),
+            counts: self.counts,
+            first_unlisted: self.first_unlisted,
+        }
+    }
+
+    /// Forgets every fix recorded since `mark` (a speculative repair was not used).
+    fn restore(&mut self, mark: FixesMark) {
+        self.list.truncate(mark.len);
+        self.counts = mark.counts;
+        self.first_unlisted = mark.first_unlisted;
     }
 
     /// Forgets the character fixes at or after `offset` (their text was dropped). Fixes of
@@ -416,7 +455,10 @@ impl Fixes {
                 let more = count - MAX_FIXES_PER_KIND;
                 self.list.push(LenientFix {
                     kind,
-                    message: format!("{more} more `{kind}` repairs of the same kind, not listed"),
+                    message: format!(
+                        "{more} more `{kind}` repair{} like the ones above, not listed one by one",
+                        if more == 1 { "" } else { "s" }
+                    ),
                     offset: self.first_unlisted.get(i).copied().unwrap_or(0),
                 });
             }
@@ -427,6 +469,14 @@ impl Fixes {
         self.list.sort_by_key(|f| f.offset);
         self.list
     }
+}
+
+/// What [`Fixes::mark`] saves.
+#[derive(Debug, Clone, Copy)]
+struct FixesMark {
+    len: usize,
+    counts: [usize; FixKind::ALL.len()],
+    first_unlisted: [usize; FixKind::ALL.len()],
 }
 
 /// 1-based line and column (in characters) of byte `pos` in `raw`.
@@ -478,19 +528,26 @@ pub fn extract(raw: &str) -> Result<Extracted, ExtractError> {
     if ts >= te {
         return Err(ExtractError::Empty);
     }
-    if let Some(strict) = strict(raw, ts, te)? {
-        return Ok(strict);
+    if ladder::strict(raw, ts, te) {
+        return Ok(Extracted {
+            text: raw.get(ts..te).unwrap_or("").to_string(),
+            form: Form::Json,
+            fixes: Vec::new(),
+            offset: ts,
+            map: OffsetMap::starting_at(ts, raw.len()),
+        });
     }
     let mut fixes = Fixes::default();
     let blocks = fence::find_blocks(raw, ts, te);
     let chosen = fence::choose(raw, &blocks).and_then(|i| blocks.get(i).copied());
+    let prefer_dsl = chosen.is_some_and(|b| b.dsl_tag);
     let (cs, ce, fenced) = match chosen {
         Some(b) => {
             let (cs, ce) = trim(raw, b.start, b.end);
             let outside = raw
                 .get(ts..b.fence_at)
                 .is_some_and(|s| !s.trim().is_empty())
-                || (b.closed && fence_tail_has_text(raw, b.end, te));
+                || (b.closed && ladder::fence_tail_has_text(raw, b.end, te));
             let n = blocks.len();
             fixes.push(FixKind::CodeFence, b.fence_at, || {
                 let mut m = String::from("removed the markdown code fence around the program");
@@ -515,7 +572,23 @@ pub fn extract(raw: &str) -> Result<Extracted, ExtractError> {
             reason: EMPTY_BLOCK.to_string(),
         });
     }
-    let found = program(raw, cs, ce, fenced, fixes);
+    if fenced
+        && raw
+            .as_bytes()
+            .get(cs)
+            .is_some_and(|&b| b == b'{' || b == b'[')
+        && ladder::strict(raw, cs, ce)
+    {
+        // The most common answer of all: valid JSON in a fence.
+        return Ok(Extracted {
+            text: raw.get(cs..ce).unwrap_or("").to_string(),
+            form: Form::Json,
+            fixes: fixes.finish(raw.len()),
+            offset: cs,
+            map: OffsetMap::starting_at(cs, raw.len()),
+        });
+    }
+    let found = ladder::program(raw, cs, ce, fenced, prefer_dsl, fixes);
     if !fenced && !blocks.is_empty() && matches!(found, Err(ExtractError::NoProgram { .. })) {
         // Every code block was empty, and nothing outside them is a program either.
         return Err(ExtractError::NoProgram {
@@ -527,205 +600,3 @@ pub fn extract(raw: &str) -> Result<Extracted, ExtractError> {
 
 const EMPTY_BLOCK: &str =
     "the code block is empty; ask the model to put the complete program in it";
-
-/// Whether there is text after the closing fence that starts at `close_at`.
-fn fence_tail_has_text(raw: &str, close_at: usize, end: usize) -> bool {
-    let after_fence = raw
-        .get(close_at..end)
-        .and_then(|s| s.find('\n'))
-        .map_or(end, |k| close_at + k);
-    raw.get(after_fence..end)
-        .is_some_and(|s| !s.trim().is_empty())
-}
-
-/// Step 2: the trimmed answer as strict JSON.
-fn strict(raw: &str, ts: usize, te: usize) -> Result<Option<Extracted>, ExtractError> {
-    let Some(text) = raw.get(ts..te) else {
-        return Ok(None);
-    };
-    if matches!(text.as_bytes().first(), Some(b'{' | b'[')) {
-        let region = json::scan_region(raw, ts, te)?;
-        if region.end != te {
-            return Ok(None);
-        }
-    }
-    if serde_json::from_str::<serde::de::IgnoredAny>(text).is_err() {
-        return Ok(None);
-    }
-    Ok(Some(Extracted {
-        text: text.to_string(),
-        form: Form::Json,
-        fixes: Vec::new(),
-        offset: ts,
-        map: OffsetMap::starting_at(ts, raw.len()),
-    }))
-}
-
-/// Steps 4 to 6 on the chosen text `raw[cs..ce]` (trimmed, non-empty).
-fn program(
-    raw: &str,
-    cs: usize,
-    ce: usize,
-    fenced: bool,
-    mut fixes: Fixes,
-) -> Result<Extracted, ExtractError> {
-    let text = raw.get(cs..ce).unwrap_or("");
-    let starts_bracket = matches!(text.as_bytes().first(), Some(b'{' | b'['));
-    let regions = if text.contains(['{', '[']) {
-        json::scan_regions(raw, cs, ce)?
-    } else {
-        json::Regions::default()
-    };
-    let is_program = |r: &json::Region| r.jsonish && r.markers > 0;
-    let mut program_region = match regions.first {
-        Some(first) if starts_bracket && is_program(&first) => Some(first),
-        _ => regions.last_program,
-    };
-    if program_region.is_none()
-        && let Some(swallowing) = regions.first_swallowing
-    {
-        // A prose bracket (`[see below`) that never closed swallowed the program: look
-        // again from just inside it. Bounded: this happens at most twice.
-        let mut from = swallowing.start + 1;
-        for _ in 0..2 {
-            let again = json::scan_regions(raw, from, ce)?;
-            if again.last_program.is_some() {
-                program_region = again.last_program;
-                break;
-            }
-            match again.first_swallowing {
-                Some(s) => from = s.start + 1,
-                None => break,
-            }
-        }
-    }
-    if program_region.is_none() && starts_bracket {
-        program_region = regions.first;
-    }
-    if let Some(r) = program_region {
-        return json_program(raw, r, cs, ce, fixes);
-    }
-    if let Some(found) = dsl_program(raw, cs, ce, fenced, &mut fixes) {
-        return Ok(found);
-    }
-    if let Some(r) = regions.last_jsonish {
-        return json_program(raw, r, cs, ce, fixes);
-    }
-    Err(ExtractError::NoProgram {
-        reason: "the answer has neither a JSON program nor Repair skill calls; ask the model \
-                 to return only the program, as JSON ({\"steps\": [...]}) or one skill call \
-                 per line"
-            .to_string(),
-    })
-}
-
-/// Records a [`FixKind::Prose`] fix when `start..end` is not all of `cs..ce`.
-fn note_prose(fixes: &mut Fixes, cs: usize, ce: usize, start: usize, end: usize, what: &str) {
-    let before = start > cs;
-    let after = end < ce;
-    if !before && !after {
-        return;
-    }
-    let place = match (before, after) {
-        (true, true) => "before and after",
-        (true, false) => "before",
-        _ => "after",
-    };
-    let at = if before { cs } else { end };
-    fixes.push(FixKind::Prose, at, || {
-        format!("ignored the text {place} the {what}")
-    });
-}
-
-fn json_program(
-    raw: &str,
-    r: json::Region,
-    cs: usize,
-    ce: usize,
-    mut fixes: Fixes,
-) -> Result<Extracted, ExtractError> {
-    note_prose(&mut fixes, cs, ce, r.start, r.end, "JSON program");
-    let fixed = json::fix_json(raw, r.start, r.end, &mut fixes)?;
-    if let Err(e) = serde_json::from_str::<serde::de::IgnoredAny>(&fixed.text) {
-        let at = fixed
-            .map
-            .raw_offset(text_offset_of(&fixed.text, e.line(), e.column()));
-        let (line, col) = line_col(raw, at);
-        let full = e.to_string();
-        let suffix = format!(" at line {} column {}", e.line(), e.column());
-        let msg = full.strip_suffix(&suffix).unwrap_or(&full);
-        return Err(ExtractError::NoProgram {
-            reason: format!(
-                "the JSON could not be repaired: {msg} at line {line}, column {col} of the \
-                 answer; ask the model to return the complete program as valid JSON"
-            ),
-        });
-    }
-    Ok(Extracted {
-        text: fixed.text,
-        form: Form::Json,
-        fixes: fixes.finish(raw.len()),
-        offset: r.start,
-        map: fixed.map,
-    })
-}
-
-/// Byte offset of serde_json's 1-based line and column (its column counts bytes, and points
-/// at the offending byte, or just past the end for "EOF while parsing").
-fn text_offset_of(text: &str, line: usize, column: usize) -> usize {
-    let mut start = 0;
-    for _ in 1..line {
-        match text.get(start..).and_then(|s| s.find('\n')) {
-            Some(k) => start += k + 1,
-            None => break,
-        }
-    }
-    let mut at = (start + column.saturating_sub(1)).min(text.len());
-    while !text.is_char_boundary(at) {
-        at -= 1;
-    }
-    at
-}
-
-fn dsl_program(
-    raw: &str,
-    cs: usize,
-    ce: usize,
-    fenced: bool,
-    fixes: &mut Fixes,
-) -> Option<Extracted> {
-    let (start, end) = if fenced {
-        if !dsl::has_program_line(raw.get(cs..ce)?) {
-            return None;
-        }
-        (cs, ce)
-    } else {
-        let block = dsl::find_block(raw, cs, ce)?;
-        note_prose(fixes, cs, ce, block.start, block.end, "Repair lines");
-        if block.ignored_calls > 0 {
-            let n = block.ignored_calls;
-            let at = if block.start > cs { cs } else { block.end };
-            fixes.push(FixKind::Prose, at, || {
-                format!(
-                    "ignored {n} other skill call line{} separated from the program by prose",
-                    if n == 1 { "" } else { "s" }
-                )
-            });
-        }
-        (block.start, block.end)
-    };
-    let (text, map) = match dsl::normalize_quotes(raw, start, end, fixes) {
-        Some(changed) => changed,
-        None => (
-            raw.get(start..end)?.to_string(),
-            OffsetMap::starting_at(start, raw.len()),
-        ),
-    };
-    Some(Extracted {
-        text,
-        form: Form::Dsl,
-        fixes: std::mem::take(fixes).finish(raw.len()),
-        offset: start,
-        map,
-    })
-}

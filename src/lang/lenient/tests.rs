@@ -1044,7 +1044,7 @@ mod props {
         }
 
         fn string(&mut self, s: &str) {
-            if self.pick() % 2 == 0 {
+            if self.pick().is_multiple_of(2) {
                 self.out.push('\'');
                 for c in s.chars() {
                     match c {
@@ -1074,7 +1074,7 @@ mod props {
                         self.gap();
                         self.value(item);
                     }
-                    if !items.is_empty() && self.pick() % 2 == 0 {
+                    if !items.is_empty() && self.pick().is_multiple_of(2) {
                         self.out.push(',');
                     }
                     self.gap();
@@ -1092,7 +1092,7 @@ mod props {
                         self.gap();
                         self.value(item);
                     }
-                    if !map.is_empty() && self.pick() % 2 == 0 {
+                    if !map.is_empty() && self.pick().is_multiple_of(2) {
                         self.out.push(',');
                     }
                     self.gap();
@@ -1105,7 +1105,18 @@ mod props {
     }
 
     proptest! {
-        #![proptest_config(ProptestConfig::with_cases(256))]
+        // 256 cases by default; PROPTEST_CASES=10000 for a longer soak.
+        #![proptest_config(ProptestConfig::default())]
+
+        #[test]
+        fn swar_search_matches_the_naive_one(
+            hay in prop::collection::vec(prop::sample::select(vec![0u8, 1, b'"', b'\\', 0x80, 0xE2, 0xFF, b'a']), 0..100),
+            a in any::<u8>(),
+            b in prop::sample::select(vec![b'"', b'\\', 0xE2, 0]),
+        ) {
+            let naive = hay.iter().position(|&x| x == a || x == b);
+            prop_assert_eq!(super::super::lex::find_any(&hay, [a, b]), naive);
+        }
 
         #[test]
         fn never_panics_on_strings(raw in any::<String>()) {
@@ -1127,6 +1138,27 @@ mod props {
         fn soup_around_a_program_never_panics(before in soup(), after in soup()) {
             invariants(&format!("{before}\n```json\n{PROGRAM}\n```\n{after}"));
             invariants(&format!("{before}{PROGRAM}{after}"));
+        }
+
+        #[test]
+        fn mutated_realistic_answers_keep_the_invariants(
+            case in 0..CASES.len(),
+            edits in prop::collection::vec((0.0f64..1.0, 0usize..12, soup()), 1..6),
+        ) {
+            let mut raw = CASES.get(case).map_or("", |c| c.raw).to_string();
+            for (at, cut, insert) in edits {
+                let mut a = ((raw.len() as f64) * at) as usize;
+                while !raw.is_char_boundary(a) {
+                    a -= 1;
+                }
+                let mut b = (a + cut).min(raw.len());
+                while !raw.is_char_boundary(b) {
+                    b += 1;
+                }
+                let tail = insert.get(..insert.len().min(40)).unwrap_or("");
+                raw.replace_range(a..b, tail);
+            }
+            invariants(&raw);
         }
 
         #[test]
@@ -1195,4 +1227,109 @@ mod props {
             }
         }
     }
+}
+
+#[test]
+fn a_leading_unclosed_bracket_does_not_swallow_the_program() {
+    let raw = format!("[Note: the plan follows\n{PROGRAM}");
+    let (v, k) = json_of(&raw);
+    assert_eq!(v, program_value());
+    assert_eq!(k, ["prose"]);
+}
+
+#[test]
+fn step_objects_one_per_line_are_wrapped_in_an_array() {
+    let raw = "{\"step\": 1, \"skill\": \"relocalize_object\", \"arguments\": {\"object\": \"coke_can\"}}\n{\"step\": 2, \"skill\": \"retry_grasp\", \"arguments\": {\"object\": \"coke_can\"}}\n";
+    let ex = ok(raw);
+    assert_eq!(
+        value(&ex),
+        json!([
+            {"step": 1, "skill": "relocalize_object", "arguments": {"object": "coke_can"}},
+            {"step": 2, "skill": "retry_grasp", "arguments": {"object": "coke_can"}}
+        ])
+    );
+    assert_eq!(kinds(&ex), ["unbalanced-bracket", "missing-comma"]);
+    assert!(ex.fixes[0].message.contains("wrapped the 2 step objects"));
+    // In prose, with commas, and the last one cut off.
+    let raw = "Steps:\n{'skill': 'a'},\n{'skill': 'b'},\n{'skill': 'c', 'arg";
+    let (v, k) = json_of(raw);
+    assert_eq!(v, json!([{"skill": "a"}, {"skill": "b"}]));
+    assert_eq!(k[0], "prose");
+    assert!(
+        k.contains(&"unbalanced-bracket") && k.contains(&"truncated"),
+        "{k:?}"
+    );
+    // A whole program followed by a lone step is not a run: the program wins.
+    let raw = format!("{PROGRAM}\n{{\"step\": 3, \"skill\": \"x\"}}");
+    let (v, k) = json_of(&raw);
+    assert_eq!(v, program_value());
+    assert_eq!(k, ["prose"]);
+}
+
+#[test]
+fn a_repair_fence_is_read_as_repair_text() {
+    let raw = "```repair\nsay(\"{\\\"skill\\\": 1}\")\nrelease_object()\n```";
+    let ex = ok(raw);
+    assert_eq!(ex.form, Form::Dsl);
+    assert_eq!(ex.text, "say(\"{\\\"skill\\\": 1}\")\nrelease_object()");
+}
+
+#[test]
+fn number_formats_json_does_not_accept() {
+    let (v, k) =
+        json_of("{\"a\": .06, \"b\": 5., \"c\": +2, \"d\": -007.50, \"e\": 1.e3, \"f\": 0x1F}");
+    assert_eq!(
+        v,
+        json!({"a": 0.06, "b": 5, "c": 2, "d": -7.5, "e": 1e3, "f": "0x1F"})
+    );
+    assert_eq!(
+        k,
+        [
+            "number-format",
+            "number-format",
+            "number-format",
+            "number-format",
+            "number-format",
+            "unquoted-string"
+        ]
+    );
+}
+
+#[test]
+fn a_comment_before_the_json_is_a_comment_not_prose() {
+    let raw = format!("```json\n// the corrected plan\n{PROGRAM}\n```");
+    let ex = ok(&raw);
+    assert_eq!(ex.text, PROGRAM);
+    assert_eq!(ex.offset, raw.find('{').unwrap_or(0));
+    assert_eq!(kinds(&ex), ["code-fence", "comment"]);
+    let raw = format!("# Repair program\n{PROGRAM}");
+    let (_, k) = json_of(&raw);
+    assert_eq!(k, ["comment"]);
+}
+
+#[test]
+fn bulleted_and_numbered_step_objects_are_wrapped() {
+    let raw = "Steps:\n- {\"skill\": \"relocalize_object\", \"arguments\": {\"object\": \"coke_can\"}}\n- {\"skill\": \"retry_grasp\", \"arguments\": {\"object\": \"coke_can\"}}";
+    let (v, k) = json_of(raw);
+    assert_eq!(
+        v,
+        json!([{"skill": "relocalize_object", "arguments": {"object": "coke_can"}},
+               {"skill": "retry_grasp", "arguments": {"object": "coke_can"}}])
+    );
+    assert_eq!(k, ["prose", "unbalanced-bracket", "missing-comma"]);
+    let raw = "1. {\"skill\": \"a\"}\n2. {\"skill\": \"b\"}\n3. {\"skill\": \"c\"}";
+    let (v, _) = json_of(raw);
+    assert_eq!(v, json!([{"skill": "a"}, {"skill": "b"}, {"skill": "c"}]));
+}
+
+#[test]
+fn a_bracketed_title_before_skill_calls_is_not_json() {
+    let raw = "[Repaired plan]\nrelocalize_object(coke_can)\nretry_grasp(coke_can)";
+    let ex = ok(raw);
+    assert_eq!(ex.form, Form::Dsl);
+    assert_eq!(
+        ex.text,
+        "relocalize_object(coke_can)\nretry_grasp(coke_can)"
+    );
+    assert_eq!(kinds(&ex), ["prose"]);
 }

@@ -1,163 +1,15 @@
-//! Bracket regions in prose, and the one-pass fixer that turns lenient JSON into strict JSON.
+//! The one-pass repair that turns lenient JSON into strict JSON.
 //!
-//! Both walk the tokens of [`super::lex::Lexer`] with the same bracket rule, so the region
-//! the scanner cuts out is exactly the value the fixer closes:
-//! a closer pops the innermost matching opener (implicitly closing anything opened after it);
-//! a closer that matches no open bracket is ignored.
+//! A small state machine over the tokens of [`super::lex::Lexer`] (one frame per open
+//! bracket) writes the output as it goes. Commas and whitespace are held back until the next
+//! token shows whether the comma was trailing (dropped) or a comma was missing (inserted
+//! before the whitespace). Text that needs no change is copied in long slices. Anything the
+//! machine cannot repair without inventing a value is written as it is, so that serde_json,
+//! which validates the result, names the real problem at the right place.
 
 use super::lex::{CommentStyle, Lexer, Quote, Tok, Token};
+use super::region::{Region, Shape, closer_of, is_word, opener_of};
 use super::{ExtractError, FixKind, Fixes, MAX_NESTING, OffsetMap, line_col, snippet};
-
-/// A top-level bracket region: from a `{` or `[` to its matching closer (or the end).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub(super) struct Region {
-    /// Position of the opening bracket.
-    pub start: usize,
-    /// Position just after the closing bracket, or the end of the text when unclosed.
-    pub end: usize,
-    /// How many `skill` / `steps` words (keys or strings) it contains.
-    pub markers: usize,
-    /// Whether it opens like JSON: `{"…`, `{key:`, `[{`, `["…`, `[]`, `{}`.
-    pub jsonish: bool,
-}
-
-/// Whether a key or string is one of the words that mark a Repair program.
-fn is_marker(word: &str) -> bool {
-    let w = word.trim();
-    w.eq_ignore_ascii_case("skill") || w.eq_ignore_ascii_case("steps")
-}
-
-/// The closer's opener.
-fn opener_of(close: u8) -> u8 {
-    if close == b'}' { b'{' } else { b'[' }
-}
-
-/// The opener's closer.
-fn closer_of(open: u8) -> u8 {
-    if open == b'{' { b'}' } else { b']' }
-}
-
-/// Scans the region opened by the bracket at `start` (which must be `{` or `[`).
-///
-/// Errors with [`ExtractError::TooDeep`] as soon as the nesting passes [`MAX_NESTING`]: the
-/// scan stops there, so adversarial input cannot make it slow.
-pub(super) fn scan_region(raw: &str, start: usize, end: usize) -> Result<Region, ExtractError> {
-    let mut stack: Vec<u8> = Vec::with_capacity(8);
-    let mut markers = 0usize;
-    // Significant tokens seen after the opening bracket, for the `jsonish` test.
-    let mut first: Option<Tok> = None;
-    let mut jsonish: Option<bool> = None;
-    let mut open_byte = b'{';
-    for t in Lexer::new(raw, start, end) {
-        let significant = !matches!(t.tok, Tok::Space { .. } | Tok::Comment(_));
-        if significant && !stack.is_empty() && jsonish.is_none() {
-            match first {
-                None => {
-                    let decided = match t.tok {
-                        Tok::Str { .. } | Tok::Open(_) | Tok::Close(_) => Some(true),
-                        Tok::Bare if open_byte == b'{' => None,
-                        _ => Some(false),
-                    };
-                    jsonish = decided;
-                    first = Some(t.tok);
-                }
-                Some(_) => jsonish = Some(t.tok == Tok::Colon),
-            }
-        }
-        match t.tok {
-            Tok::Open(b) => {
-                if stack.is_empty() {
-                    open_byte = b;
-                }
-                stack.push(b);
-                if stack.len() > MAX_NESTING {
-                    return Err(ExtractError::TooDeep {
-                        depth: stack.len(),
-                        max: MAX_NESTING,
-                    });
-                }
-            }
-            Tok::Close(b) => {
-                let want = opener_of(b);
-                if let Some(k) = stack.iter().rposition(|&o| o == want) {
-                    stack.truncate(k);
-                    if stack.is_empty() {
-                        return Ok(Region {
-                            start,
-                            end: t.end,
-                            markers,
-                            jsonish: jsonish.unwrap_or(false),
-                        });
-                    }
-                }
-            }
-            Tok::Str {
-                body_start,
-                body_end,
-                ..
-            } => {
-                if raw.get(body_start..body_end).is_some_and(is_marker) {
-                    markers += 1;
-                }
-            }
-            Tok::Bare => {
-                if raw.get(t.start..t.end).is_some_and(is_marker) {
-                    markers += 1;
-                }
-            }
-            _ => {}
-        }
-    }
-    Ok(Region {
-        start,
-        end,
-        markers,
-        jsonish: jsonish.unwrap_or(false),
-    })
-}
-
-/// What a scan of prose found: the regions the choice rule may pick, without storing them all.
-#[derive(Debug, Default, Clone, Copy)]
-pub(super) struct Regions {
-    /// The first region of all (used when the text itself starts with a bracket).
-    pub first: Option<Region>,
-    /// The last region that opens like JSON and contains a marker.
-    pub last_program: Option<Region>,
-    /// The first region that contains a marker but does not open like JSON (a prose bracket
-    /// such as `[see below` that swallowed the program).
-    pub first_swallowing: Option<Region>,
-    /// The last region that opens like JSON, marker or not.
-    pub last_jsonish: Option<Region>,
-}
-
-/// Scans `raw[start..end]` for top-level bracket regions, in one linear pass: after a region
-/// ends, the search resumes behind it, never inside it.
-pub(super) fn scan_regions(raw: &str, start: usize, end: usize) -> Result<Regions, ExtractError> {
-    let mut found = Regions::default();
-    let bytes = raw.as_bytes();
-    let mut i = start;
-    while i < end {
-        let Some(rel) = bytes
-            .get(i..end)
-            .and_then(|b| b.iter().position(|&c| c == b'{' || c == b'['))
-        else {
-            break;
-        };
-        let at = i + rel;
-        let r = scan_region(raw, at, end)?;
-        found.first.get_or_insert(r);
-        if r.jsonish {
-            found.last_jsonish = Some(r);
-            if r.markers > 0 {
-                found.last_program = Some(r);
-            }
-        } else if r.markers > 0 && found.first_swallowing.is_none() {
-            found.first_swallowing = Some(r);
-        }
-        i = r.end.max(at + 1);
-    }
-    Ok(found)
-}
 
 /// Parser state of one open container.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -174,6 +26,7 @@ enum St {
     Next,
 }
 
+/// One open container.
 #[derive(Debug, Clone, Copy)]
 struct Frame {
     open: u8,
@@ -195,12 +48,15 @@ enum Slot {
     Value,
 }
 
-/// The fixer's result: strict JSON text (not yet validated) and its offset map.
+/// The fixer's result: strict JSON text (not yet validated), its offset map, and the region
+/// of the raw text it came from.
 pub(super) struct Fixed {
     pub text: String,
     pub map: OffsetMap,
+    pub region: Region,
 }
 
+/// The repair pass's state.
 struct Fixer<'a, 'f> {
     raw: &'a str,
     end: usize,
@@ -208,20 +64,30 @@ struct Fixer<'a, 'f> {
     map: OffsetMap,
     stack: Vec<Frame>,
     pending_comma: Option<usize>,
-    pending_ws: String,
-    pending_ws_raw: usize,
+    /// Raw text emitted unchanged but not yet copied into `out` (see `emit_raw`).
+    span: (usize, usize),
+    /// Whitespace held back until the next token: raw ranges, and whether each is plain.
+    pending_ws: Vec<(usize, usize, bool)>,
+    shape: Shape,
+    region_end: usize,
     /// The last significant token was a scalar that the end of the input may have cut.
     partial_last: bool,
     done: bool,
+    /// The output is wrapped in an array of the fixer's own (a run of step objects).
+    wrapped: bool,
+    /// How many objects were completed inside that array.
+    wrapped_count: usize,
     fixes: &'f mut Fixes,
 }
 
 /// Rewrites the bracket region `raw[start..end]` as strict JSON in one pass, recording every
-/// repair in `fixes`. The result is validated by the caller.
+/// repair in `fixes`; with `wrap`, the region is a run of step objects and is put in an
+/// array. The result is validated by the caller.
 pub(super) fn fix_json(
     raw: &str,
     start: usize,
     end: usize,
+    wrap: bool,
     fixes: &mut Fixes,
 ) -> Result<Fixed, ExtractError> {
     let mut f = Fixer {
@@ -231,39 +97,99 @@ pub(super) fn fix_json(
         map: OffsetMap::starting_at(start, raw.len()),
         stack: Vec::with_capacity(8),
         pending_comma: None,
-        pending_ws: String::new(),
-        pending_ws_raw: start,
+        span: (start, start),
+        pending_ws: Vec::new(),
+        shape: Shape::default(),
+        region_end: end,
         partial_last: false,
         done: false,
+        wrapped: wrap,
+        wrapped_count: 0,
         fixes,
     };
+    if wrap {
+        // The array the run of objects should have been in; it is closed in `finish`.
+        f.emit_synth("[", start);
+        f.stack.push(Frame {
+            open: b'[',
+            st: St::First,
+            elem_out: f.out_len(),
+            elem_raw: start,
+            key_is_steps: false,
+            holds_steps: true,
+        });
+    }
     for t in Lexer::new(raw, start, end) {
+        f.shape.see(raw, &t, f.stack.len());
+        f.token(t)?;
         if f.done {
+            // The value that started at `start` is complete: what follows is not part of it.
+            f.region_end = t.end;
             break;
         }
-        f.token(t)?;
     }
     f.finish();
+    f.materialize();
+    if wrap {
+        let count = f.wrapped_count;
+        f.fixes.push(FixKind::UnbalancedBracket, start, || {
+            format!("wrapped the {count} step objects in `[` … `]` (they were not in an array)")
+        });
+    }
+    let region = f.shape.region(start, f.region_end);
     Ok(Fixed {
         text: f.out,
         map: f.map,
+        region,
     })
 }
 
 impl Fixer<'_, '_> {
-    fn slice(&self, a: usize, b: usize) -> &str {
-        self.raw.get(a..b).unwrap_or("")
+    /// Length of the output, the raw span not yet copied included.
+    #[inline(always)]
+    fn out_len(&self) -> usize {
+        self.out.len() + (self.span.1 - self.span.0)
     }
 
+    /// Copies the pending raw span into the output.
+    fn materialize(&mut self) {
+        let (a, b) = self.span;
+        if a < b {
+            let s = self.raw.get(a..b).unwrap_or("");
+            self.out.push_str(s);
+        }
+        self.span = (b, b);
+    }
+
+    /// Emits `raw[a..b]` unchanged. Consecutive raw pieces are only recorded as one span and
+    /// copied when something else must be written: an answer without fixes is copied once.
+    #[inline(always)]
     fn emit_raw(&mut self, a: usize, b: usize) {
-        self.map.mark(self.out.len(), a);
-        let s = self.raw.get(a..b).unwrap_or("");
-        self.out.push_str(s);
+        if self.span.0 < self.span.1 && self.span.1 == a {
+            self.span.1 = b;
+        } else {
+            self.start_span(a, b);
+        }
     }
 
+    fn start_span(&mut self, a: usize, b: usize) {
+        self.materialize();
+        self.map.mark(self.out.len(), a);
+        self.span = (a, b);
+    }
+
+    /// Emits text of the fixer's own, standing for the raw text at `raw_at`.
     fn emit_synth(&mut self, s: &str, raw_at: usize) {
+        self.materialize();
         self.map.mark(self.out.len(), raw_at);
         self.out.push_str(s);
+    }
+
+    /// The output, for writing into directly (everything pending copied first).
+    fn out_at(&mut self, raw_at: usize) -> &mut String {
+        self.materialize();
+        self.map.mark(self.out.len(), raw_at);
+        &mut self.out
     }
 
     /// Emits the held-back comma and whitespace before a token at `at`; `insert_comma`
@@ -278,27 +204,28 @@ impl Fixer<'_, '_> {
     }
 
     fn flush_ws(&mut self) {
-        if !self.pending_ws.is_empty() {
-            self.map.mark(self.out.len(), self.pending_ws_raw);
-            self.out.push_str(&self.pending_ws);
-            self.pending_ws.clear();
+        let mut i = 0;
+        while let Some(&(a, b, plain)) = self.pending_ws.get(i) {
+            if plain {
+                self.emit_raw(a, b);
+            } else {
+                let s = self.raw.get(a..b).unwrap_or("");
+                self.out_at(a)
+                    .extend(s.chars().map(|c| if c.is_ascii() { c } else { ' ' }));
+            }
+            i += 1;
         }
+        self.pending_ws.clear();
     }
 
     fn token(&mut self, t: Token) -> Result<(), ExtractError> {
+        if t.ws < t.start {
+            self.pending_ws.push((t.ws, t.start, true));
+        }
         match t.tok {
             Tok::Space { plain } => {
-                if self.pending_ws.is_empty() {
-                    self.pending_ws_raw = t.start;
-                }
-                let s = self.raw.get(t.start..t.end).unwrap_or("");
-                if plain {
-                    self.pending_ws.push_str(s);
-                } else {
-                    for c in s.chars() {
-                        self.pending_ws
-                            .push(if c.is_ascii_whitespace() { c } else { ' ' });
-                    }
+                self.pending_ws.push((t.start, t.end, plain));
+                if !plain {
                     self.fixes.push(FixKind::Whitespace, t.start, || {
                         "replaced a non-ASCII space with a plain space".to_string()
                     });
@@ -324,12 +251,12 @@ impl Fixer<'_, '_> {
             Tok::Close(b) => self.on_close(t, b),
             Tok::Colon => self.on_colon(t),
             Tok::Comma => self.on_comma(t),
-            Tok::Str {
-                quote,
-                body_start,
-                body_end,
-                closed,
-            } => self.on_string(t, quote, body_start, body_end, closed),
+            Tok::Str { quote, close } => {
+                let (a, b) = t.body();
+                self.on_string(t, quote, a, b, close > 0);
+            }
+            // List markers (`-`, `1.`) between the objects of a wrapped run.
+            Tok::Bare if self.wrapped && self.stack.len() == 1 => {}
             Tok::Bare => self.on_bare(t),
             Tok::Space { .. } | Tok::Comment(_) => {}
         }
@@ -351,7 +278,7 @@ impl Fixer<'_, '_> {
                         format!("inserted a missing comma before {}", snippet(token, 24))
                     });
                 }
-                let elem_out = self.out.len();
+                let elem_out = self.out_len();
                 if let Some(f) = self.stack.last_mut() {
                     f.elem_out = elem_out;
                     f.elem_raw = t.start;
@@ -398,7 +325,10 @@ impl Fixer<'_, '_> {
             None => true,
             Some(p) => b == b'[' && p.open == b'{' && p.key_is_steps,
         };
-        if !self.stack.is_empty() {
+        if self.stack.is_empty() {
+            // Whitespace before the root (after a leading comment) is not part of the text.
+            self.pending_ws.clear();
+        } else {
             self.place(t, true);
             if let Some(p) = self.stack.last_mut() {
                 p.st = St::Value;
@@ -408,7 +338,7 @@ impl Fixer<'_, '_> {
         self.stack.push(Frame {
             open: b,
             st: St::First,
-            elem_out: self.out.len(),
+            elem_out: self.out_len(),
             elem_raw: t.end,
             key_is_steps: false,
             holds_steps,
@@ -443,6 +373,9 @@ impl Fixer<'_, '_> {
             self.emit_raw(raw_at, raw_at + 1);
         }
         self.stack.pop();
+        if self.wrapped && self.stack.len() == 1 {
+            self.wrapped_count += 1;
+        }
         self.value_done();
     }
 
@@ -525,6 +458,7 @@ impl Fixer<'_, '_> {
                     self.emit_raw(t.start, t.end);
                 } else {
                     self.emit_synth("\"", t.start);
+                    self.materialize();
                     self.map.mark(self.out.len(), body_start);
                     write_body(&mut self.out, body, body_start, true, self.fixes);
                     self.emit_synth("\"", body_end);
@@ -551,6 +485,7 @@ impl Fixer<'_, '_> {
                     });
                 }
                 self.emit_synth("\"", t.start);
+                self.materialize();
                 self.map.mark(self.out.len(), body_start);
                 write_body(&mut self.out, body, body_start, false, self.fixes);
                 self.emit_synth("\"", body_end);
@@ -558,7 +493,7 @@ impl Fixer<'_, '_> {
         }
         match slot {
             Slot::Key => {
-                let steps = body.trim() == "steps";
+                let steps = is_word(body, "steps", false);
                 if let Some(f) = self.stack.last_mut() {
                     f.st = St::Colon;
                     f.key_is_steps = steps;
@@ -573,13 +508,14 @@ impl Fixer<'_, '_> {
 
     fn on_bare(&mut self, t: Token) {
         let slot = self.place(t, false);
-        let word = self.slice(t.start, t.end).to_string();
+        let raw = self.raw;
+        let word = raw.get(t.start..t.end).unwrap_or("");
         match slot {
             Slot::Key => {
                 self.fixes.push(FixKind::UnquotedKey, t.start, || {
-                    format!("added quotes around the key `{}`", snippet(&word, 24))
+                    format!("added quotes around the key `{}`", snippet(word, 24))
                 });
-                self.emit_quoted(&word, t.start);
+                self.emit_quoted(word, t.start);
                 let steps = word == "steps";
                 if let Some(f) = self.stack.last_mut() {
                     f.st = St::Colon;
@@ -588,30 +524,33 @@ impl Fixer<'_, '_> {
                 self.partial_last = true;
             }
             Slot::Value => {
-                let python = match word.as_str() {
+                let python = match word {
                     "True" => Some("true"),
                     "False" => Some("false"),
                     "None" => Some("null"),
                     _ => None,
                 };
-                if matches!(word.as_str(), "true" | "false" | "null") {
+                if matches!(word, "true" | "false" | "null") {
                     self.emit_raw(t.start, t.end);
                 } else if let Some(js) = python {
                     self.fixes.push(FixKind::PythonLiteral, t.start, || {
                         format!("replaced Python `{word}` with JSON `{js}`")
                     });
                     self.emit_synth(js, t.start);
-                } else if is_json_number(&word) {
+                } else if is_json_number(word) {
                     self.emit_raw(t.start, t.end);
+                    self.partial_last = true;
+                } else if let Some(number) = normalize_number(word) {
+                    self.fixes.push(FixKind::NumberFormat, t.start, || {
+                        format!("rewrote the number `{word}` as `{number}`")
+                    });
+                    self.emit_synth(&number, t.start);
                     self.partial_last = true;
                 } else {
                     self.fixes.push(FixKind::UnquotedString, t.start, || {
-                        format!(
-                            "added quotes around the bare value `{}`",
-                            snippet(&word, 24)
-                        )
+                        format!("added quotes around the bare value `{}`", snippet(word, 24))
                     });
-                    self.emit_quoted(&word, t.start);
+                    self.emit_quoted(word, t.start);
                     self.partial_last = true;
                 }
                 self.value_done();
@@ -621,10 +560,10 @@ impl Fixer<'_, '_> {
 
     fn emit_quoted(&mut self, word: &str, at: usize) {
         self.emit_synth("\"", at);
-        self.map.mark(self.out.len(), at);
+        let out = self.out_at(at);
         // A bare word has no escapes: a backslash in it is a literal backslash.
         for c in word.chars() {
-            push_escaped(&mut self.out, c);
+            push_escaped(out, c);
         }
         self.emit_synth("\"", at + word.len());
     }
@@ -633,6 +572,19 @@ impl Fixer<'_, '_> {
     /// inventing values for it (see the module documentation of `lenient`).
     fn finish(&mut self) {
         if self.done || self.stack.is_empty() {
+            return;
+        }
+        if self.wrapped
+            && self.stack.len() == 1
+            && !self.partial_last
+            && self.stack.first().is_some_and(|f| f.st != St::Value)
+        {
+            // The wrapping array is all that is open: nothing was cut, close it quietly.
+            self.pending_comma = None;
+            self.pending_ws.clear();
+            self.stack.clear();
+            self.emit_synth("]", self.end);
+            self.done = true;
             return;
         }
         let n = self.stack.len();
@@ -683,6 +635,7 @@ impl Fixer<'_, '_> {
     }
 
     fn cut_output(&mut self, at: usize) {
+        self.materialize();
         // `at` is a length the output had earlier, so it is a character boundary.
         if self.out.is_char_boundary(at) {
             self.out.truncate(at);
@@ -788,6 +741,47 @@ fn write_body(
             c => out.push(c),
         }
     }
+}
+
+/// A number JSON does not accept but a model may write (`.5`, `5.`, `+5`, `007`), in JSON's
+/// spelling; `None` for anything else (hexadecimal, `NaN`… stay bare values).
+fn normalize_number(word: &str) -> Option<String> {
+    let (neg, rest) = match word.as_bytes().first() {
+        Some(b'-') => (true, word.get(1..)?),
+        Some(b'+') => (false, word.get(1..)?),
+        _ => (false, word),
+    };
+    let (mantissa, exponent) = match rest.find(['e', 'E']) {
+        Some(k) => (rest.get(..k)?, Some(rest.get(k + 1..)?)),
+        None => (rest, None),
+    };
+    let (int, frac) = match mantissa.split_once('.') {
+        Some((i, f)) => (i, f),
+        None => (mantissa, ""),
+    };
+    let all_digits = |s: &str| s.bytes().all(|b| b.is_ascii_digit());
+    if (int.is_empty() && frac.is_empty()) || !all_digits(int) || !all_digits(frac) {
+        return None;
+    }
+    let mut out = String::with_capacity(word.len() + 1);
+    if neg {
+        out.push('-');
+    }
+    let int = int.trim_start_matches('0');
+    out.push_str(if int.is_empty() { "0" } else { int });
+    if !frac.is_empty() {
+        out.push('.');
+        out.push_str(frac);
+    }
+    if let Some(e) = exponent {
+        let digits = e.strip_prefix(['+', '-']).unwrap_or(e);
+        if digits.is_empty() || !all_digits(digits) {
+            return None;
+        }
+        out.push('e');
+        out.push_str(e);
+    }
+    (is_json_number(&out) && out != word).then_some(out)
 }
 
 /// JSON's number grammar: `-?(0|[1-9][0-9]*)(\.[0-9]+)?([eE][+-]?[0-9]+)?`.
