@@ -8,7 +8,7 @@ use render_support::{put_into_scene, put_on_scene};
 use vlamotor::render::{
     CameraPerturbation, CameraView, Frame, PinholeCamera, RenderError, RenderOptions,
     RenderWarning, SEG_BACKGROUND, SEG_ROBOT, SEG_TABLE, SheetOptions, World, WristMount,
-    contact_sheet, stand_in,
+    contact_sheet,
 };
 use vlamotor::scene::Scene;
 
@@ -76,7 +76,7 @@ fn depth_of_a_slanted_view_is_z_depth() {
 #[test]
 fn object_centres_carry_their_ids() {
     for scene in [put_on_scene(), put_into_scene()] {
-        let world = World::new(&scene, Some(&stand_in::panda_ready())).unwrap();
+        let world = World::new(&scene, Some(&render_support::panda_ready())).unwrap();
         for view in [CameraView::Front, CameraView::Top, CameraView::Side] {
             let camera = PinholeCamera::view(view, &scene, 224, 224).unwrap();
             let frame = render(&world, &camera);
@@ -219,7 +219,7 @@ fn lighting_scales_brightness() {
 #[test]
 fn images_do_not_depend_on_the_thread_count() {
     let scene = put_into_scene();
-    let world = World::new(&scene, Some(&stand_in::panda_ready())).unwrap();
+    let world = World::new(&scene, Some(&render_support::panda_ready())).unwrap();
     let camera = PinholeCamera::view(CameraView::Front, &scene, 100, 70).unwrap();
     let with = |threads| {
         world
@@ -336,7 +336,7 @@ fn bad_parameters_are_errors_not_images() {
             b: [0.0, 0.0, 1.0],
             radius: -0.1,
         }],
-        boxes: vec![],
+        ..Default::default()
     };
     assert!(matches!(
         World::new(&scene, Some(&robot)),
@@ -347,9 +347,9 @@ fn bad_parameters_are_errors_not_images() {
 #[test]
 fn wrist_camera_sees_the_gripper_and_the_table() {
     let scene = put_on_scene();
-    let world = World::new(&scene, Some(&stand_in::panda_ready())).unwrap();
+    let world = World::new(&scene, Some(&render_support::panda_ready())).unwrap();
     let camera = PinholeCamera::wrist(
-        &stand_in::panda_ready_hand(),
+        &render_support::ready_hand(),
         &WristMount::panda_default(96, 96),
     )
     .unwrap();
@@ -368,7 +368,7 @@ fn wrist_camera_sees_the_gripper_and_the_table() {
 #[test]
 fn contact_sheet_of_rendered_frames() {
     let scene = put_on_scene();
-    let world = World::new(&scene, Some(&stand_in::panda_ready())).unwrap();
+    let world = World::new(&scene, Some(&render_support::panda_ready())).unwrap();
     let frames: Vec<Frame> = (0..5)
         .map(|k| {
             let camera = PinholeCamera::view(CameraView::Front, &scene, 64, 48)
@@ -440,7 +440,7 @@ mod never_panics {
             scale in any_f64(),
         ) {
             let scene = put_into_scene();
-            let world = World::new(&scene, Some(&stand_in::panda_ready())).unwrap();
+            let world = World::new(&scene, Some(&render_support::panda_ready())).unwrap();
             let camera = PinholeCamera::look_at(eye, target, fov, width, height)
                 .and_then(|c| c.perturbed(&CameraPerturbation { shift, rotation_deg: rot }));
             if let Ok(camera) = camera {

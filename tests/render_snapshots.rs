@@ -6,11 +6,10 @@ mod render_support;
 use render_support::{check_reference, put_into_scene, put_on_scene};
 use vlamotor::render::{
     CameraPerturbation, CameraView, PinholeCamera, RenderOptions, RgbImage, World, WristMount,
-    stand_in,
 };
 
 fn world_with_arm(scene: &vlamotor::scene::Scene) -> World {
-    World::new(scene, Some(&stand_in::panda_ready())).unwrap()
+    World::new(scene, Some(&render_support::panda_ready())).unwrap()
 }
 
 fn render(world: &World, camera: &PinholeCamera) -> vlamotor::render::Frame {
@@ -74,7 +73,7 @@ fn wrist_view() {
     let scene = put_on_scene();
     let world = world_with_arm(&scene);
     let camera = PinholeCamera::wrist(
-        &stand_in::panda_ready_hand(),
+        &render_support::ready_hand(),
         &WristMount::panda_default(64, 48),
     )
     .unwrap();
@@ -119,7 +118,7 @@ fn previews() {
     cameras.push((
         "wrist",
         PinholeCamera::wrist(
-            &stand_in::panda_ready_hand(),
+            &render_support::ready_hand(),
             &WristMount::panda_default(320, 240),
         )
         .unwrap(),

@@ -9,12 +9,17 @@ use serde_json::json;
 
 use vlamotor::fsio::write_atomic;
 use vlamotor::render::{
-    CameraView, Perturbation, PerturbationRanges, PinholeCamera, RenderOptions, World, stand_in,
+    CameraView, Perturbation, PerturbationRanges, PinholeCamera, RenderOptions, RobotGeometry,
+    World,
 };
+use vlamotor::robot::Robot;
 use vlamotor::scene::Scene;
 
+/// The gripper opening drawn: scenes start with the gripper fully open (8 cm).
+const START_GRIPPER_WIDTH: f64 = 0.08;
+
 use super::Format;
-use super::output::{Outcome, print_json};
+use super::output::{Outcome, outln, print_json};
 
 /// Which viewpoint to render from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum, Default)]
@@ -74,6 +79,9 @@ pub struct RenderArgs {
     /// Skip shadow rays.
     #[arg(long)]
     pub no_shadows: bool,
+    /// Leave the robot out (it is drawn at the scene's start joints otherwise).
+    #[arg(long)]
+    pub no_robot: bool,
     /// Output format of the summary on stdout (`human` prints nothing on success).
     #[arg(long, value_enum, default_value_t)]
     pub format: Format,
@@ -89,9 +97,12 @@ pub fn run(args: RenderArgs) -> Result<Outcome> {
         args.height,
         args.perturb_seed,
     )?;
-    // The arm is not drawn yet: posing it from the scene's joints needs the robot module's
-    // forward kinematics, which this build does not have.
-    let world = World::new(&scene, None)?;
+    let robot = if args.no_robot {
+        None
+    } else {
+        Some(start_arm(&scene, &args.scene)?)
+    };
+    let world = World::new(&scene, robot.as_ref())?;
     let options = RenderOptions {
         lighting_scale: perturbation.lighting_scale,
         shadows: !args.no_shadows,
@@ -131,6 +142,31 @@ pub fn run(args: RenderArgs) -> Result<Outcome> {
         }))?;
     }
     Ok(Outcome::Ok)
+}
+
+/// The scene's robot (its URDF, relative to the scene file, or the embedded Panda) at its
+/// start joints with the gripper open.
+fn start_arm(scene: &Scene, scene_path: &Path) -> Result<RobotGeometry> {
+    let robot = match &scene.robot.urdf {
+        Some(urdf) => {
+            let path = scene_path
+                .parent()
+                .map_or_else(|| PathBuf::from(urdf), |dir| dir.join(urdf));
+            Robot::from_urdf_path(&path, None).map_err(|e| {
+                miette::miette!(
+                    help = "the scene's robot.urdf is read relative to the scene file; pass --no-robot to render without it",
+                    "{e}"
+                )
+            })?
+        }
+        None => Robot::panda(),
+    };
+    Ok(RobotGeometry::posed(
+        &robot,
+        &scene.robot.start_joints(),
+        START_GRIPPER_WIDTH,
+        scene.robot.base,
+    )?)
 }
 
 /// The camera of a view at the requested size, perturbed when a seed is given.
@@ -181,7 +217,7 @@ pub struct BenchRenderArgs {
     /// Worker threads (0: the machine's parallelism).
     #[arg(long, default_value_t = 0)]
     pub threads: usize,
-    /// Leave out the stand-in arm (12 capsules, 2 finger boxes).
+    /// Leave out the arm (the Panda at its ready pose: 12 capsules, 2 finger boxes).
     #[arg(long)]
     pub no_robot: bool,
     /// Output format.
@@ -198,7 +234,16 @@ pub fn bench(args: BenchRenderArgs) -> Result<Outcome> {
         ))
         .into_diagnostic()?,
     };
-    let robot = (!args.no_robot).then(stand_in::panda_ready);
+    let robot = if args.no_robot {
+        None
+    } else {
+        Some(RobotGeometry::posed(
+            &Robot::panda(),
+            &scene.robot.start_joints(),
+            START_GRIPPER_WIDTH,
+            scene.robot.base,
+        )?)
+    };
     let world = World::new(&scene, robot.as_ref())?;
     let camera = PinholeCamera::view(CameraView::Front, &scene, args.width, args.height)?;
     let options = RenderOptions {
@@ -223,7 +268,7 @@ pub fn bench(args: BenchRenderArgs) -> Result<Outcome> {
             "threads": args.threads, "robot": !args.no_robot,
             "median_ms": median, "mean_ms": mean, "min_ms": min,
         }))?,
-        Format::Human => println!(
+        Format::Human => outln!(
             "render {}×{} ({} frames): median {median:.3} ms, mean {mean:.3} ms, min {min:.3} ms",
             args.width,
             args.height,

@@ -2,8 +2,9 @@
 //!
 //! **What it draws.** The table (a checkered box), the scene's objects (boxes, upright
 //! cylinders, spheres, containers as five boxes) and, when given, the robot as primitives
-//! already posed in the world ([`RobotGeometry`]: link capsules and finger boxes, from
-//! forward kinematics elsewhere; this module knows no kinematics).
+//! already posed in the world ([`RobotGeometry`]: link capsules, finger boxes). The tracer
+//! knows no kinematics; [`RobotGeometry::posed`] builds the primitives from the robot
+//! model's forward kinematics at a joint configuration.
 //!
 //! **How.** Ray casting against the analytic solids ([`primitives`]), not triangle
 //! rasterisation: every shape here has a closed-form ray intersection, so images are
@@ -27,6 +28,7 @@
 //! a seeded sampler. **Wrist cameras**: [`PinholeCamera::wrist`] from a hand pose.
 //! **Contact sheets** ([`sheet`]): frames in a grid with captions in a built-in font.
 
+mod arm;
 pub mod camera;
 pub mod font;
 pub mod image;
@@ -34,18 +36,18 @@ pub mod perturb;
 mod primitives;
 mod shadow;
 pub mod sheet;
-pub mod stand_in;
 mod trace;
 mod world;
 
+pub use arm::link_pose;
 pub use camera::{CameraView, MAX_IMAGE_SIDE, PinholeCamera, WristMount};
 pub use image::{DepthImage, RgbImage, SegImage, differing_fraction};
 pub use perturb::{CameraPerturbation, Perturbation, PerturbationRanges, SplitMix64};
 pub use sheet::{SheetOptions, contact_sheet};
 pub use trace::{Frame, RenderOptions};
 pub use world::{
-    Capsule, Instance, InstanceKind, InstanceMap, OrientedBox, RobotGeometry, SEG_BACKGROUND,
-    SEG_FIRST_OBJECT, SEG_ROBOT, SEG_TABLE, World,
+    Capsule, Instance, InstanceKind, InstanceMap, OrientedBox, OrientedCylinder, RobotGeometry,
+    SEG_BACKGROUND, SEG_FIRST_OBJECT, SEG_ROBOT, SEG_TABLE, World,
 };
 
 /// Why nothing could be rendered. Every variant is a parameter a user controls.

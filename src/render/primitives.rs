@@ -43,10 +43,13 @@ pub(crate) enum Solid {
         /// Half extents along the box's own axes.
         half: Vector3<f64>,
     },
-    /// A cylinder standing upright along world z, with flat caps.
+    /// A cylinder along its own z axis, with flat caps (scene cylinders stand upright:
+    /// `world_to_local` is the identity).
     Cylinder {
         /// Centre of the bounding box.
         center: Vector3<f64>,
+        /// Rotation taking world offsets into the cylinder frame.
+        world_to_local: Matrix3<f64>,
         /// Radius.
         radius: f64,
         /// Half of the height.
@@ -94,9 +97,18 @@ impl Solid {
             } => intersect_box(ray, center, &world_to_local, half, t_max),
             Solid::Cylinder {
                 center,
+                world_to_local,
                 radius,
                 half_height,
-            } => intersect_cylinder(ray, center, radius, half_height, t_max),
+            } => {
+                let local = Ray {
+                    origin: world_to_local * (ray.origin - center),
+                    dir: world_to_local * ray.dir,
+                };
+                let mut hit = intersect_cylinder(&local, radius, half_height, t_max)?;
+                hit.normal = world_to_local.transpose() * hit.normal;
+                Some(hit)
+            }
             Solid::Sphere { center, radius } => {
                 intersect_sphere(ray.origin - center, ray.dir, radius, t_max)
             }
@@ -117,10 +129,11 @@ impl Solid {
             }
             Solid::Cylinder {
                 center,
+                world_to_local,
                 radius,
                 half_height,
             } => {
-                let q = p - center;
+                let q = world_to_local * (p - center);
                 q.x * q.x + q.y * q.y < radius * radius && q.z.abs() < half_height
             }
             Solid::Sphere { center, radius } => (p - center).norm_squared() < radius * radius,
@@ -147,14 +160,18 @@ impl Solid {
             }
             Solid::Cylinder {
                 center,
+                world_to_local,
                 radius,
                 half_height,
-            } => corners(
-                center,
-                Vector3::x() * radius,
-                Vector3::y() * radius,
-                Vector3::z() * half_height,
-            ),
+            } => {
+                let axes = world_to_local.transpose();
+                corners(
+                    center,
+                    axes.column(0) * radius,
+                    axes.column(1) * radius,
+                    axes.column(2) * half_height,
+                )
+            }
             Solid::Sphere { center, radius } => corners(
                 center,
                 Vector3::x() * radius,
@@ -265,16 +282,11 @@ fn intersect_box(
     Some(Hit { t: t_near, normal })
 }
 
-/// Upright cylinder: the side from a 2-D quadratic, the caps from plane hits.
+/// Cylinder about the z axis through the origin of the ray's frame: the side from a 2-D
+/// quadratic, the caps from plane hits.
 #[inline]
-fn intersect_cylinder(
-    ray: &Ray,
-    center: Vector3<f64>,
-    radius: f64,
-    half_height: f64,
-    t_max: f64,
-) -> Option<Hit> {
-    let o = ray.origin - center;
+fn intersect_cylinder(ray: &Ray, radius: f64, half_height: f64, t_max: f64) -> Option<Hit> {
+    let o = ray.origin;
     let d = ray.dir;
     let r2 = radius * radius;
     let mut best: Option<Hit> = None;
@@ -461,6 +473,7 @@ mod tests {
     fn cylinder_side_and_caps() {
         let s = Solid::Cylinder {
             center: Vector3::new(0.0, 0.0, 1.0),
+            world_to_local: Matrix3::identity(),
             radius: 0.5,
             half_height: 1.0,
         };
@@ -480,6 +493,20 @@ mod tests {
         assert!(
             s.intersect(&ray([3.0, 0.0, 2.1], [-1.0, 0.0, 0.0]), f64::INFINITY)
                 .is_none()
+        );
+        // Lying along world x (local z = world x): the cap faces +x.
+        let lying = Solid::Cylinder {
+            center: Vector3::zeros(),
+            world_to_local: Matrix3::new(0.0, 0.0, -1.0, 0.0, 1.0, 0.0, 1.0, 0.0, 0.0),
+            radius: 0.5,
+            half_height: 1.0,
+        };
+        let h = lying
+            .intersect(&ray([3.0, 0.1, 0.0], [-1.0, 0.0, 0.0]), f64::INFINITY)
+            .unwrap();
+        assert!(
+            close(h.t, 2.0) && (h.normal - Vector3::x()).norm() < 1e-12,
+            "{h:?}"
         );
         // Slanted: enters through the top cap near its rim.
         let h = s
@@ -536,7 +563,14 @@ mod tests {
             ),
             Solid::Cylinder {
                 center: Vector3::new(0.0, 0.1, 0.2),
+                world_to_local: Matrix3::identity(),
                 radius: 0.1,
+                half_height: 0.2,
+            },
+            Solid::Cylinder {
+                center: Vector3::new(0.0, 0.1, 0.2),
+                world_to_local: *nalgebra::Rotation3::from_euler_angles(0.3, 1.1, -0.4).matrix(),
+                radius: 0.05,
                 half_height: 0.2,
             },
             Solid::Capsule {

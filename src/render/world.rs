@@ -2,7 +2,7 @@
 //! into solids with an instance id and a material, prepared once and rendered from any
 //! number of cameras.
 
-use nalgebra::{Isometry3, Vector3};
+use nalgebra::{Isometry3, Matrix3, Vector3};
 use serde::Serialize;
 
 use super::RenderError;
@@ -39,14 +39,28 @@ pub struct OrientedBox {
     pub half_extents: [f64; 3],
 }
 
-/// The robot as the renderer sees it: primitives already posed in the world by forward
-/// kinematics elsewhere. All of it is drawn neutral grey with segmentation id [`SEG_ROBOT`].
+/// A cylinder about the z axis of `pose`, world frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct OrientedCylinder {
+    /// Centre and orientation (the axis is the pose's z).
+    pub pose: Isometry3<f64>,
+    /// Radius, metres.
+    pub radius: f64,
+    /// Half of the height, metres.
+    pub half_height: f64,
+}
+
+/// The robot as the renderer sees it: primitives already posed in the world (by
+/// [`RobotGeometry::posed`] from the robot model, or by any other source). All of it is
+/// drawn neutral grey with segmentation id [`SEG_ROBOT`]; the boxes (the fingers) darker.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct RobotGeometry {
-    /// Link capsules.
+    /// Link capsules (spheres are capsules with `a == b`).
     pub capsules: Vec<Capsule>,
     /// Boxes such as the fingers.
     pub boxes: Vec<OrientedBox>,
+    /// Cylinders, for robot descriptions that use them.
+    pub cylinders: Vec<OrientedCylinder>,
 }
 
 /// What a segmentation id stands for.
@@ -252,6 +266,7 @@ impl World {
                     check_dims(&what, &[radius, height], &[0, 1])?;
                     push(Solid::Cylinder {
                         center: centre,
+                        world_to_local: Matrix3::identity(),
                         radius,
                         half_height: height / 2.0,
                     });
@@ -317,6 +332,29 @@ impl World {
                     },
                     instance: SEG_ROBOT,
                     material: Material::Plain(FINGER_ALBEDO),
+                    casts_shadow: true,
+                });
+            }
+            for (i, c) in robot.cylinders.iter().enumerate() {
+                let what = format!("robot cylinder {i}");
+                let tr = c.pose.translation.vector;
+                check_dims(&what, &[c.radius, c.half_height, tr.x, tr.y, tr.z], &[0, 1])?;
+                let m = c.pose.rotation.to_rotation_matrix().into_inner();
+                if !m.iter().all(|v| v.is_finite()) {
+                    return Err(RenderError::BadGeometry {
+                        what,
+                        problem: "orientation is not finite".into(),
+                    });
+                }
+                items.push(Item {
+                    solid: Solid::Cylinder {
+                        center: tr,
+                        world_to_local: m.transpose(),
+                        radius: c.radius,
+                        half_height: c.half_height,
+                    },
+                    instance: SEG_ROBOT,
+                    material: Material::Plain(ROBOT_ALBEDO),
                     casts_shadow: true,
                 });
             }

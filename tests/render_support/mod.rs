@@ -4,7 +4,10 @@
 
 use std::path::PathBuf;
 
-use vlamotor::render::{RgbImage, differing_fraction};
+use nalgebra::Isometry3;
+use vlamotor::render::{RgbImage, RobotGeometry, differing_fraction, link_pose};
+use vlamotor::robot::Robot;
+use vlamotor::scene::READY_JOINTS;
 use vlamotor::scene::Scene;
 
 /// The put-on example scene (can, plate, sponge), parsed from the repository.
@@ -21,6 +24,18 @@ pub fn put_into_scene() -> Scene {
         "../../examples/put_into/cube_into_basket.scene.json"
     ))
     .unwrap()
+}
+
+/// The embedded Panda at its ready pose, gripper open, base at the origin.
+pub fn panda_ready() -> RobotGeometry {
+    RobotGeometry::posed(&Robot::panda(), &READY_JOINTS, 0.08, [0.0; 3]).unwrap()
+}
+
+/// The Panda hand's pose at the ready configuration (the wrist camera's frame).
+pub fn ready_hand() -> Isometry3<f64> {
+    link_pose(&Robot::panda(), &READY_JOINTS, 0.08, [0.0; 3], "panda_hand")
+        .unwrap()
+        .unwrap()
 }
 
 /// Pixels may differ by at most this much per channel (out of 255)…
