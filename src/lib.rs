@@ -16,6 +16,7 @@ pub mod fsio;
 pub mod lang;
 pub mod motion;
 pub mod robot;
+pub mod render;
 pub mod scene;
 pub mod skills;
 pub mod task;

@@ -1,4 +1,4 @@
-//! `vlamotor bench ...`: IK and planning benchmarks on problem files.
+//! `vlamotor bench ...`: IK and planning benchmarks on problem files, and render frame times.
 
 use std::path::{Path, PathBuf};
 
@@ -22,6 +22,8 @@ pub enum BenchCommand {
     Ik(BenchIkArgs),
     /// Motion planning on a problem file.
     Plan(BenchPlanArgs),
+    /// Frame time of the renderer (RGB + depth + segmentation).
+    Render(super::render::BenchRenderArgs),
 }
 
 /// Arguments of `bench ik`.
@@ -187,5 +189,6 @@ pub fn run(command: BenchCommand) -> Result<Outcome> {
     match command {
         BenchCommand::Ik(args) => ik(args),
         BenchCommand::Plan(args) => plan(args),
+        BenchCommand::Render(args) => super::render::bench(args),
     }
 }

@@ -7,6 +7,7 @@ pub mod fmt;
 pub mod ground;
 pub mod output;
 pub mod plan;
+pub mod render;
 pub mod robot;
 pub mod skills;
 pub mod vlm;
@@ -44,7 +45,9 @@ pub enum Command {
     Robot(robot::RobotCommand),
     /// Plan a collision-free motion in a scene and print it as JSON.
     Plan(plan::PlanArgs),
-    /// Benchmarks: IK and motion planning on problem files.
+    /// Render RGB, depth and segmentation images of a scene.
+    Render(render::RenderArgs),
+    /// Benchmarks: IK, motion planning, rendering.
     #[command(subcommand)]
     Bench(bench::BenchCommand),
 }
