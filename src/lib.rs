@@ -16,5 +16,6 @@ pub mod lang;
 pub mod motion;
 pub mod robot;
 pub mod scene;
+pub mod sim;
 pub mod skills;
 pub mod task;

@@ -91,3 +91,23 @@ pub fn parry_distance(x: &Prim, y: &Prim) -> f64 {
         Err(_) => 0.0,
     }
 }
+
+/// A glam f32 quaternion back to a nalgebra f64 rotation.
+pub fn rotation_from_glam(q: Quat) -> UnitQuaternion<f64> {
+    UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+        q.w as f64, q.x as f64, q.y as f64, q.z as f64,
+    ))
+}
+
+/// A parry (or rapier) pose back to a nalgebra f64 pose.
+pub fn pose_from_parry(p: &Pose3) -> Pose {
+    Pose::from_parts(
+        nalgebra::Translation3::from(vec_from_glam(p.translation)),
+        rotation_from_glam(p.rotation),
+    )
+}
+
+/// The rotation that turns parry's y-aligned cylinder axis onto our z axis (+90° about x).
+pub fn z_cylinder_rotation() -> UnitQuaternion<f64> {
+    UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::FRAC_PI_2)
+}
