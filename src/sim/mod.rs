@@ -13,10 +13,10 @@
 //! conversion goes through [`crate::motion::convert`]. Deterministic: one thread, no
 //! randomness, no hash-map iteration.
 
-pub mod arm;
+mod arm;
 pub mod catalog;
 pub mod checks;
-pub mod contacts;
+mod contacts;
 pub mod gripper;
 pub mod shapes;
 pub mod state;
