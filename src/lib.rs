@@ -18,5 +18,6 @@ pub mod motion;
 pub mod robot;
 pub mod render;
 pub mod scene;
+pub mod sim;
 pub mod skills;
 pub mod task;
