@@ -20,6 +20,7 @@ fn main() -> ExitCode {
         Command::VlmCheck(args) => cli::vlm::run(args),
         Command::Fmt(args) => cli::fmt::run(args),
         Command::Ground(args) => cli::ground::run(args),
+        Command::Run(args) => cli::run::run(args),
         Command::Skills(args) => cli::skills::list(args),
         Command::Schema(args) => cli::skills::schema(args),
         Command::Explain(args) => cli::skills::explain(args),

@@ -9,6 +9,7 @@ pub mod output;
 pub mod plan;
 pub mod render;
 pub mod robot;
+pub mod run;
 pub mod skills;
 pub mod vlm;
 
@@ -32,6 +33,8 @@ pub enum Command {
     VlmCheck(vlm::VlmCheckArgs),
     /// Format programs canonically, or convert between the DSL and JSON.
     Fmt(fmt::FmtArgs),
+    /// Run a program in the physics simulator: per-step outcome, task verdict, feedback.
+    Run(run::RunArgs),
     /// Ground a program in a scene: core operations, target poses, IK solutions, waypoints (JSON).
     Ground(ground::GroundArgs),
     /// List the skill registry.

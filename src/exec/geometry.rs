@@ -13,8 +13,9 @@ use crate::scene::Shape;
 /// Largest opening of the Panda gripper.
 pub const MAX_OPENING: f64 = 0.08;
 
-/// How far below an object's top the TCP sits in a top grasp (at most half the height).
-const TOP_GRASP_DEPTH: f64 = 0.025;
+/// How far below an object's top the TCP sits in a top grasp (at most half the height): the
+/// hand body ends 2.3 cm above the TCP, so deeper would press the object into the table.
+const TOP_GRASP_DEPTH: f64 = 0.02;
 
 /// Margin added to an object's width for the default pre-grasp opening.
 const OPENING_MARGIN: f64 = 0.02;

@@ -10,6 +10,8 @@ pub mod belief;
 pub mod feedback;
 pub mod geometry;
 pub mod interp;
+pub mod physics;
+pub mod run;
 pub mod value;
 
 pub use backend::{Backend, KinematicBackend};

@@ -1,0 +1,310 @@
+//! The physics backend: grounded motions executed in the rapier world of [`crate::sim`].
+//!
+//! Trajectories are sampled at the physics rate and fed to the kinematic arm; the gripper
+//! is force-limited. While something is held, the backend watches the object against the
+//! hand: a drift of more than [`SLIP_TOLERANCE`] is `grasp-slipped`, losing the fingers'
+//! contact is `object-dropped`. A non-finger link touching an object is a `collision`. The
+//! task checker is fed a snapshot every [`CHECK_PERIOD`] seconds of simulated time.
+
+use nalgebra::{Quaternion, Translation3, UnitQuaternion, Vector3};
+
+use super::backend::{Backend, RuntimeIssue};
+use super::belief::ObjectBelief;
+use super::feedback::ErrorKind;
+use crate::motion::Trajectory;
+use crate::robot::{JointConfig, Pose};
+use crate::sim::World;
+use crate::sim::tasks::{Checker, TaskReport};
+
+/// How far a held object may move against the hand before it counts as slipping (REFERENCE:
+/// cylinders slip 3–10 mm during a lift).
+pub const SLIP_TOLERANCE: f64 = 0.01;
+
+/// Seconds of simulated time between two task-checker updates.
+pub const CHECK_PERIOD: f64 = 0.1;
+
+/// Seconds the fingers get to close or open.
+const GRIPPER_TIME: f64 = 0.6;
+
+/// One recorded sample of the world, for recordings.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct Sample {
+    /// Simulated time.
+    pub time: f64,
+    /// Arm joints.
+    pub joints: Vec<f64>,
+    /// Gripper opening.
+    pub gripper: f64,
+    /// End-effector pose.
+    pub ee_position: [f64; 3],
+    /// End-effector orientation [x, y, z, w].
+    pub ee_quaternion: [f64; 4],
+    /// Object poses: id, position, quaternion [x, y, z, w].
+    pub objects: Vec<(String, [f64; 3], [f64; 4])>,
+}
+
+/// Runs grounded programs in rapier.
+pub struct PhysicsBackend {
+    world: World,
+    checker: Option<Checker>,
+    next_check: f64,
+    held: Option<(String, Pose)>,
+    record_period: Option<f64>,
+    next_record: f64,
+    /// Samples recorded so far (when recording).
+    pub samples: Vec<Sample>,
+}
+
+impl PhysicsBackend {
+    /// Wrap a world; `checker` judges the task as the run goes; `record_period` keeps a sample
+    /// every so many seconds.
+    pub fn new(
+        world: World,
+        checker: Option<Checker>,
+        record_period: Option<f64>,
+    ) -> PhysicsBackend {
+        let mut b = PhysicsBackend {
+            world,
+            checker,
+            next_check: 0.0,
+            held: None,
+            record_period,
+            next_record: 0.0,
+            samples: Vec::new(),
+        };
+        b.observe();
+        b
+    }
+
+    /// The world, for final queries.
+    pub fn world(&self) -> &World {
+        &self.world
+    }
+
+    /// The checker's verdict so far.
+    pub fn report(&self) -> Option<&TaskReport> {
+        self.checker.as_ref().map(Checker::report)
+    }
+
+    fn object_pose(&self, id: &str) -> Option<Pose> {
+        self.world.object(id).map(|o| {
+            let q = UnitQuaternion::from_quaternion(Quaternion::new(
+                o.rotation[3],
+                o.rotation[0],
+                o.rotation[1],
+                o.rotation[2],
+            ));
+            Pose::from_parts(
+                Translation3::new(o.position[0], o.position[1], o.position[2]),
+                q,
+            )
+        })
+    }
+
+    /// Checker and recording on their periods.
+    fn observe(&mut self) {
+        let t = self.world.time();
+        if t + 1e-9 >= self.next_check {
+            if let Some(c) = &mut self.checker {
+                c.update(&self.world.task_snapshot());
+            }
+            self.next_check = t + CHECK_PERIOD;
+        }
+        if let Some(period) = self.record_period
+            && t + 1e-9 >= self.next_record
+        {
+            let ee = self.world.ee_pose();
+            let q = ee.rotation.into_inner().coords;
+            self.samples.push(Sample {
+                time: t,
+                joints: self.world.arm_joints().to_vec(),
+                gripper: self.world.gripper_width(),
+                ee_position: [ee.translation.x, ee.translation.y, ee.translation.z],
+                ee_quaternion: [q.x, q.y, q.z, q.w],
+                objects: self
+                    .world
+                    .objects()
+                    .into_iter()
+                    .map(|o| (o.id, o.position, o.rotation))
+                    .collect(),
+            });
+            self.next_record = t + period;
+        }
+    }
+
+    fn step(&mut self) -> Result<(), RuntimeIssue> {
+        self.world.step();
+        self.observe();
+        self.watch()
+    }
+
+    /// Runtime checks after a step: the held object still in hand, no link but the fingers on an object.
+    fn watch(&mut self) -> Result<(), RuntimeIssue> {
+        for event in self.world.take_events() {
+            if event.started
+                && !event.contact.finger
+                && event.contact.other != "table"
+                && self
+                    .held
+                    .as_ref()
+                    .is_none_or(|(h, _)| *h != event.contact.other)
+            {
+                return Err(RuntimeIssue {
+                    kind: ErrorKind::Collision,
+                    message: format!(
+                        "{} hit `{}` at t = {:.2} s",
+                        event.contact.link, event.contact.other, event.time
+                    ),
+                });
+            }
+        }
+        if let Some((id, object_in_tcp)) = self.held.clone() {
+            let tcp = self.world.ee_pose();
+            let Some(actual) = self.object_pose(&id) else {
+                return Ok(());
+            };
+            let expected = tcp * object_in_tcp;
+            let drift = (actual.translation.vector - expected.translation.vector).norm();
+            if !self.world.grasped(&id) && drift > 3.0 * SLIP_TOLERANCE {
+                self.held = None;
+                return Err(RuntimeIssue {
+                    kind: ErrorKind::ObjectDropped,
+                    message: format!(
+                        "`{id}` fell out of the gripper ({:.1} cm from where the hand carried it)",
+                        drift * 100.0
+                    ),
+                });
+            }
+            if drift > SLIP_TOLERANCE {
+                self.held = None;
+                return Err(RuntimeIssue {
+                    kind: ErrorKind::GraspSlipped,
+                    message: format!("`{id}` slipped {:.1} cm in the grasp", drift * 100.0),
+                });
+            }
+        }
+        Ok(())
+    }
+
+    fn run(&mut self, seconds: f64) -> Result<(), RuntimeIssue> {
+        let steps = (seconds.max(0.0) / self.world.dt()).ceil() as usize;
+        for _ in 0..steps {
+            self.step()?;
+        }
+        Ok(())
+    }
+
+    fn gripper_to(&mut self, width: f64) {
+        let _ = self.world.set_gripper(width);
+        // Close or open until the fingers stop (contact or target), within a time limit.
+        let mut last = self.world.gripper_width();
+        let mut still = 0;
+        let steps = (GRIPPER_TIME / self.world.dt()).ceil() as usize;
+        for _ in 0..steps {
+            if self.step().is_err() {
+                break;
+            }
+            let w = self.world.gripper_width();
+            still = if (w - last).abs() < 1e-5 {
+                still + 1
+            } else {
+                0
+            };
+            last = w;
+            if still > 12 {
+                break;
+            }
+        }
+    }
+}
+
+impl Backend for PhysicsBackend {
+    fn joints(&self) -> JointConfig {
+        JointConfig::from_row_slice(self.world.arm_joints())
+    }
+
+    fn gripper_width(&self) -> f64 {
+        self.world.gripper_width()
+    }
+
+    fn follow(&mut self, trajectory: &Trajectory) -> Result<(), RuntimeIssue> {
+        let dt = self.world.dt();
+        let steps = (trajectory.duration() / dt).ceil() as usize;
+        for i in 1..=steps {
+            let q = trajectory
+                .sample((i as f64 * dt).min(trajectory.duration()))
+                .q;
+            self.world
+                .set_arm_target(q.as_slice())
+                .map_err(|e| RuntimeIssue {
+                    kind: ErrorKind::InvalidState,
+                    message: e.to_string(),
+                })?;
+            self.step()?;
+        }
+        Ok(())
+    }
+
+    fn set_gripper(&mut self, width: f64) {
+        self.gripper_to(width);
+    }
+
+    fn close_gripper(&mut self) -> f64 {
+        self.gripper_to(0.0);
+        self.world.gripper_width()
+    }
+
+    fn grasp(&mut self, object: &ObjectBelief) -> Result<(), RuntimeIssue> {
+        let before = self.world.gripper_width();
+        self.gripper_to(0.0);
+        if !self.world.grasped(&object.id) {
+            let (left, right) = self.world.fingers_touching(&object.id);
+            let why = match (left, right) {
+                (false, false) if self.world.gripper_width() < 0.005 => {
+                    "the fingers closed on nothing".to_string()
+                }
+                (false, false) => "the fingers closed on something else".to_string(),
+                _ => "only one finger touches it".to_string(),
+            };
+            let width = super::geometry::grasp_width(object, super::belief::Approach::Top);
+            let hint = if before + 1e-3 < width {
+                format!(
+                    "; the gripper was open {:.1} cm for an object {:.1} cm wide",
+                    before * 100.0,
+                    width * 100.0
+                )
+            } else {
+                String::new()
+            };
+            return Err(RuntimeIssue {
+                kind: ErrorKind::GraspMissed,
+                message: format!("grasping `{}` failed: {why}{hint}", object.id),
+            });
+        }
+        let tcp = self.world.ee_pose();
+        if let Some(pose) = self.object_pose(&object.id) {
+            self.held = Some((object.id.clone(), tcp.inv_mul(&pose)));
+        }
+        Ok(())
+    }
+
+    fn open_gripper(&mut self) {
+        self.held = None;
+        self.gripper_to(crate::exec::geometry::MAX_OPENING);
+        let _ = self.run(0.3);
+    }
+
+    fn wait(&mut self, seconds: f64) {
+        let _ = self.run(seconds);
+    }
+
+    fn locate(&mut self, id: &str) -> Option<(Vector3<f64>, f64)> {
+        self.world
+            .object(id)
+            .map(|o| (Vector3::from(o.position), o.yaw))
+    }
+
+    fn time(&self) -> f64 {
+        self.world.time()
+    }
+}
