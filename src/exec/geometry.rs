@@ -202,7 +202,8 @@ mod tests {
             let narrow = Vector3::new(yaw.cos(), yaw.sin(), 0.0);
             assert!(closing.dot(&narrow).abs() > 0.999, "yaw {yaw}");
             assert!((p.rotation * Vector3::z()).z < -0.999, "points down");
-            assert!((p.translation.z - 0.025).abs() < 1e-12);
+            // 2 cm below the 5 cm top.
+            assert!((p.translation.z - 0.03).abs() < 1e-12);
         }
         assert_eq!(opening(&cube(0.0), &belief_with(&cube(0.0))), 0.06);
     }

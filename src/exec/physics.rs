@@ -256,6 +256,21 @@ impl Backend for PhysicsBackend {
 
     fn grasp(&mut self, object: &ObjectBelief) -> Result<(), RuntimeIssue> {
         let before = self.world.gripper_width();
+        let width = super::geometry::grasp_width(object, super::belief::Approach::Top);
+        let regrasp = self.held.as_ref().is_some_and(|(id, _)| *id == object.id);
+        if before + 1e-3 < width && !regrasp {
+            // The fingers cannot have gone around it: they came down on top of it.
+            self.gripper_to(0.0);
+            return Err(RuntimeIssue {
+                kind: ErrorKind::GraspMissed,
+                message: format!(
+                    "the gripper was open {:.1} cm but `{}` is {:.1} cm wide: the fingers landed on it",
+                    before * 100.0,
+                    object.id,
+                    width * 100.0
+                ),
+            });
+        }
         self.gripper_to(0.0);
         if !self.world.grasped(&object.id) {
             let (left, right) = self.world.fingers_touching(&object.id);

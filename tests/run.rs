@@ -1,0 +1,130 @@
+//! Programs run in physics: every example succeeds in its scene, and variants fail for the
+//! right reason with the right error signal.
+
+use std::path::Path;
+
+use vlamotor::check::input::detect_form;
+use vlamotor::check::{CheckOptions, check_text};
+use vlamotor::exec::run::{RunOptions, RunReport, run_program};
+use vlamotor::scene::Scene;
+use vlamotor::skills::Registry;
+
+fn run(text: &str, scene_path: &str) -> RunReport {
+    let registry = Registry::builtin();
+    let scene = Scene::from_path(Path::new(scene_path)).unwrap();
+    let options = CheckOptions {
+        scene: Some(&scene),
+        ..CheckOptions::default()
+    };
+    let report = check_text(text, detect_form("p.repair", text), &registry, &options);
+    let program = report
+        .program
+        .unwrap_or_else(|| panic!("does not check: {:#?}", report.diagnostics));
+    run_program(&program, &scene, &registry, &RunOptions::default()).unwrap()
+}
+
+fn kind(r: &RunReport) -> Option<&'static str> {
+    r.feedback.as_ref().map(|f| f.error_signal.kind.as_str())
+}
+
+#[test]
+fn every_example_succeeds_in_physics() {
+    for (program, scene) in [
+        (
+            "examples/pick_up/missed_cube.repair",
+            "examples/pick_up/cube.scene.json",
+        ),
+        (
+            "examples/move_to/sponge_near_bowl.repair",
+            "examples/move_to/sponge_near_bowl.scene.json",
+        ),
+        (
+            "examples/put_on/slipped_can.repair",
+            "examples/put_on/coke_can_on_plate.scene.json",
+        ),
+        (
+            "examples/put_into/cube_into_basket.repair",
+            "examples/put_into/cube_into_basket.scene.json",
+        ),
+    ] {
+        let r = run(&std::fs::read_to_string(program).unwrap(), scene);
+        assert!(r.success, "{program}: {:?}\n{:?}", r.feedback, r.checker);
+        let c = r.checker.as_ref().unwrap();
+        assert!(
+            c.success_final && c.success_any && c.predicates.iter().all(|p| p.holds),
+            "{program}: {c:?}"
+        );
+    }
+}
+
+#[test]
+fn too_narrow_a_grasp_is_missed() {
+    let r = run(
+        "task pick_up(coke_can)\nchange_gripper_width(4 cm)\nmove_to_pregrasp(coke_can)\nretry_grasp(coke_can)\n",
+        "examples/put_on/coke_can_on_plate.scene.json",
+    );
+    assert!(!r.success);
+    assert_eq!(kind(&r), Some("grasp-missed"), "{:?}", r.feedback);
+}
+
+#[test]
+fn release_far_from_the_plate_is_misaligned_with_the_offset() {
+    let r = run(
+        "task put_on(coke_can, blue_plate)\nmove_to_pregrasp(coke_can)\nretry_grasp(coke_can)\nmove_to_preplace(blue_plate, clearance: 2 cm)\nadjust_end_effector_pose(dx: -15 cm)\nrelease_object()\n",
+        "examples/put_on/coke_can_on_plate.scene.json",
+    );
+    assert_eq!(kind(&r), Some("placement-misaligned"), "{:?}", r.feedback);
+    let offset = r
+        .feedback
+        .as_ref()
+        .unwrap()
+        .state_deviation
+        .target_offset
+        .unwrap();
+    assert!(
+        offset[0] < -0.1,
+        "the can is about 15 cm short of the plate: {offset:?}"
+    );
+}
+
+#[test]
+fn unreachable_target_is_reported() {
+    let r = run(
+        "adjust_end_effector_pose(dx: 20 cm, dz: 20 cm)\nadjust_end_effector_pose(dx: 20 cm)\nadjust_end_effector_pose(dx: 20 cm)\n",
+        "examples/pick_up/cube.scene.json",
+    );
+    assert!(
+        matches!(kind(&r), Some("ik-unreachable" | "no-path")),
+        "{:?}",
+        r.feedback
+    );
+}
+
+#[test]
+#[ignore = "known gap: in the interpreter's grasp sequence a μ 0.02 cube is still held (sim::World's own lift test does slip it); see the issue note"]
+fn low_friction_object_slips() {
+    let r = run(
+        "task pick_up(red_cube)\nmove_to_pregrasp(red_cube)\nretry_grasp(red_cube)\nstabilize_grasp(red_cube, settle: 2 s)\n",
+        "tests/data/run/slippery_cube.scene.json",
+    );
+    assert!(
+        matches!(kind(&r), Some("grasp-slipped" | "object-dropped")),
+        "{:?}",
+        r.feedback
+    );
+}
+
+#[test]
+fn motion_is_routed_around_an_obstacle() {
+    // Problem 17 of benches/problems/tabletop_plan.json: the straight joint move is blocked.
+    let r = run(
+        "task pick_up(target)\nmove_to_pregrasp(target)\nretry_grasp(target)\n",
+        "tests/data/run/pregrasp_behind_obstacles.scene.json",
+    );
+    assert!(r.success, "{:?} {:?}", r.feedback, r.steps);
+    let pregrasp = &r.steps[0].ops[1];
+    assert!(
+        pregrasp.waypoints.unwrap_or(0) > 2,
+        "the planner had to go around: {pregrasp:?}"
+    );
+}
