@@ -1,1 +1,2 @@
 //! vlamotor: test, select, repair and export for Vision-Language-Action robot policies.
+pub mod select;
