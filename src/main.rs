@@ -17,6 +17,8 @@ fn main() -> ExitCode {
     cli::output::init_color();
     let result = match cli.command {
         Command::Robot(args) => cli::robot::run(args),
+        Command::Select(args) => cli::select::run(args),
+        Command::Bench(command) => cli::bench::run(command),
     };
     match result {
         Ok(outcome) => outcome.exit_code(),

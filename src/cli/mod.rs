@@ -1,7 +1,10 @@
 //! Argument definitions shared by all subcommands, and one module per command group.
 
+pub mod bench;
+pub mod bench_select;
 pub mod output;
 pub mod robot;
+pub mod select;
 
 use clap::{Parser, Subcommand, ValueEnum};
 
@@ -20,6 +23,11 @@ pub enum Command {
     /// Forward and inverse kinematics of the robot, for debugging a scene.
     #[command(subcommand)]
     Robot(robot::RobotCommand),
+    /// Choose the test budget from a candidate pool by distance-aware uncertainty.
+    Select(select::SelectArgs),
+    /// Time the hot paths on seeded synthetic data.
+    #[command(subcommand)]
+    Bench(bench::BenchCommand),
 }
 
 /// How a command that prints data renders it.

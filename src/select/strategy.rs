@@ -90,6 +90,19 @@ pub enum Stage {
     Sampled,
 }
 
+impl Stage {
+    /// The name used in JSON (`ranked`, `fill`, `fused`, `farthest-point`, `sampled`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Stage::Ranked => "ranked",
+            Stage::Fill => "fill",
+            Stage::Fused => "fused",
+            Stage::FarthestPoint => "farthest-point",
+            Stage::Sampled => "sampled",
+        }
+    }
+}
+
 /// One selected test.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Pick {
@@ -241,6 +254,134 @@ fn vlamotor(ctx: &Context<'_, '_>) -> Result<(Vec<Pick>, Effective), SelectError
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::select::features::FeatureMatrix;
+    use crate::select::params::RefineStrength;
+    use std::num::NonZeroUsize;
+
+    /// Run `strategy` on 2-D candidates with the given U.
+    fn run_on(
+        points: &[f32],
+        u: &[f64],
+        budget: usize,
+        params: Params,
+        strategy: Strategy,
+    ) -> (Vec<Pick>, Effective) {
+        let m = FeatureMatrix::from_f32("c", 2, points).unwrap();
+        let checked = m.check(NonZeroUsize::MIN).unwrap();
+        let ranking = rank_by_uncertainty(u);
+        let knn = KnnOptions::default();
+        let ctx = Context {
+            candidates: &checked,
+            uncertainty: u,
+            ranking: &ranking,
+            budget,
+            params: &params,
+            seed: 7,
+            knn: &knn,
+        };
+        run(strategy, &ctx).unwrap()
+    }
+
+    fn indices(picks: &[Pick]) -> Vec<usize> {
+        picks.iter().map(|p| p.index).collect()
+    }
+
+    // A duplicate pair at the top of the ranking, then four distinct directions.
+    const POINTS: [f32; 12] = [1.0, 0.0, 1.0, 0.0, 0.0, 1.0, -1.0, 0.0, 0.0, -1.0, 1.0, 1.0];
+    const U: [f64; 6] = [0.9, 0.8, 0.7, 0.6, 0.5, 0.4];
+
+    fn params(k_redundancy: usize, rho: f64) -> Params {
+        Params {
+            k_redundancy,
+            refine: RefineStrength::Fixed(rho),
+            ..Params::default()
+        }
+    }
+
+    #[test]
+    fn refinement_replaces_redundant_members_by_the_next_in_u_order() {
+        // D'_s = 0, 1, 2, 3 with R (K_R = 1) = 0, 0, 1, 1. ρ = 0.5 → quota 2:
+        // 1 goes (duplicate of 0, less uncertain), then 3 (R ties with 2, lower U).
+        let (picks, eff) = run_on(&POINTS, &U, 4, params(1, 0.5), Strategy::Vlamotor);
+        assert_eq!(indices(&picks), vec![0, 2, 4, 5]);
+        let stages: Vec<Stage> = picks.iter().map(|p| p.stage).collect();
+        assert_eq!(
+            stages,
+            vec![Stage::Ranked, Stage::Ranked, Stage::Fill, Stage::Fill]
+        );
+        assert_eq!(picks[0].redundancy, Some(0.0));
+        assert_eq!(picks[1].redundancy, Some(1.0));
+        assert_eq!(picks[2].redundancy, None);
+        assert_eq!(picks[2].uncertainty, 0.5);
+        assert_eq!(eff.replaced, Some(2));
+        assert_eq!(eff.k_redundancy, Some(1));
+        // ρ = 0.25 → quota 1: only the duplicate is replaced.
+        let (picks, _) = run_on(&POINTS, &U, 4, params(1, 0.25), Strategy::Vlamotor);
+        assert_eq!(indices(&picks), vec![0, 2, 3, 4]);
+        // ρ = 0: plain top-β.
+        let (picks, _) = run_on(&POINTS, &U, 4, params(1, 0.0), Strategy::Vlamotor);
+        assert_eq!(indices(&picks), vec![0, 1, 2, 3]);
+    }
+
+    #[test]
+    fn refinement_cannot_replace_more_than_the_pool_can_fill() {
+        // β = 5 of 6: one spare candidate, so at most one replacement.
+        let (picks, eff) = run_on(&POINTS, &U, 5, params(1, 1.0), Strategy::Vlamotor);
+        assert_eq!(eff.replaced, Some(1));
+        assert_eq!(indices(&picks), vec![0, 2, 3, 4, 5]);
+        // β = pool: nothing to fill with, top-β unchanged.
+        let (picks, _) = run_on(&POINTS, &U, 6, params(3, 1.0), Strategy::Vlamotor);
+        assert_eq!(indices(&picks), vec![0, 1, 2, 3, 4, 5]);
+        // K_R larger than |D'_s| − 1 is clamped.
+        let (_, eff) = run_on(&POINTS, &U, 3, params(10, 0.5), Strategy::Vlamotor);
+        assert_eq!(eff.k_redundancy, Some(2));
+    }
+
+    #[test]
+    fn uncertainty_only_is_top_beta() {
+        let (picks, _) = run_on(&POINTS, &U, 3, Params::default(), Strategy::Uncertainty);
+        assert_eq!(indices(&picks), vec![0, 1, 2]);
+    }
+
+    #[test]
+    fn farthest_point_sampling_by_hand() {
+        // Mean direction ≈ (0.63, 0.77): (−1, 0) is the most atypical; then
+        // (1, 0) at distance 2; then (0, 1) at 1 from both; last the near-copy.
+        let pts = [1.0f32, 0.0, 0.98, 0.2, 0.0, 1.0, -1.0, 0.0];
+        let u = [0.0; 4];
+        let (picks, _) = run_on(&pts, &u, 4, Params::default(), Strategy::Diversity);
+        assert_eq!(indices(&picks), vec![3, 0, 2, 1]);
+        assert_eq!(picks[0].redundancy, None);
+        assert!((picks[1].redundancy.unwrap() - 2.0).abs() < 1e-6);
+        assert!((picks[2].redundancy.unwrap() - 1.0).abs() < 1e-6);
+        assert!(picks[3].redundancy.unwrap() < 0.03);
+    }
+
+    #[test]
+    fn datis_fuses_over_an_enlarged_pool() {
+        // β = 2 of 6 is above 1 %: pool 2·β = 4 (rows 0..4 by U), w = 0.2.
+        let (picks, eff) = run_on(&POINTS, &U, 2, Params::default(), Strategy::Datis);
+        assert_eq!(eff.pool, Some(4));
+        assert_eq!(eff.fusion_weight, Some(0.2));
+        assert_eq!(eff.k_redundancy, Some(2));
+        // Mean distance to 2 nearest pool members: 0 → (0, 1) = 0.5, 1 → 0.5,
+        // 2 → 1, 3 → 1.5. R ranks: 3, 2, 0, 1 → ranks r = [2, 3, 1, 0].
+        // Scores 0.8·p + 0.2·r: 0.4, 1.4, 1.8, 2.4 → 0 then 1.
+        assert_eq!(indices(&picks), vec![0, 1]);
+        assert!((picks[0].redundancy.unwrap() - 0.5).abs() < 1e-6);
+    }
+
+    #[test]
+    fn random_is_seeded_and_distinct() {
+        let (a, _) = run_on(&POINTS, &U, 4, Params::default(), Strategy::Random);
+        let (b, _) = run_on(&POINTS, &U, 4, Params::default(), Strategy::Random);
+        assert_eq!(a, b);
+        let mut idx = indices(&a);
+        idx.sort_unstable();
+        idx.dedup();
+        assert_eq!(idx.len(), 4);
+        assert!(a.iter().all(|p| p.stage == Stage::Sampled));
+    }
 
     #[test]
     fn ranking_is_by_uncertainty_then_row() {

@@ -3,6 +3,8 @@
 
 use std::num::NonZeroUsize;
 
+use half::f16;
+
 use super::features::join;
 use super::rng::SplitMix64;
 
@@ -10,7 +12,22 @@ use super::rng::SplitMix64;
 /// `threads` threads. Row r draws from its own stream (seed mixed with r), so
 /// the values do not depend on how rows are split.
 pub fn features(rows: usize, dim: usize, seed: u64, threads: NonZeroUsize) -> Vec<f32> {
-    let mut data = vec![0f32; rows * dim];
+    fill(rows, dim, seed, threads, |v| v)
+}
+
+/// [`features`] rounded to half precision, generated without an f32 copy.
+pub fn features_f16(rows: usize, dim: usize, seed: u64, threads: NonZeroUsize) -> Vec<f16> {
+    fill(rows, dim, seed, threads, f16::from_f32)
+}
+
+fn fill<T: Copy + Default + Send>(
+    rows: usize,
+    dim: usize,
+    seed: u64,
+    threads: NonZeroUsize,
+    convert: fn(f32) -> T,
+) -> Vec<T> {
+    let mut data = vec![T::default(); rows * dim];
     if data.is_empty() {
         return data;
     }
@@ -24,7 +41,8 @@ pub fn features(rows: usize, dim: usize, seed: u64, threads: NonZeroUsize) -> Ve
                     let first_row = chunk * per_thread / dim;
                     for (i, row) in part.chunks_exact_mut(dim).enumerate() {
                         let mut rng = SplitMix64::new(row_seed(seed, first_row + i));
-                        row.iter_mut().for_each(|v| *v = rng.next_f32() * 2.0 - 1.0);
+                        row.iter_mut()
+                            .for_each(|v| *v = convert(rng.next_f32() * 2.0 - 1.0));
                     }
                 })
             })
@@ -65,5 +83,7 @@ mod tests {
         assert!(one.iter().all(|v| (-1.0..1.0).contains(v)));
         assert_ne!(one, features(37, 5, 12, NonZeroUsize::MIN));
         assert!(features(0, 5, 1, NonZeroUsize::MIN).is_empty());
+        let half = features_f16(37, 5, 11, NonZeroUsize::new(2).unwrap());
+        assert!(half.iter().zip(&one).all(|(h, &f)| *h == f16::from_f32(f)));
     }
 }

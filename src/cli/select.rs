@@ -1,0 +1,442 @@
+//! `vlamotor select`: choose the test budget from a candidate pool, on feature files.
+//!
+//! Reads four arrays (training latents and actions, candidate latents and the
+//! policy's predicted actions), runs [`vlamotor::select::select`], writes the
+//! picks as JSON (atomically: a temporary file in the same directory, then a
+//! rename) and prints a summary. With feature files, a pick's `id` is its row
+//! in the candidate file as a decimal string: the same field will carry the
+//! test-case id when selection runs on run records, so consumers need not
+//! change.
+
+use std::io::Write;
+use std::num::NonZeroUsize;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use clap::{Args, ValueEnum};
+use miette::{IntoDiagnostic, Result};
+use serde::Serialize;
+
+use vlamotor::select::{
+    self, Actions, ArrayFile, Budget, Effective, Params, Pick, RefineStrength, Request,
+    SelectError, Selection, Stage, Strategy,
+};
+
+use super::Format;
+use super::output::{Outcome, print_json};
+
+/// Arguments of `vlamotor select` on feature files.
+#[derive(Debug, Args)]
+pub struct SelectArgs {
+    /// Latents of the training samples, [N, dim] (.npy f32/f16/f64, or safetensors).
+    #[arg(long, value_name = "FILE")]
+    pub train_features: PathBuf,
+    /// Actions of the training samples: classes [N] with --discrete, else [N, action_dim].
+    #[arg(long, value_name = "FILE")]
+    pub train_actions: PathBuf,
+    /// Latents of the candidate tests, [M, dim].
+    #[arg(long, value_name = "FILE")]
+    pub candidates: PathBuf,
+    /// The policy's predicted action for each candidate, shaped like the training actions.
+    #[arg(long, value_name = "FILE")]
+    pub predictions: PathBuf,
+    /// Actions are integer classes (discrete uncertainty p_c'/p_ĉ), not vectors.
+    #[arg(long)]
+    pub discrete: bool,
+    /// How many tests to select: a count (100) or a percentage of the pool (5%).
+    #[arg(long, value_parser = parse_budget)]
+    pub budget: Budget,
+    /// The selection strategy.
+    #[arg(long, value_enum, default_value_t = StrategyArg::Vlamotor)]
+    pub strategy: StrategyArg,
+    /// Seed of the random strategy.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Write the selection here as JSON.
+    #[arg(short, long, value_name = "FILE")]
+    pub output: Option<PathBuf>,
+    /// What to print on stdout: a summary table, or the selection as JSON.
+    #[arg(long, value_enum, default_value_t = Format::Human)]
+    pub format: Format,
+    /// Tensor to read from safetensors files holding several: NAME for every
+    /// input, or ROLE=NAME (train-features, train-actions, candidates, predictions).
+    #[arg(long, value_name = "[ROLE=]NAME")]
+    pub tensor: Vec<String>,
+    /// Worker threads (default: every core).
+    #[arg(long)]
+    pub threads: Option<NonZeroUsize>,
+    /// Hyper-parameters of the selection.
+    #[command(flatten)]
+    pub params: ParamArgs,
+}
+
+/// The hyper-parameters of Algorithm 1 on the command line.
+#[derive(Debug, Args)]
+pub struct ParamArgs {
+    /// Temperature τ of the neighbour weights exp(−d/τ).
+    #[arg(long, default_value_t = Params::default().tau)]
+    pub tau: f64,
+    /// K_T: nearest training samples per candidate.
+    #[arg(long, default_value_t = Params::default().k_train)]
+    pub k_train: usize,
+    /// K_R: nearest neighbours inside the preliminary selection summed into R.
+    #[arg(long, default_value_t = Params::default().k_redundancy)]
+    pub k_redundancy: usize,
+    /// Bandwidth γ of the action kernel exp(−‖â − a‖²/γ) (continuous actions).
+    #[arg(long, default_value_t = Params::default().gamma)]
+    pub gamma: f64,
+    /// ε in U = −ln(S + ε), and the floor of p_ĉ for discrete actions.
+    #[arg(long, default_value_t = Params::default().epsilon)]
+    pub epsilon: f64,
+    /// Largest share of the preliminary selection the refinement may replace:
+    /// `auto` (0.3 at budgets ≤ 1 %, 0.1 from 10 %) or a fraction in 0..=1.
+    #[arg(long, default_value = "auto", value_parser = parse_refine)]
+    pub refine_strength: RefineStrength,
+}
+
+impl ParamArgs {
+    /// The library's parameters.
+    pub fn params(&self) -> Params {
+        Params {
+            tau: self.tau,
+            k_train: self.k_train,
+            k_redundancy: self.k_redundancy,
+            gamma: self.gamma,
+            epsilon: self.epsilon,
+            refine: self.refine_strength,
+        }
+    }
+}
+
+/// `--strategy` values (the library's [`Strategy`], with help for clap).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum StrategyArg {
+    /// Algorithm 1: uncertainty, then redundancy refinement, then fill.
+    Vlamotor,
+    /// Top-β by uncertainty, no refinement.
+    Uncertainty,
+    /// DATIS rank fusion of uncertainty and diversity.
+    Datis,
+    /// Farthest-point sampling in latent space.
+    Diversity,
+    /// Seeded uniform sampling.
+    Random,
+}
+
+impl From<StrategyArg> for Strategy {
+    fn from(s: StrategyArg) -> Strategy {
+        match s {
+            StrategyArg::Vlamotor => Strategy::Vlamotor,
+            StrategyArg::Uncertainty => Strategy::Uncertainty,
+            StrategyArg::Datis => Strategy::Datis,
+            StrategyArg::Diversity => Strategy::Diversity,
+            StrategyArg::Random => Strategy::Random,
+        }
+    }
+}
+
+fn parse_budget(s: &str) -> std::result::Result<Budget, String> {
+    s.parse()
+}
+
+fn parse_refine(s: &str) -> std::result::Result<RefineStrength, String> {
+    s.parse()
+}
+
+/// The roles a `--tensor ROLE=NAME` may name.
+const ROLES: [&str; 4] = [
+    "train-features",
+    "train-actions",
+    "candidates",
+    "predictions",
+];
+
+/// The tensor name for `role`: its own `ROLE=NAME`, else a plain `NAME`.
+fn tensor_for<'a>(tensors: &'a [String], role: &str) -> Option<&'a str> {
+    let specific = tensors.iter().find_map(|t| {
+        t.split_once('=')
+            .filter(|(r, _)| *r == role)
+            .map(|(_, name)| name)
+    });
+    specific.or_else(|| {
+        tensors
+            .iter()
+            .find(|t| t.split_once('=').is_none_or(|(r, _)| !ROLES.contains(&r)))
+            .map(String::as_str)
+    })
+}
+
+/// Run `vlamotor select`.
+pub fn run(args: SelectArgs) -> Result<Outcome> {
+    let started = Instant::now();
+    let open = |path: &Path, role: &str| ArrayFile::open(path, tensor_for(&args.tensor, role));
+    let train_file = open(&args.train_features, "train-features")?;
+    let train_actions_file = open(&args.train_actions, "train-actions")?;
+    let candidates_file = open(&args.candidates, "candidates")?;
+    let predictions_file = open(&args.predictions, "predictions")?;
+
+    let actions = |file: &ArrayFile| -> std::result::Result<OwnedActions, SelectError> {
+        if args.discrete {
+            file.classes().map(OwnedActions::Classes)
+        } else {
+            file.vectors()
+                .map(|(values, dim)| OwnedActions::Vectors(values, dim))
+        }
+    };
+    let train_actions = actions(&train_actions_file)?;
+    let predictions = actions(&predictions_file)?;
+    let train = select::Samples {
+        features: train_file.features()?,
+        actions: train_actions.view(train_actions_file.name())?,
+    };
+    let candidates = select::Samples {
+        features: candidates_file.features()?,
+        actions: predictions.view(predictions_file.name())?,
+    };
+    let load = started.elapsed();
+
+    let request = Request {
+        strategy: args.strategy.into(),
+        budget: args.budget,
+        params: args.params.params(),
+        seed: args.seed,
+        threads: args.threads,
+    };
+    let selection = select::select(&train, &candidates, &request)?;
+    let report = Report::new(&selection, &args, load, started.elapsed());
+
+    if let Some(path) = &args.output {
+        let mut text = serde_json::to_string_pretty(&report).into_diagnostic()?;
+        text.push('\n');
+        write_atomic(path, text.as_bytes())?;
+    }
+    match args.format {
+        Format::Json => print_json(&report)?,
+        Format::Human => print_human(&report, args.output.as_deref()),
+    }
+    Ok(Outcome::Ok)
+}
+
+/// Actions read from a file, owned (they are small next to the features).
+enum OwnedActions {
+    Classes(Vec<i64>),
+    Vectors(Vec<f32>, usize),
+}
+
+impl OwnedActions {
+    fn view<'a>(&'a self, name: &'a str) -> std::result::Result<Actions<'a>, SelectError> {
+        match self {
+            OwnedActions::Classes(c) => Ok(Actions::classes(name, c)),
+            OwnedActions::Vectors(v, dim) => Actions::vectors(name, v, *dim),
+        }
+    }
+}
+
+/// The JSON document `select` writes.
+#[derive(Debug, Serialize)]
+struct Report {
+    selected: Vec<Selected>,
+    strategy: Strategy,
+    budget: usize,
+    pool: usize,
+    params: ReportParams,
+    effective: Effective,
+    inputs: Inputs,
+    timings_ms: TimingsMs,
+}
+
+#[derive(Debug, Serialize)]
+struct Selected {
+    id: String,
+    index: usize,
+    uncertainty: f64,
+    redundancy: Option<f64>,
+    stage: Stage,
+}
+
+#[derive(Debug, Serialize)]
+struct ReportParams {
+    actions: &'static str,
+    budget: String,
+    tau: f64,
+    k_train: usize,
+    k_redundancy: usize,
+    gamma: f64,
+    epsilon: f64,
+    refine_strength: RefineStrength,
+    seed: u64,
+}
+
+#[derive(Debug, Serialize)]
+struct Inputs {
+    train_features: String,
+    train_actions: String,
+    candidates: String,
+    predictions: String,
+}
+
+#[derive(Debug, Serialize)]
+struct TimingsMs {
+    load: f64,
+    check: f64,
+    knn: f64,
+    uncertainty: f64,
+    strategy: f64,
+    total: f64,
+}
+
+fn ms(d: Duration) -> f64 {
+    (d.as_secs_f64() * 1e6).round() / 1e3
+}
+
+impl Report {
+    fn new(selection: &Selection, args: &SelectArgs, load: Duration, total: Duration) -> Self {
+        let p = &selection.params;
+        let t = &selection.timings;
+        Report {
+            selected: selection.picks.iter().map(Selected::from).collect(),
+            strategy: selection.strategy,
+            budget: selection.budget,
+            pool: selection.pool,
+            params: ReportParams {
+                actions: if args.discrete {
+                    "discrete"
+                } else {
+                    "continuous"
+                },
+                budget: args.budget.to_string(),
+                tau: p.tau,
+                k_train: p.k_train,
+                k_redundancy: p.k_redundancy,
+                gamma: p.gamma,
+                epsilon: p.epsilon,
+                refine_strength: p.refine,
+                seed: args.seed,
+            },
+            effective: selection.effective,
+            inputs: Inputs {
+                train_features: args.train_features.display().to_string(),
+                train_actions: args.train_actions.display().to_string(),
+                candidates: args.candidates.display().to_string(),
+                predictions: args.predictions.display().to_string(),
+            },
+            timings_ms: TimingsMs {
+                load: ms(load),
+                check: ms(t.check),
+                knn: ms(t.knn),
+                uncertainty: ms(t.uncertainty),
+                strategy: ms(t.strategy),
+                total: ms(total),
+            },
+        }
+    }
+}
+
+impl From<&Pick> for Selected {
+    fn from(p: &Pick) -> Self {
+        Selected {
+            id: p.index.to_string(),
+            index: p.index,
+            uncertainty: p.uncertainty,
+            redundancy: p.redundancy,
+            stage: p.stage,
+        }
+    }
+}
+
+/// Rows of the human summary before it points to the JSON file.
+const HUMAN_ROWS: usize = 20;
+
+fn print_human(report: &Report, output: Option<&Path>) {
+    let share = 100.0 * report.budget as f64 / report.pool as f64;
+    println!(
+        "selected {} of {} candidates ({share:.1} %) with strategy {}",
+        report.budget, report.pool, report.strategy
+    );
+    let e = &report.effective;
+    if let (Some(rho), Some(replaced)) = (e.refine_strength, e.replaced) {
+        println!(
+            "refinement: strength {rho:.2}, {replaced} of the preliminary selection replaced by the fill"
+        );
+    }
+    if let (Some(pool), Some(w)) = (e.pool, e.fusion_weight) {
+        println!("fusion: pool {pool}, redundancy weight {w}");
+    }
+    let t = &report.timings_ms;
+    println!(
+        "time: load {:.0} ms, check {:.0} ms, nearest neighbours {:.0} ms, uncertainty {:.0} ms, strategy {:.0} ms",
+        t.load, t.check, t.knn, t.uncertainty, t.strategy
+    );
+    println!();
+    println!(
+        "{:>5}  {:>8}  {:>12}  {:>11}  stage",
+        "rank", "index", "uncertainty", "redundancy"
+    );
+    for (rank, s) in report.selected.iter().take(HUMAN_ROWS).enumerate() {
+        let r = s
+            .redundancy
+            .map_or_else(|| "-".to_string(), |r| format!("{r:.4}"));
+        println!(
+            "{:>5}  {:>8}  {:>12.4}  {:>11}  {}",
+            rank + 1,
+            s.index,
+            s.uncertainty,
+            r,
+            s.stage.name()
+        );
+    }
+    let more = report.selected.len().saturating_sub(HUMAN_ROWS);
+    if more > 0 {
+        match output {
+            Some(path) => println!("  … {more} more in {}", path.display()),
+            None => println!("  … {more} more (write them all with -o FILE)"),
+        }
+    }
+    if let Some(path) = output {
+        eprintln!("wrote {}", path.display());
+    }
+}
+
+/// Write `bytes` to `path` through a temporary file in the same directory, so
+/// readers never see a half-written selection.
+fn write_atomic(path: &Path, bytes: &[u8]) -> std::result::Result<(), SelectError> {
+    let fail = |source| SelectError::Write {
+        path: path.to_path_buf(),
+        source,
+    };
+    let dir = match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    let file_name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let temp = dir.join(format!(".{file_name}.{}.tmp", std::process::id()));
+    let result = (|| {
+        let mut file = std::fs::File::create(&temp)?;
+        file.write_all(bytes)?;
+        file.sync_all()?;
+        std::fs::rename(&temp, path)
+    })();
+    if result.is_err() {
+        let _ = std::fs::remove_file(&temp);
+    }
+    result.map_err(fail)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn tensor_names_by_role_then_plain() {
+        let t = vec!["candidates=cand".to_string(), "feats".to_string()];
+        assert_eq!(tensor_for(&t, "candidates"), Some("cand"));
+        assert_eq!(tensor_for(&t, "train-features"), Some("feats"));
+        let t = vec!["a=b".to_string()];
+        // Not a role: the whole string is a tensor name.
+        assert_eq!(tensor_for(&t, "predictions"), Some("a=b"));
+        assert_eq!(tensor_for(&[], "predictions"), None);
+    }
+}
