@@ -35,6 +35,34 @@
 //!
 //! The entry point for in-memory data is [`select`] over two [`Samples`]
 //! views; files are opened with [`ArrayFile`]. This module never prints.
+//!
+//! ```
+//! use vlamotor::select::{self, Actions, Budget, FeatureMatrix, Params, Request, Samples, Strategy};
+//!
+//! // Three training latents with their discrete actions, four candidates with predictions.
+//! let train = [1.0f32, 0.0, 0.9, 0.1, 0.0, 1.0];
+//! let candidates = [1.0f32, 0.05, 0.1, 1.0, 0.7, 0.7, -1.0, 0.2];
+//! let train = Samples {
+//!     features: FeatureMatrix::from_f32("train", 2, &train)?,
+//!     actions: Actions::classes("train actions", &[0, 0, 1]),
+//! };
+//! let candidates = Samples {
+//!     features: FeatureMatrix::from_f32("candidates", 2, &candidates)?,
+//!     actions: Actions::classes("predictions", &[1, 1, 0, 1]),
+//! };
+//! let request = Request {
+//!     strategy: Strategy::Vlamotor,
+//!     budget: Budget::Count(2),
+//!     params: Params { k_train: 3, ..Params::default() },
+//!     seed: 0,
+//!     threads: None,
+//! };
+//! let selection = select::select(&train, &candidates, &request)?;
+//! assert_eq!(selection.picks.len(), 2);
+//! // Candidate 0 sits among class-0 samples but is predicted class 1: most uncertain.
+//! assert_eq!(selection.picks[0].index, 0);
+//! # Ok::<(), vlamotor::select::SelectError>(())
+//! ```
 
 pub mod actions;
 pub mod datis;
