@@ -11,6 +11,7 @@ use std::num::NonZeroUsize;
 use std::ops::Range;
 use std::path::PathBuf;
 
+use half::slice::HalfFloatSliceExt;
 use half::{bf16, f16};
 
 use super::error::SelectError;
@@ -42,14 +43,9 @@ impl FeatureData<'_> {
     fn convert(&self, range: Range<usize>, out: &mut [f32]) {
         match self {
             FeatureData::F32(d) => out.copy_from_slice(&d[range]),
-            FeatureData::F16(d) => out
-                .iter_mut()
-                .zip(&d[range])
-                .for_each(|(o, v)| *o = v.to_f32()),
-            FeatureData::BF16(d) => out
-                .iter_mut()
-                .zip(&d[range])
-                .for_each(|(o, v)| *o = v.to_f32()),
+            // The slice conversions detect F16C/SIMD once per call, not per value.
+            FeatureData::F16(d) => d[range].convert_to_f32_slice(out),
+            FeatureData::BF16(d) => d[range].convert_to_f32_slice(out),
             FeatureData::F64(d) => out
                 .iter_mut()
                 .zip(&d[range])
