@@ -16,7 +16,17 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     cli::output::init_color();
     let result = match cli.command {
+        Command::Check(args) => cli::check::run(args),
+        Command::VlmCheck(args) => cli::vlm::run(args),
+        Command::Fmt(args) => cli::fmt::run(args),
+        Command::Ground(args) => cli::ground::run(args),
+        Command::Run(args) => cli::run::run(args),
+        Command::Skills(args) => cli::skills::list(args),
+        Command::Schema(args) => cli::skills::schema(args),
+        Command::Explain(args) => cli::skills::explain(args),
         Command::Robot(args) => cli::robot::run(args),
+        Command::Render(args) => cli::render::run(args),
+        Command::Plan(args) => cli::plan::run(args),
         Command::Select(args) => cli::select::run(args),
         Command::Bench(command) => cli::bench::run(command),
     };

@@ -17,7 +17,7 @@ use vlamotor::select::{
 };
 
 use super::Format;
-use super::output::{Outcome, print_json};
+use super::output::{Outcome, outln, print_json};
 use super::select::{ParamArgs, StrategyArg};
 
 /// Arguments of `vlamotor bench select`.
@@ -187,7 +187,7 @@ pub fn run(args: BenchSelectArgs) -> Result<Outcome> {
         Format::Json => print_json(&report)?,
         Format::Human => {
             let t = &report.timings_ms;
-            println!(
+            outln!(
                 "exact {}-NN of {} candidates in {} training latents × {} ({:?}, {} threads)",
                 report.k_train,
                 report.n_cand,
@@ -196,20 +196,23 @@ pub fn run(args: BenchSelectArgs) -> Result<Outcome> {
                 report.dtype,
                 report.threads
             );
-            println!(
+            outln!(
                 "  knn          {:>10.1} ms  ({} GFLOP/s)",
-                t.knn, report.knn_gflops
+                t.knn,
+                report.knn_gflops
             );
-            println!("  check        {:>10.1} ms", t.check);
-            println!("  uncertainty  {:>10.1} ms", t.uncertainty);
-            println!(
+            outln!("  check        {:>10.1} ms", t.check);
+            outln!("  uncertainty  {:>10.1} ms", t.uncertainty);
+            outln!(
                 "  strategy     {:>10.1} ms  ({}, β = {})",
-                t.strategy, report.strategy, report.budget
+                t.strategy,
+                report.strategy,
+                report.budget
             );
-            println!("  select total {:>10.1} ms", t.select_total);
-            println!("  (data generation {:.1} ms, not counted)", t.generate);
+            outln!("  select total {:>10.1} ms", t.select_total);
+            outln!("  (data generation {:.1} ms, not counted)", t.generate);
             if let Some([one, five, fifteen]) = report.load_average {
-                println!("  load average {one:.2} {five:.2} {fifteen:.2}");
+                outln!("  load average {one:.2} {five:.2} {fifteen:.2}");
             }
         }
     }

@@ -2,9 +2,18 @@
 
 pub mod bench;
 pub mod bench_select;
+pub mod check;
+pub mod common;
+pub mod fmt;
+pub mod ground;
 pub mod output;
+pub mod plan;
+pub mod render;
 pub mod robot;
+pub mod run;
 pub mod select;
+pub mod skills;
+pub mod vlm;
 
 use clap::{Parser, Subcommand, ValueEnum};
 
@@ -20,12 +29,32 @@ pub struct Cli {
 /// Every subcommand of `vlamotor`.
 #[derive(Debug, Subcommand)]
 pub enum Command {
+    /// Check Repair programs (`.repair` or `.json`) against the skills and a scene.
+    Check(check::CheckArgs),
+    /// Validate a model's raw answer: find the program, repair lenient JSON, check it.
+    VlmCheck(vlm::VlmCheckArgs),
+    /// Format programs canonically, or convert between the DSL and JSON.
+    Fmt(fmt::FmtArgs),
+    /// Run a program in the physics simulator: per-step outcome, task verdict, feedback.
+    Run(run::RunArgs),
+    /// Ground a program in a scene: core operations, target poses, IK solutions, waypoints (JSON).
+    Ground(ground::GroundArgs),
+    /// List the skill registry.
+    Skills(skills::SkillsListArgs),
+    /// Print the JSON Schema of the program form, built from the registry.
+    Schema(skills::SchemaArgs),
+    /// Explain a diagnostic code.
+    Explain(skills::ExplainArgs),
     /// Forward and inverse kinematics of the robot, for debugging a scene.
     #[command(subcommand)]
     Robot(robot::RobotCommand),
+    /// Plan a collision-free motion in a scene and print it as JSON.
+    Plan(plan::PlanArgs),
+    /// Render RGB, depth and segmentation images of a scene.
+    Render(render::RenderArgs),
     /// Choose the test budget from a candidate pool by distance-aware uncertainty.
     Select(select::SelectArgs),
-    /// Time the hot paths on seeded synthetic data.
+    /// Benchmarks: IK, motion planning, rendering, test selection.
     #[command(subcommand)]
     Bench(bench::BenchCommand),
 }

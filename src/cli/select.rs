@@ -8,7 +8,6 @@
 //! test-case id when selection runs on run records, so consumers need not
 //! change.
 
-use std::io::Write;
 use std::num::NonZeroUsize;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
@@ -17,13 +16,14 @@ use clap::{Args, ValueEnum};
 use miette::{IntoDiagnostic, Result};
 use serde::Serialize;
 
+use vlamotor::fsio;
 use vlamotor::select::{
     self, Actions, ArrayFile, Budget, Effective, Params, Pick, RefineStrength, Request,
     SelectError, Selection, Stage, Strategy,
 };
 
 use super::Format;
-use super::output::{Outcome, print_json};
+use super::output::{Outcome, outln, print_json};
 
 /// Arguments of `vlamotor select` on feature files.
 #[derive(Debug, Args)]
@@ -208,7 +208,7 @@ pub fn run(args: SelectArgs) -> Result<Outcome> {
     if let Some(path) = &args.output {
         let mut text = serde_json::to_string_pretty(&report).into_diagnostic()?;
         text.push('\n');
-        write_atomic(path, text.as_bytes())?;
+        fsio::write_atomic(path, text.as_bytes())?;
     }
     match args.format {
         Format::Json => print_json(&report)?,
@@ -349,34 +349,43 @@ const HUMAN_ROWS: usize = 20;
 
 fn print_human(report: &Report, output: Option<&Path>) {
     let share = 100.0 * report.budget as f64 / report.pool as f64;
-    println!(
+    outln!(
         "selected {} of {} candidates ({share:.1} %) with strategy {}",
-        report.budget, report.pool, report.strategy
+        report.budget,
+        report.pool,
+        report.strategy
     );
     let e = &report.effective;
     if let (Some(rho), Some(replaced)) = (e.refine_strength, e.replaced) {
-        println!(
+        outln!(
             "refinement: strength {rho:.2}, {replaced} of the preliminary selection replaced by the fill"
         );
     }
     if let (Some(pool), Some(w)) = (e.pool, e.fusion_weight) {
-        println!("fusion: pool {pool}, redundancy weight {w}");
+        outln!("fusion: pool {pool}, redundancy weight {w}");
     }
     let t = &report.timings_ms;
-    println!(
+    outln!(
         "time: load {:.0} ms, check {:.0} ms, nearest neighbours {:.0} ms, uncertainty {:.0} ms, strategy {:.0} ms",
-        t.load, t.check, t.knn, t.uncertainty, t.strategy
+        t.load,
+        t.check,
+        t.knn,
+        t.uncertainty,
+        t.strategy
     );
-    println!();
-    println!(
+    outln!();
+    outln!(
         "{:>5}  {:>8}  {:>12}  {:>11}  stage",
-        "rank", "index", "uncertainty", "redundancy"
+        "rank",
+        "index",
+        "uncertainty",
+        "redundancy"
     );
     for (rank, s) in report.selected.iter().take(HUMAN_ROWS).enumerate() {
         let r = s
             .redundancy
             .map_or_else(|| "-".to_string(), |r| format!("{r:.4}"));
-        println!(
+        outln!(
             "{:>5}  {:>8}  {:>12.4}  {:>11}  {}",
             rank + 1,
             s.index,
@@ -388,41 +397,13 @@ fn print_human(report: &Report, output: Option<&Path>) {
     let more = report.selected.len().saturating_sub(HUMAN_ROWS);
     if more > 0 {
         match output {
-            Some(path) => println!("  … {more} more in {}", path.display()),
-            None => println!("  … {more} more (write them all with -o FILE)"),
+            Some(path) => outln!("  … {more} more in {}", path.display()),
+            None => outln!("  … {more} more (write them all with -o FILE)"),
         }
     }
     if let Some(path) = output {
         eprintln!("wrote {}", path.display());
     }
-}
-
-/// Write `bytes` to `path` through a temporary file in the same directory, so
-/// readers never see a half-written selection.
-fn write_atomic(path: &Path, bytes: &[u8]) -> std::result::Result<(), SelectError> {
-    let fail = |source| SelectError::Write {
-        path: path.to_path_buf(),
-        source,
-    };
-    let dir = match path.parent() {
-        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
-        _ => PathBuf::from("."),
-    };
-    let file_name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    let temp = dir.join(format!(".{file_name}.{}.tmp", std::process::id()));
-    let result = (|| {
-        let mut file = std::fs::File::create(&temp)?;
-        file.write_all(bytes)?;
-        file.sync_all()?;
-        std::fs::rename(&temp, path)
-    })();
-    if result.is_err() {
-        let _ = std::fs::remove_file(&temp);
-    }
-    result.map_err(fail)
 }
 
 #[cfg(test)]

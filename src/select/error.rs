@@ -199,15 +199,4 @@ pub enum SelectError {
         /// Why it is invalid.
         reason: String,
     },
-
-    /// The output could not be written.
-    #[error("cannot write {}", path.display())]
-    #[diagnostic(code(select::write))]
-    Write {
-        /// The file.
-        path: PathBuf,
-        /// What the operating system said.
-        #[source]
-        source: std::io::Error,
-    },
 }
