@@ -18,6 +18,7 @@ pub mod motion;
 pub mod render;
 pub mod robot;
 pub mod scene;
+pub mod select;
 pub mod sim;
 pub mod skills;
 pub mod task;

@@ -27,6 +27,7 @@ fn main() -> ExitCode {
         Command::Robot(args) => cli::robot::run(args),
         Command::Render(args) => cli::render::run(args),
         Command::Plan(args) => cli::plan::run(args),
+        Command::Select(args) => cli::select::run(args),
         Command::Bench(command) => cli::bench::run(command),
     };
     match result {

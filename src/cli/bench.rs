@@ -1,4 +1,5 @@
-//! `vlamotor bench ...`: IK and planning benchmarks on problem files, and render frame times.
+//! `vlamotor bench ...`: IK and planning benchmarks on problem files, render frame times,
+//! and test selection on synthetic latents (`bench_select`).
 
 use std::path::{Path, PathBuf};
 
@@ -24,6 +25,8 @@ pub enum BenchCommand {
     Plan(BenchPlanArgs),
     /// Frame time of the renderer (RGB + depth + segmentation).
     Render(super::render::BenchRenderArgs),
+    /// Exact nearest-neighbour search and test selection on random latents.
+    Select(super::bench_select::BenchSelectArgs),
 }
 
 /// Arguments of `bench ik`.
@@ -190,5 +193,6 @@ pub fn run(command: BenchCommand) -> Result<Outcome> {
         BenchCommand::Ik(args) => ik(args),
         BenchCommand::Plan(args) => plan(args),
         BenchCommand::Render(args) => super::render::bench(args),
+        BenchCommand::Select(args) => super::bench_select::run(args),
     }
 }

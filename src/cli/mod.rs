@@ -1,6 +1,7 @@
 //! Argument definitions shared by all subcommands, and one module per command group.
 
 pub mod bench;
+pub mod bench_select;
 pub mod check;
 pub mod common;
 pub mod fmt;
@@ -10,6 +11,7 @@ pub mod plan;
 pub mod render;
 pub mod robot;
 pub mod run;
+pub mod select;
 pub mod skills;
 pub mod vlm;
 
@@ -50,7 +52,9 @@ pub enum Command {
     Plan(plan::PlanArgs),
     /// Render RGB, depth and segmentation images of a scene.
     Render(render::RenderArgs),
-    /// Benchmarks: IK, motion planning, rendering.
+    /// Choose the test budget from a candidate pool by distance-aware uncertainty.
+    Select(select::SelectArgs),
+    /// Benchmarks: IK, motion planning, rendering, test selection.
     #[command(subcommand)]
     Bench(bench::BenchCommand),
 }
