@@ -6,7 +6,7 @@ use std::path::Path;
 use vlamotor::motion::bench::{Goal, LoadedProblem, PlanProblem, load_problem};
 use vlamotor::motion::{Planner, PlannerOptions};
 use vlamotor::robot::JointConfig;
-use vlamotor::robot::random::Rng;
+use vlamotor::rng::SplitMix64 as Rng;
 
 fn problems() -> Vec<LoadedProblem> {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("benches/problems/tabletop_plan.json");

@@ -16,6 +16,7 @@ pub mod fsio;
 pub mod lang;
 pub mod motion;
 pub mod render;
+pub mod rng;
 pub mod robot;
 pub mod scene;
 pub mod select;

@@ -5,7 +5,7 @@ use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use proptest::prelude::*;
 use vlamotor::motion::bench::{PlanProblem, load_problem, run_plan};
 use vlamotor::motion::{CollisionWorld, Planner, PlannerOptions, Trajectory};
-use vlamotor::robot::random::Rng;
+use vlamotor::rng::SplitMix64 as Rng;
 use vlamotor::robot::{Ik, IkOptions, JointConfig, Pose, Robot};
 
 fn down_at(x: f64, y: f64, z: f64) -> Pose {

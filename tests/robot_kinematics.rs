@@ -2,7 +2,7 @@
 
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use proptest::prelude::*;
-use vlamotor::robot::random::Rng;
+use vlamotor::rng::SplitMix64 as Rng;
 use vlamotor::robot::{Ik, IkError, IkOptions, JointConfig, Robot};
 
 fn random_config(robot: &Robot, rng: &mut Rng) -> JointConfig {

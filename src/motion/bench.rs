@@ -13,7 +13,7 @@ use serde::{Deserialize, Serialize};
 
 use super::collision::CollisionWorld;
 use super::planner::{Planner, PlannerOptions};
-use crate::robot::random::Rng;
+use crate::rng::SplitMix64 as Rng;
 use crate::robot::{Ik, IkOptions, JointConfig, Pose, Robot};
 use crate::scene::Scene;
 

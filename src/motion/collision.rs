@@ -23,7 +23,7 @@ use nalgebra::{Point3, Vector3};
 use std::cell::RefCell;
 
 use super::geometry::{Prim, closer_than, distance, sphere_distance};
-use crate::robot::random::Rng;
+use crate::rng::SplitMix64 as Rng;
 use crate::robot::{JointConfig, LinkShape, Pose, Robot};
 
 /// A scene obstacle's shape, centred on its pose.

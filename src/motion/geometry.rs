@@ -436,7 +436,7 @@ pub fn closer_than(x: &Prim, y: &Prim, margin: f64) -> Option<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::robot::random::Rng;
+    use crate::rng::SplitMix64 as Rng;
 
     fn brute(a: &Vector3<f64>, b: &Vector3<f64>, f: impl Fn(&Vector3<f64>) -> f64) -> f64 {
         (0..=4_000)

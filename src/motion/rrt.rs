@@ -8,8 +8,8 @@
 //! of nodes, where a scan beats any index.
 
 use super::collision::CollisionWorld;
+use crate::rng::SplitMix64 as Rng;
 use crate::robot::JointConfig;
-use crate::robot::random::Rng;
 
 /// Parameters of one RRT-Connect run.
 #[derive(Debug, Clone)]

@@ -7,8 +7,8 @@
 
 use super::collision::CollisionWorld;
 use super::rrt::edge_free;
+use crate::rng::SplitMix64 as Rng;
 use crate::robot::JointConfig;
-use crate::robot::random::Rng;
 
 /// Shorten `path` with `iterations` random shortcut attempts, edges checked as by
 /// [`edge_free`] at `resolution` with `pad`.

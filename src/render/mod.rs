@@ -42,7 +42,7 @@ mod world;
 pub use arm::link_pose;
 pub use camera::{CameraView, MAX_IMAGE_SIDE, PinholeCamera, WristMount};
 pub use image::{DepthImage, RgbImage, SegImage, differing_fraction};
-pub use perturb::{CameraPerturbation, Perturbation, PerturbationRanges, SplitMix64};
+pub use perturb::{CameraPerturbation, Perturbation, PerturbationRanges};
 pub use sheet::{SheetOptions, contact_sheet};
 pub use trace::{Frame, RenderOptions};
 pub use world::{

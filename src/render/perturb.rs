@@ -5,6 +5,7 @@
 //! what was applied; [`Perturbation::sample`] draws one from a seed with a small PRNG of
 //! our own (SplitMix64), so the same seed gives the same images on every machine.
 
+use crate::rng::SplitMix64;
 use serde::{Deserialize, Serialize};
 
 /// A rigid jitter of the camera, in the camera's own frame (x right, y down, z forward).
@@ -79,39 +80,6 @@ impl Perturbation {
                 rotation_deg,
             },
         }
-    }
-}
-
-/// SplitMix64 (Steele, Lea and Flood 2014): tiny, fast, and good enough for sampling
-/// parameters; not for cryptography.
-#[derive(Debug, Clone)]
-pub struct SplitMix64 {
-    state: u64,
-}
-
-impl SplitMix64 {
-    /// A generator started from `seed`.
-    pub fn new(seed: u64) -> SplitMix64 {
-        SplitMix64 { state: seed }
-    }
-
-    /// The next 64 random bits.
-    pub fn next_u64(&mut self) -> u64 {
-        self.state = self.state.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.state;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-
-    /// Uniform in [0, 1), from the top 53 bits.
-    pub fn next_f64(&mut self) -> f64 {
-        (self.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
-    }
-
-    /// Uniform in [lo, hi).
-    pub fn uniform(&mut self, lo: f64, hi: f64) -> f64 {
-        lo + (hi - lo) * self.next_f64()
     }
 }
 

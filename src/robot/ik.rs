@@ -16,8 +16,8 @@
 
 use nalgebra::{Matrix6, Matrix6xX, Vector6};
 
-use super::random::Rng;
 use super::{JointConfig, Pose, Robot, RobotError};
+use crate::rng::SplitMix64 as Rng;
 
 /// Tolerances and effort limits of an IK query.
 #[derive(Debug, Clone)]

@@ -22,7 +22,6 @@ pub mod analytic;
 pub mod chain;
 mod fk;
 pub mod ik;
-pub mod random;
 pub mod shapes;
 mod urdf;
 

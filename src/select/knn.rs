@@ -273,8 +273,8 @@ fn scan(heap: &mut TopK, dots: &[f32], inv_norms: &[f32], base: usize, skip: usi
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::rng::SplitMix64;
     use crate::select::features::FeatureMatrix;
-    use crate::select::rng::SplitMix64;
     use proptest::prelude::*;
 
     fn options(threads: usize, qb: usize, rb: usize) -> KnnOptions {

@@ -74,7 +74,6 @@ pub mod load;
 pub mod npy;
 pub mod params;
 pub mod redundancy;
-pub mod rng;
 pub mod strategy;
 pub mod synth;
 pub mod topk;

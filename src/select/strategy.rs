@@ -14,8 +14,8 @@ use super::features::{CheckedFeatures, FeatureMatrix};
 use super::knn::{KnnOptions, Neighbors, knn_within};
 use super::params::Params;
 use super::redundancy::{redundancy, removals};
-use super::rng::SplitMix64;
 use super::{datis, diversity};
+use crate::rng::SplitMix64;
 
 /// How β tests are chosen from the pool.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]

@@ -6,7 +6,7 @@ use std::num::NonZeroUsize;
 use half::f16;
 
 use super::features::join;
-use super::rng::SplitMix64;
+use crate::rng::SplitMix64;
 
 /// `rows × dim` features uniform in `[−1, 1)`, row-major, filled by up to
 /// `threads` threads. Row r draws from its own stream (seed mixed with r), so

@@ -1,8 +1,11 @@
-//! SplitMix64: a tiny seeded generator for the random baseline and synthetic data.
+//! SplitMix64: the one seeded pseudo-random generator of the crate.
 //!
-//! Written here rather than taken from `rand` so that a seed means the same
-//! selection forever: the stream is fixed by this file, not by a dependency's
-//! version. Not for cryptography.
+//! IK restarts, the planner, camera perturbations, the random selection baseline and
+//! synthetic benchmark data all need randomness that is identical for a given seed on every
+//! machine and build, so results can be snapshot-tested and bug reports reproduced. Written
+//! here rather than taken from `rand` so a seed means the same stream forever: it is fixed by
+//! this file, not by a dependency's version. One `u64` of state, a few cycles per draw,
+//! passes BigCrush. Not for cryptography.
 
 /// Steele, Lea and Flood's SplitMix64 (the seeder of xoshiro).
 #[derive(Debug, Clone)]
@@ -33,6 +36,17 @@ impl SplitMix64 {
     /// Uniform in `[0, 1)` with 53 random bits.
     pub fn next_f64(&mut self) -> f64 {
         (self.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
+    }
+
+    /// Uniform in `[lo, hi)`.
+    pub fn uniform(&mut self, lo: f64, hi: f64) -> f64 {
+        lo + (hi - lo) * self.next_f64()
+    }
+
+    /// A uniform index in `0..n` (`n > 0`) by one multiply-shift: bias below 2^-32 for any
+    /// realistic `n` and no loop, for hot paths (planner sampling). [`Self::next_below`] is exact.
+    pub fn below(&mut self, n: usize) -> usize {
+        (((self.next_u64() >> 32) * n as u64) >> 32) as usize
     }
 
     /// Uniform in `0..n` without modulo bias (Lemire's method); 0 when `n` is 0.
