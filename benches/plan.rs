@@ -5,8 +5,8 @@ use std::hint::black_box;
 use std::path::Path;
 use vlamotor::motion::bench::{Goal, LoadedProblem, PlanProblem, load_problem};
 use vlamotor::motion::{Planner, PlannerOptions};
-use vlamotor::robot::JointConfig;
 use vlamotor::rng::SplitMix64 as Rng;
+use vlamotor::robot::JointConfig;
 
 fn problems() -> Vec<LoadedProblem> {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("benches/problems/tabletop_plan.json");

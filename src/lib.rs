@@ -12,6 +12,7 @@
 pub mod check;
 pub mod diag;
 pub mod exec;
+pub mod export;
 pub mod fsio;
 pub mod lang;
 pub mod motion;

@@ -128,3 +128,54 @@ fn motion_is_routed_around_an_obstacle() {
         "the planner had to go around: {pregrasp:?}"
     );
 }
+
+#[test]
+fn a_recording_reads_back_as_mcap() {
+    let registry = Registry::builtin();
+    let scene = Scene::from_path(Path::new("examples/pick_up/cube.scene.json")).unwrap();
+    let text = "task pick_up(red_cube)\nmove_to_pregrasp(red_cube)\nretry_grasp(red_cube)\n";
+    let report = check_text(
+        text,
+        detect_form("p.repair", text),
+        &registry,
+        &CheckOptions {
+            scene: Some(&scene),
+            ..CheckOptions::default()
+        },
+    );
+    let program = report.program.unwrap();
+    let r = run_program(
+        &program,
+        &scene,
+        &registry,
+        &RunOptions {
+            from_state: None,
+            record_period: Some(1.0 / 30.0),
+        },
+    )
+    .unwrap();
+    assert!(r.samples.len() > 30, "{}", r.samples.len());
+    let names: Vec<String> = (1..=7).map(|i| format!("panda_joint{i}")).collect();
+    let bytes = vlamotor::export::mcap::encode(&r.samples, &r.steps, &names).unwrap();
+    let mut topics = std::collections::BTreeMap::<String, usize>::new();
+    let mut last_time = 0;
+    for message in mcap::MessageStream::new(&bytes).unwrap() {
+        let message = message.unwrap();
+        *topics.entry(message.channel.topic.clone()).or_default() += 1;
+        let v: serde_json::Value = serde_json::from_slice(&message.data).unwrap();
+        if message.channel.topic == "/tf" {
+            assert!(message.log_time >= last_time, "time goes forward");
+            last_time = message.log_time;
+            let frames: Vec<&str> = v["transforms"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|t| t["child_frame_id"].as_str().unwrap())
+                .collect();
+            assert!(frames.contains(&"end_effector") && frames.contains(&"red_cube"));
+        }
+    }
+    assert_eq!(topics["/tf"], r.samples.len());
+    assert_eq!(topics["/joint_states"], r.samples.len());
+    assert_eq!(topics["/steps"], 2);
+}

@@ -32,6 +32,9 @@ pub struct RunArgs {
     /// Write the simulator state at the end, to continue from with `--from-state`.
     #[arg(long, value_name = "FILE")]
     pub save_state: Option<PathBuf>,
+    /// Record the run as MCAP (Foxglove schemas, JSON messages: /tf, /joint_states, /gripper, /steps).
+    #[arg(long, value_name = "OUT.mcap")]
+    pub record: Option<PathBuf>,
     /// Output format.
     #[arg(long, value_enum, default_value_t)]
     pub format: Format,
@@ -77,15 +80,24 @@ pub fn run(args: RunArgs) -> Result<Outcome> {
             "{name} does not check, so it does not run; `vlamotor check` shows why"
         ));
     };
+    let record_period = args.record.as_ref().map(|_| 1.0 / 30.0);
     let run = run_program(
         &program,
         &scene,
         &registry,
         &RunOptions {
             from_state,
-            record_period: None,
+            record_period,
         },
     )?;
+    if let Some(path) = &args.record {
+        let names: Vec<String> = vlamotor::robot::Robot::panda()
+            .joint_names()
+            .iter()
+            .map(|s| s.to_string())
+            .collect();
+        vlamotor::export::mcap::write(path, &run.samples, &run.steps, &names)?;
+    }
     if let Some(path) = &args.save_state {
         write_atomic(path, run.final_state.to_json_string().as_bytes())?;
     }
