@@ -90,3 +90,35 @@ pub fn human_options() -> HumanOptions {
         width: 100,
     }
 }
+
+/// Read and check a program that is about to be grounded or run; a program that does not
+/// check is refused, with its diagnostics on stderr.
+pub fn load_checked_program(
+    path: &std::path::Path,
+    registry: &vlamotor::skills::Registry,
+    options: &CheckOptions<'_>,
+) -> Result<vlamotor::check::CheckedProgram> {
+    use vlamotor::check::input::{MAX_PROGRAM_BYTES, detect_form};
+    let text = vlamotor::fsio::read_text(path, MAX_PROGRAM_BYTES)?;
+    let name = path.display().to_string();
+    let report = vlamotor::check::check_text(&text, detect_form(&name, &text), registry, options);
+    match report.program {
+        Some(program) => Ok(program),
+        None => {
+            eprint!(
+                "{}",
+                render_human(
+                    &report.diagnostics,
+                    Some(Source {
+                        name: &name,
+                        text: &text
+                    }),
+                    human_options()
+                )
+            );
+            Err(miette::miette!(
+                "{name} does not check, so it cannot be grounded or run; `vlamotor check` shows why"
+            ))
+        }
+    }
+}

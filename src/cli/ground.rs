@@ -5,16 +5,12 @@ use std::path::PathBuf;
 use clap::Args;
 use miette::{Result, miette};
 
-use vlamotor::check::check_text;
-use vlamotor::check::input::{MAX_PROGRAM_BYTES, detect_form};
-use vlamotor::diag::render::{Source, render_human};
 use vlamotor::exec::belief::Belief;
 use vlamotor::exec::{Interpreter, KinematicBackend};
-use vlamotor::fsio::read_text;
 use vlamotor::robot::Robot;
 use vlamotor::scene::Scene;
 
-use super::common::{SkillsArgs, human_options};
+use super::common::{SkillsArgs, load_checked_program};
 use super::output::{Outcome, print_json};
 
 /// Arguments of `vlamotor ground`.
@@ -37,28 +33,12 @@ pub struct GroundArgs {
 pub fn run(args: GroundArgs) -> Result<Outcome> {
     let (registry, _) = args.skills.load()?;
     let scene = Scene::from_path(&args.scene)?;
-    let text = read_text(&args.program, MAX_PROGRAM_BYTES)?;
-    let name = args.program.display().to_string();
     let options = vlamotor::check::CheckOptions {
         scene: Some(&scene),
         task: None,
         holding: args.holding.as_deref(),
     };
-    let report = check_text(&text, detect_form(&name, &text), &registry, &options);
-    let Some(program) = report.program else {
-        eprint!(
-            "{}",
-            render_human(
-                &report.diagnostics,
-                Some(Source {
-                    name: &name,
-                    text: &text
-                }),
-                human_options()
-            )
-        );
-        return Err(miette!("{name} does not check; `vlamotor check` shows why"));
-    };
+    let program = load_checked_program(&args.program, &registry, &options)?;
     if args.holding.is_some() {
         return Err(miette!(
             "--holding is checked, but grounding from a held object needs a saved simulator state"

@@ -30,7 +30,7 @@ pub fn color_enabled() -> bool {
 
 /// Configure miette's renderer once, honouring `NO_COLOR`.
 pub fn init_color() {
-    let color = color_enabled();
+    let color = color_enabled() && std::io::IsTerminal::is_terminal(&std::io::stderr());
     // A second call fails harmlessly; keep the first configuration.
     let _ = miette::set_hook(Box::new(move |_| {
         Box::new(

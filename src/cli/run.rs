@@ -5,16 +5,14 @@ use std::path::PathBuf;
 use clap::Args;
 use miette::{IntoDiagnostic, Result, miette};
 
-use vlamotor::check::input::{MAX_PROGRAM_BYTES, detect_form};
-use vlamotor::check::{CheckOptions, check_text};
-use vlamotor::diag::render::{Source, render_human};
+use vlamotor::check::CheckOptions;
 use vlamotor::exec::run::{RunOptions, run_program};
 use vlamotor::fsio::{read_text, write_atomic};
 use vlamotor::scene::Scene;
 use vlamotor::sim::SimState;
 
 use super::Format;
-use super::common::{SkillsArgs, human_options};
+use super::common::{SkillsArgs, load_checked_program};
 use super::output::{Outcome, outln, print_json};
 
 /// Arguments of `vlamotor run`.
@@ -46,8 +44,6 @@ pub struct RunArgs {
 pub fn run(args: RunArgs) -> Result<Outcome> {
     let (registry, _) = args.skills.load()?;
     let scene = Scene::from_path(&args.scene)?;
-    let text = read_text(&args.program, MAX_PROGRAM_BYTES)?;
-    let name = args.program.display().to_string();
     let from_state = match &args.from_state {
         Some(p) => {
             let t = read_text(p, 16 << 20)?;
@@ -63,23 +59,7 @@ pub fn run(args: RunArgs) -> Result<Outcome> {
         task: None,
         holding: None,
     };
-    let report = check_text(&text, detect_form(&name, &text), &registry, &options);
-    let Some(program) = report.program else {
-        eprint!(
-            "{}",
-            render_human(
-                &report.diagnostics,
-                Some(Source {
-                    name: &name,
-                    text: &text
-                }),
-                human_options()
-            )
-        );
-        return Err(miette!(
-            "{name} does not check, so it does not run; `vlamotor check` shows why"
-        ));
-    };
+    let program = load_checked_program(&args.program, &registry, &options)?;
     let record_period = args.record.as_ref().map(|_| 1.0 / 30.0);
     let run = run_program(
         &program,
