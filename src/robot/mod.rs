@@ -46,16 +46,8 @@ pub const PANDA_URDF: &str = include_str!("../../assets/panda.urdf");
 /// Tip link used for the embedded Panda: the tool centre point between the finger pads.
 pub const PANDA_TIP: &str = "panda_hand_tcp";
 
-/// The Panda's ready pose `[0, -π/4, 0, -3π/4, 0, π/2, π/4]`.
-pub const PANDA_READY: [f64; 7] = [
-    0.0,
-    -std::f64::consts::FRAC_PI_4,
-    0.0,
-    -3.0 * std::f64::consts::FRAC_PI_4,
-    0.0,
-    std::f64::consts::FRAC_PI_2,
-    std::f64::consts::FRAC_PI_4,
-];
+/// The Panda's ready pose `[0, -π/4, 0, -3π/4, 0, π/2, π/4]` (the scene's default start).
+pub const PANDA_READY: [f64; 7] = crate::scene::READY_JOINTS;
 
 /// Why a robot description or a joint configuration was rejected.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
