@@ -217,3 +217,203 @@ fn bench_render_reports_times() {
     assert_eq!(v["frames"], 3);
     assert!(v["median_ms"].as_f64().unwrap() > 0.0);
 }
+
+#[test]
+fn a_run_is_filmed_recorded_and_summed_up_in_a_contact_sheet() {
+    let dir = temp_dir("run");
+    let p = |n: &str| dir.join(n).display().to_string();
+    let out = vlamotor(&[
+        "run",
+        &example("pick_up/missed_cube.repair"),
+        "--scene",
+        &example("pick_up/cube.scene.json"),
+        "--width",
+        "64",
+        "--height",
+        "48",
+        "--frame-rate",
+        "5",
+        "--frames",
+        &p("frames"),
+        "--sheet",
+        &p("sheet.png"),
+        "--record",
+        &p("run.mcap"),
+        "--save-state",
+        &p("end.json"),
+        "--format",
+        "json",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let report: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let steps = report["steps"].as_array().unwrap();
+    let duration = report["duration_s"].as_f64().unwrap();
+
+    // Frames: one per 0.2 s of the run, each a 64 × 48 RGB PNG, listed with its time.
+    let index: Vec<serde_json::Value> =
+        serde_json::from_slice(&std::fs::read(dir.join("frames/frames.json")).unwrap()).unwrap();
+    let expected = (duration / 0.2).floor() as usize + 1;
+    assert!(
+        index.len().abs_diff(expected) <= 1,
+        "{} frames for {duration} s",
+        index.len()
+    );
+    for (k, entry) in index.iter().enumerate() {
+        let file = entry["file"].as_str().unwrap();
+        assert_eq!(file, format!("frame_{k:05}.png"));
+        assert_eq!(png_header(&dir.join("frames").join(file)), (64, 48, 8, 2));
+    }
+    // The arm moves between the first and the last frame.
+    let first =
+        RgbImage::from_png(&std::fs::read(dir.join("frames/frame_00000.png")).unwrap()).unwrap();
+    let last_name = index.last().unwrap()["file"].as_str().unwrap();
+    let last =
+        RgbImage::from_png(&std::fs::read(dir.join("frames").join(last_name)).unwrap()).unwrap();
+    assert!(vlamotor::render::differing_fraction(&first, &last, 10) > 0.01);
+
+    // The contact sheet: start, every step's end, final; four columns.
+    let cells = steps.len() + 2;
+    let (w, h, _, _) = png_header(&dir.join("sheet.png"));
+    let rows = cells.div_ceil(4) as u32;
+    assert!((4 * 64..4 * 64 + 4 * 20).contains(&w), "{w}");
+    assert!(
+        (rows * 48..rows * (48 + 40)).contains(&h),
+        "{h} for {rows} rows"
+    );
+
+    // The recording carries the same frames as foxglove.CompressedImage.
+    let bytes = std::fs::read(dir.join("run.mcap")).unwrap();
+    let images = mcap::MessageStream::new(&bytes)
+        .unwrap()
+        .map(|m| m.unwrap())
+        .filter(|m| m.channel.topic == "/camera/image")
+        .count();
+    assert_eq!(images, index.len());
+    python_reads_images(&dir.join("run.mcap"), index.len());
+
+    // `render --state` draws the end of the run: the cube is no longer where it started.
+    let out = vlamotor(&[
+        "render",
+        "--scene",
+        &example("pick_up/cube.scene.json"),
+        "--state",
+        &p("end.json"),
+        "--width",
+        "64",
+        "--height",
+        "48",
+        "-o",
+        &p("end.png"),
+        "--format",
+        "json",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let summary: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert!((summary["time_s"].as_f64().unwrap() - duration).abs() < 0.01);
+    let end = RgbImage::from_png(&std::fs::read(dir.join("end.png")).unwrap()).unwrap();
+    assert!(vlamotor::render::differing_fraction(&last, &end, 10) < 0.02);
+    assert!(vlamotor::render::differing_fraction(&first, &end, 10) > 0.01);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The Python `mcap` reader (what Foxglove users script with) finds the images and decodes
+/// them as PNG. CI installs it (`.ci/requirements.txt`) and sets `VLAMOTOR_REQUIRE_PYTHON`,
+/// so there a missing reader fails the test instead of skipping it.
+fn python_reads_images(path: &Path, expected: usize) {
+    let script = r#"
+import sys, json, base64
+from mcap.reader import make_reader
+n = 0
+with open(sys.argv[1], "rb") as f:
+    for schema, channel, message in make_reader(f).iter_messages(topics=["/camera/image"]):
+        assert schema.name == "foxglove.CompressedImage", schema.name
+        body = json.loads(message.data)
+        assert body["format"] == "png"
+        assert base64.b64decode(body["data"])[:8] == b"\x89PNG\r\n\x1a\n"
+        n += 1
+print(n)
+"#;
+    let out = Command::new("python3")
+        .args(["-c", script, &path.display().to_string()])
+        .output();
+    match out {
+        Ok(o) if o.status.success() => {
+            let n: usize = String::from_utf8_lossy(&o.stdout).trim().parse().unwrap();
+            assert_eq!(n, expected);
+        }
+        other => {
+            let why = match other {
+                Ok(o) => String::from_utf8_lossy(&o.stderr).into_owned(),
+                Err(e) => e.to_string(),
+            };
+            assert!(
+                std::env::var_os("VLAMOTOR_REQUIRE_PYTHON").is_none(),
+                "the Python mcap reader is required here: {why}"
+            );
+            eprintln!("skipping the Python mcap reader check: {why}");
+        }
+    }
+}
+
+#[test]
+fn bad_frame_options_are_usage_errors() {
+    let dir = temp_dir("badframes");
+    let p = |n: &str| dir.join(n).display().to_string();
+    let run = |extra: &[&str]| {
+        let mut args = vec![
+            "run",
+            "--scene",
+            "examples/pick_up/cube.scene.json",
+            "examples/pick_up/missed_cube.repair",
+        ];
+        args.extend_from_slice(extra);
+        vlamotor(&args)
+    };
+    let frames = p("f");
+    for (extra, needle) in [
+        (
+            vec!["--frames", frames.as_str(), "--frame-rate", "0"],
+            "frame rate",
+        ),
+        (
+            vec!["--frames", frames.as_str(), "--frame-rate", "NaN"],
+            "frame rate",
+        ),
+        (
+            vec!["--frames", frames.as_str(), "--width", "0"],
+            "at least 1",
+        ),
+        (vec!["--no-images"], "--record"),
+    ] {
+        let out = run(&extra);
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{extra:?}: {stderr}");
+        assert!(stderr.contains(needle), "{extra:?}: {stderr}");
+    }
+    assert!(
+        !dir.join("f").exists(),
+        "nothing is written on a usage error"
+    );
+    let out = vlamotor(&[
+        "render",
+        "--scene",
+        "examples/pick_up/cube.scene.json",
+        "--camera",
+        "wrist",
+        "--no-robot",
+        "-o",
+        &p("w.png"),
+    ]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert!(stderr.contains("rides on the robot"), "{stderr}");
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -6,7 +6,7 @@ mod render_support;
 use nalgebra::{Point3, Vector3};
 use render_support::{put_into_scene, put_on_scene};
 use vlamotor::render::{
-    CameraPerturbation, CameraView, Frame, PinholeCamera, RenderError, RenderOptions,
+    CameraPerturbation, CameraView, Frame, ObjectPose, PinholeCamera, RenderError, RenderOptions,
     RenderWarning, SEG_BACKGROUND, SEG_ROBOT, SEG_TABLE, SheetOptions, World, WristMount,
     contact_sheet,
 };
@@ -452,4 +452,63 @@ mod never_panics {
             }
         }
     }
+}
+
+#[test]
+fn a_posed_object_is_drawn_where_the_pose_says_tipped_over_included() {
+    let scene = put_on_scene();
+    let can = scene.object("coke_can").unwrap();
+    let (radius, half_height) = (0.033, 0.061);
+    let at = [0.55, 0.0, radius];
+    // Lying on its side, axis along world y: a quarter turn about x.
+    let s = std::f64::consts::FRAC_1_SQRT_2;
+    let tipped = ObjectPose {
+        id: can.id.clone(),
+        position: at,
+        rotation: [s, 0.0, 0.0, s],
+    };
+    let world = World::with_poses(&scene, None, std::slice::from_ref(&tipped)).unwrap();
+    let camera =
+        PinholeCamera::look_at([0.55, 0.0, 1.0], [0.55, 0.0, 0.0], 40.0, 128, 128).unwrap();
+    let frame = render(&world, &camera);
+    let id = world.instances().id_of("coke_can").unwrap();
+    let pixel = |p: [f64; 3]| {
+        let (u, v, _) = camera.project(&Point3::from(p)).unwrap();
+        (u as u32, v as u32)
+    };
+    // Straight above the centre the top of the lying can is 2r above the table.
+    let (u, v) = pixel(at);
+    assert_eq!(frame.seg.at(u, v), id);
+    let d = frame.depth.at(u, v);
+    assert!(
+        (f64::from(d) - (1.0 - 2.0 * radius)).abs() < 1e-3,
+        "depth {d}"
+    );
+    // It reaches 5 cm along y (past its radius) but not 5 cm along x.
+    let (u, v) = pixel([at[0], 0.05, 2.0 * radius]);
+    assert_eq!(frame.seg.at(u, v), id, "along the lying axis");
+    assert!(0.05 < half_height);
+    let (u, v) = pixel([at[0] + 0.05, 0.0, 2.0 * radius]);
+    assert_ne!(frame.seg.at(u, v), id, "across it");
+    // Objects without a pose stay at the scene's start; a stray id or a zero quaternion is refused.
+    let plate = scene.object("blue_plate").unwrap().pose.position;
+    let (u, v) = pixel([plate[0], plate[1], plate[2]]);
+    let plate_id = world.instances().id_of("blue_plate").unwrap();
+    assert_eq!(frame.seg.at(u, v), plate_id);
+    let stray = ObjectPose {
+        id: "ghost".into(),
+        ..tipped.clone()
+    };
+    assert!(matches!(
+        World::with_poses(&scene, None, &[stray]),
+        Err(RenderError::BadGeometry { .. })
+    ));
+    let zero = ObjectPose {
+        rotation: [0.0; 4],
+        ..tipped
+    };
+    assert!(matches!(
+        World::with_poses(&scene, None, &[zero]),
+        Err(RenderError::BadGeometry { .. })
+    ));
 }

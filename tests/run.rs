@@ -3,9 +3,14 @@
 
 use std::path::Path;
 
+use base64::Engine as _;
 use vlamotor::check::input::detect_form;
 use vlamotor::check::{CheckOptions, check_text};
+use vlamotor::exec::frames::{Filmer, Moment, Viewpoint, frame_samples};
 use vlamotor::exec::run::{RunOptions, RunReport, run_program};
+use vlamotor::export::mcap::{CameraImage, Recording};
+use vlamotor::render::{CameraView, PinholeCamera, RenderOptions, RgbImage};
+use vlamotor::robot::Robot;
 use vlamotor::scene::Scene;
 use vlamotor::skills::Registry;
 
@@ -156,26 +161,75 @@ fn a_recording_reads_back_as_mcap() {
     .unwrap();
     assert!(r.samples.len() > 30, "{}", r.samples.len());
     let names: Vec<String> = (1..=7).map(|i| format!("panda_joint{i}")).collect();
-    let bytes = vlamotor::export::mcap::encode(&r.samples, &r.steps, &names).unwrap();
+    // Three camera frames, rendered from samples as `vlamotor run --record` does.
+    let camera = PinholeCamera::view(CameraView::Front, &scene, 48, 32).unwrap();
+    let filmer = Filmer::new(
+        &scene,
+        Some(Robot::panda()),
+        Viewpoint::Fixed(camera),
+        RenderOptions::default(),
+    );
+    let images: Vec<CameraImage> = frame_samples(&r.samples, 1.0)
+        .into_iter()
+        .take(3)
+        .map(|s| CameraImage {
+            time: s.time,
+            png: filmer
+                .frame(&Moment::from_sample(s))
+                .unwrap()
+                .rgb
+                .to_png()
+                .unwrap(),
+        })
+        .collect();
+    assert_eq!(images.len(), 3);
+    let bytes = vlamotor::export::mcap::encode(&Recording {
+        samples: &r.samples,
+        steps: &r.steps,
+        joint_names: &names,
+        images: &images,
+        camera_frame: "camera",
+    })
+    .unwrap();
     let mut topics = std::collections::BTreeMap::<String, usize>::new();
     let mut last_time = 0;
     for message in mcap::MessageStream::new(&bytes).unwrap() {
         let message = message.unwrap();
         *topics.entry(message.channel.topic.clone()).or_default() += 1;
+        assert!(message.log_time >= last_time, "messages are in time order");
+        last_time = message.log_time;
         let v: serde_json::Value = serde_json::from_slice(&message.data).unwrap();
-        if message.channel.topic == "/tf" {
-            assert!(message.log_time >= last_time, "time goes forward");
-            last_time = message.log_time;
-            let frames: Vec<&str> = v["transforms"]
-                .as_array()
-                .unwrap()
-                .iter()
-                .map(|t| t["child_frame_id"].as_str().unwrap())
-                .collect();
-            assert!(frames.contains(&"end_effector") && frames.contains(&"red_cube"));
+        match message.channel.topic.as_str() {
+            "/tf" => {
+                let frames: Vec<&str> = v["transforms"]
+                    .as_array()
+                    .unwrap()
+                    .iter()
+                    .map(|t| t["child_frame_id"].as_str().unwrap())
+                    .collect();
+                assert!(frames.contains(&"end_effector") && frames.contains(&"red_cube"));
+            }
+            "/camera/image" => {
+                let schema = message.channel.schema.as_ref().unwrap();
+                assert_eq!(schema.name, "foxglove.CompressedImage");
+                assert_eq!(v["format"], "png");
+                let png = base64::engine::general_purpose::STANDARD
+                    .decode(v["data"].as_str().unwrap())
+                    .unwrap();
+                let image = RgbImage::from_png(&png).unwrap();
+                assert_eq!((image.width, image.height), (48, 32));
+            }
+            "/steps" => {
+                // Stamped at the step's end, which the report also gives.
+                let step = v["step"].as_u64().unwrap() as usize;
+                let end = r.steps[step - 1].end_time_s;
+                assert!((message.log_time as f64 * 1e-9 - end).abs() < 1e-6);
+            }
+            _ => {}
         }
     }
     assert_eq!(topics["/tf"], r.samples.len());
     assert_eq!(topics["/joint_states"], r.samples.len());
+    assert_eq!(topics["/camera/image"], 3);
     assert_eq!(topics["/steps"], 2);
 }

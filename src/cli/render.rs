@@ -7,16 +7,18 @@ use clap::{Args, ValueEnum};
 use miette::{IntoDiagnostic, Result};
 use serde_json::json;
 
-use vlamotor::fsio::write_atomic;
+use vlamotor::exec::frames::{Filmer, Moment, Viewpoint};
+use vlamotor::fsio::{read_text, write_atomic};
 use vlamotor::render::{
     CameraView, Perturbation, PerturbationRanges, PinholeCamera, RenderOptions, RobotGeometry,
-    World,
+    World, WristMount,
 };
 use vlamotor::robot::Robot;
 use vlamotor::scene::Scene;
+use vlamotor::sim::SimState;
 
-/// The gripper opening drawn: scenes start with the gripper fully open (8 cm).
-const START_GRIPPER_WIDTH: f64 = 0.08;
+/// The gripper opening drawn at a scene's start: scenes start with the gripper fully open (8 cm).
+pub const START_GRIPPER_WIDTH: f64 = 0.08;
 
 use super::Format;
 use super::output::{Outcome, outln, print_json};
@@ -33,15 +35,86 @@ pub enum ViewArg {
     Top,
     /// From the robot's right.
     Side,
+    /// On the hand, looking along the fingers (moves with the arm).
+    Wrist,
 }
 
-impl From<ViewArg> for CameraView {
-    fn from(v: ViewArg) -> CameraView {
-        match v {
+/// The camera options shared by `render` and `run`.
+#[derive(Debug, Args)]
+pub struct CameraArgs {
+    /// Viewpoint.
+    #[arg(long, value_enum, default_value_t)]
+    pub camera: ViewArg,
+    /// Image width in pixels (default: the scene camera's, or 224).
+    #[arg(long)]
+    pub width: Option<u32>,
+    /// Image height in pixels (default: the scene camera's, or 224).
+    #[arg(long)]
+    pub height: Option<u32>,
+    /// Apply a VLATest perturbation (lighting ×[1/20, 20], camera ±5 cm, ±5°) drawn from
+    /// this seed (a wrist camera gets the lighting only: it is fixed to the hand).
+    #[arg(long = "perturb-seed", value_name = "N")]
+    pub perturb_seed: Option<u64>,
+    /// Skip shadow rays.
+    #[arg(long)]
+    pub no_shadows: bool,
+}
+
+impl CameraArgs {
+    /// The filmer of `scene` these options describe, with the perturbation drawn.
+    pub fn filmer<'a>(
+        &self,
+        scene: &'a Scene,
+        robot: Option<Robot>,
+    ) -> Result<(Filmer<'a>, Perturbation)> {
+        let perturbation = self.perturb_seed.map_or_else(Perturbation::default, |s| {
+            Perturbation::sample(s, &PerturbationRanges::VLATEST)
+        });
+        let scene_size = scene
+            .camera
+            .as_ref()
+            .filter(|_| self.camera == ViewArg::Scene)
+            .map_or((224, 224), |c| (c.width, c.height));
+        let (w, h) = (
+            self.width.unwrap_or(scene_size.0),
+            self.height.unwrap_or(scene_size.1),
+        );
+        let view = match self.camera {
             ViewArg::Scene => CameraView::Scene,
             ViewArg::Front => CameraView::Front,
             ViewArg::Top => CameraView::Top,
             ViewArg::Side => CameraView::Side,
+            ViewArg::Wrist => {
+                let mount = WristMount::panda_default(w, h);
+                mount.validate()?;
+                return Ok((
+                    Filmer::new(
+                        scene,
+                        robot,
+                        Viewpoint::Wrist(mount),
+                        self.options(&perturbation),
+                    ),
+                    perturbation,
+                ));
+            }
+        };
+        let camera = PinholeCamera::view(view, scene, w, h)?.perturbed(&perturbation.camera)?;
+        Ok((
+            Filmer::new(
+                scene,
+                robot,
+                Viewpoint::Fixed(camera),
+                self.options(&perturbation),
+            ),
+            perturbation,
+        ))
+    }
+
+    fn options(&self, perturbation: &Perturbation) -> RenderOptions {
+        RenderOptions {
+            lighting_scale: perturbation.lighting_scale,
+            shadows: !self.no_shadows,
+            threads: 0,
         }
     }
 }
@@ -52,15 +125,12 @@ pub struct RenderArgs {
     /// The scene to render.
     #[arg(long, value_name = "SCENE")]
     pub scene: PathBuf,
-    /// Viewpoint.
-    #[arg(long, value_enum, default_value_t)]
-    pub camera: ViewArg,
-    /// Image width in pixels (default: the scene camera's, or 224).
-    #[arg(long)]
-    pub width: Option<u32>,
-    /// Image height in pixels (default: the scene camera's, or 224).
-    #[arg(long)]
-    pub height: Option<u32>,
+    /// Draw the world as a saved simulator state has it (`vlamotor run --save-state`)
+    /// instead of the scene's start.
+    #[arg(long, value_name = "STATE")]
+    pub state: Option<PathBuf>,
+    #[command(flatten)]
+    pub view: CameraArgs,
     /// Where to write the RGB PNG.
     #[arg(short = 'o', long = "output", value_name = "PNG")]
     pub output: PathBuf,
@@ -73,13 +143,7 @@ pub struct RenderArgs {
     /// Write the segmentation ids, their colours and the objects they stand for as JSON.
     #[arg(long = "seg-ids", value_name = "JSON")]
     pub seg_ids: Option<PathBuf>,
-    /// Apply a VLATest perturbation (lighting ×[1/20, 20], camera ±5 cm, ±5°) drawn from this seed.
-    #[arg(long = "perturb-seed", value_name = "N")]
-    pub perturb_seed: Option<u64>,
-    /// Skip shadow rays.
-    #[arg(long)]
-    pub no_shadows: bool,
-    /// Leave the robot out (it is drawn at the scene's start joints otherwise).
+    /// Leave the robot out (it is drawn at the scene's start joints, or the state's, otherwise).
     #[arg(long)]
     pub no_robot: bool,
     /// Output format of the summary on stdout (`human` prints nothing on success).
@@ -90,25 +154,24 @@ pub struct RenderArgs {
 /// Run `vlamotor render`.
 pub fn run(args: RenderArgs) -> Result<Outcome> {
     let scene = Scene::from_path(&args.scene)?;
-    let (camera, perturbation) = camera_for(
-        &scene,
-        args.camera,
-        args.width,
-        args.height,
-        args.perturb_seed,
-    )?;
+    let moment = match &args.state {
+        Some(path) => Moment::from_state(&load_state(path)?),
+        None => Moment {
+            time: 0.0,
+            joints: scene.robot.start_joints().to_vec(),
+            gripper: START_GRIPPER_WIDTH,
+            objects: Vec::new(),
+        },
+    };
     let robot = if args.no_robot {
         None
     } else {
-        Some(start_arm(&scene, &args.scene)?)
+        Some(scene_robot(&scene, &args.scene)?)
     };
-    let world = World::new(&scene, robot.as_ref())?;
-    let options = RenderOptions {
-        lighting_scale: perturbation.lighting_scale,
-        shadows: !args.no_shadows,
-        threads: 0,
-    };
-    let frame = world.render(&camera, &options)?;
+    let (filmer, perturbation) = args.view.filmer(&scene, robot)?;
+    let world = filmer.world(&moment)?;
+    let camera = filmer.camera(&moment)?;
+    let frame = world.render(&camera, filmer.options())?;
     for w in &frame.warnings {
         eprintln!("{:?}", miette::Report::new(w.clone()));
     }
@@ -137,17 +200,29 @@ pub fn run(args: RenderArgs) -> Result<Outcome> {
                 "forward": (camera.rotation * nalgebra::Vector3::z()).as_slice(),
                 "fov_deg": camera.fov_y_deg,
             },
-            "perturbation": args.perturb_seed.map(|_| perturbation),
+            "time_s": moment.time,
+            "perturbation": args.view.perturb_seed.map(|_| perturbation),
             "warnings": frame.warnings.iter().map(|w| w.to_string()).collect::<Vec<_>>(),
         }))?;
     }
     Ok(Outcome::Ok)
 }
 
-/// The scene's robot (its URDF, relative to the scene file, or the embedded Panda) at its
-/// start joints with the gripper open.
-fn start_arm(scene: &Scene, scene_path: &Path) -> Result<RobotGeometry> {
-    let robot = match &scene.robot.urdf {
+/// A simulator state saved by `vlamotor run --save-state`.
+pub fn load_state(path: &Path) -> Result<SimState> {
+    let text = read_text(path, 16 << 20)?;
+    SimState::from_json_str(&text).map_err(|e| {
+        miette::miette!(
+            help = "save one with `vlamotor run ... --save-state FILE`",
+            "{}: not a simulator state: {e}",
+            path.display()
+        )
+    })
+}
+
+/// The scene's robot: its URDF, relative to the scene file, or the embedded Panda.
+fn scene_robot(scene: &Scene, scene_path: &Path) -> Result<Robot> {
+    match &scene.robot.urdf {
         Some(urdf) => {
             let path = scene_path
                 .parent()
@@ -157,41 +232,10 @@ fn start_arm(scene: &Scene, scene_path: &Path) -> Result<RobotGeometry> {
                     help = "the scene's robot.urdf is read relative to the scene file; pass --no-robot to render without it",
                     "{e}"
                 )
-            })?
+            })
         }
-        None => Robot::panda(),
-    };
-    Ok(RobotGeometry::posed(
-        &robot,
-        &scene.robot.start_joints(),
-        START_GRIPPER_WIDTH,
-        scene.robot.base,
-    )?)
-}
-
-/// The camera of a view at the requested size, perturbed when a seed is given.
-fn camera_for(
-    scene: &Scene,
-    view: ViewArg,
-    width: Option<u32>,
-    height: Option<u32>,
-    seed: Option<u64>,
-) -> Result<(PinholeCamera, Perturbation)> {
-    let scene_size = scene
-        .camera
-        .as_ref()
-        .filter(|_| view == ViewArg::Scene)
-        .map_or((224, 224), |c| (c.width, c.height));
-    let (w, h) = (
-        width.unwrap_or(scene_size.0),
-        height.unwrap_or(scene_size.1),
-    );
-    let camera = PinholeCamera::view(view.into(), scene, w, h)?;
-    let perturbation = seed.map_or_else(Perturbation::default, |s| {
-        Perturbation::sample(s, &PerturbationRanges::VLATEST)
-    });
-    let camera = camera.perturbed(&perturbation.camera)?;
-    Ok((camera, perturbation))
+        None => Ok(Robot::panda()),
+    }
 }
 
 fn write(path: &Path, bytes: &[u8]) -> Result<()> {

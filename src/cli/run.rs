@@ -1,19 +1,23 @@
 //! `vlamotor run`: a program in physics, with the task verdict and feedback.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use clap::Args;
 use miette::{IntoDiagnostic, Result, miette};
 
 use vlamotor::check::CheckOptions;
+use vlamotor::exec::frames::{Moment, frame_samples, run_sheet};
 use vlamotor::exec::run::{RunOptions, run_program};
-use vlamotor::fsio::{read_text, write_atomic};
+use vlamotor::export::mcap::{CameraImage, Recording};
+use vlamotor::fsio::write_atomic;
+use vlamotor::render::RenderError;
+use vlamotor::robot::Robot;
 use vlamotor::scene::Scene;
-use vlamotor::sim::SimState;
 
 use super::Format;
 use super::common::{SkillsArgs, load_checked_program};
 use super::output::{Outcome, outln, print_json};
+use super::render::{CameraArgs, load_state};
 
 /// Arguments of `vlamotor run`.
 #[derive(Debug, Args)]
@@ -33,6 +37,21 @@ pub struct RunArgs {
     /// Record the run as MCAP (Foxglove schemas, JSON messages: /tf, /joint_states, /gripper, /steps).
     #[arg(long, value_name = "OUT.mcap")]
     pub record: Option<PathBuf>,
+    /// Record without camera images (they are rendered at `--frame-rate` otherwise).
+    #[arg(long, requires = "record")]
+    pub no_images: bool,
+    /// Write the camera frames as PNGs into this folder (`frame_00000.png`…, and
+    /// `frames.json` with each frame's time).
+    #[arg(long, value_name = "DIR")]
+    pub frames: Option<PathBuf>,
+    /// Write a contact sheet PNG: the start, every step's end and the final state, captioned.
+    #[arg(long, value_name = "PNG")]
+    pub sheet: Option<PathBuf>,
+    /// Camera frames per second, for `--frames` and the recording (at most 60).
+    #[arg(long, value_name = "HZ", default_value_t = 10.0)]
+    pub frame_rate: f64,
+    #[command(flatten)]
+    pub view: CameraArgs,
     /// Output format.
     #[arg(long, value_enum, default_value_t)]
     pub format: Format,
@@ -40,43 +59,86 @@ pub struct RunArgs {
     pub skills: SkillsArgs,
 }
 
+/// Samples per second kept for recordings: enough for smooth playback in Foxglove.
+const RECORD_RATE: f64 = 30.0;
+
+/// Most camera frames per second.
+const MAX_FRAME_RATE: f64 = 60.0;
+
 /// Run `vlamotor run`: check (a program that fails `check` does not run), simulate, judge.
 pub fn run(args: RunArgs) -> Result<Outcome> {
     let (registry, _) = args.skills.load()?;
     let scene = Scene::from_path(&args.scene)?;
-    let from_state = match &args.from_state {
-        Some(p) => {
-            let t = read_text(p, 16 << 20)?;
-            Some(
-                SimState::from_json_str(&t)
-                    .map_err(|e| miette!("{}: not a simulator state: {e}", p.display()))?,
-            )
-        }
-        None => None,
-    };
+    if !(args.frame_rate.is_finite() && args.frame_rate > 0.0 && args.frame_rate <= MAX_FRAME_RATE)
+    {
+        return Err(miette!(
+            help = "give a rate in (0, 60], such as 10",
+            "--frame-rate {} is not a frame rate",
+            args.frame_rate
+        ));
+    }
+    let images = (args.record.is_some() && !args.no_images) || args.frames.is_some();
+    // Check the camera before spending time on the run.
+    let (filmer, _) = args.view.filmer(&scene, Some(Robot::panda()))?;
+    let from_state = args.from_state.as_deref().map(load_state).transpose()?;
     let options = CheckOptions {
         scene: Some(&scene),
         task: None,
         holding: None,
     };
     let program = load_checked_program(&args.program, &registry, &options)?;
-    let record_period = args.record.as_ref().map(|_| 1.0 / 30.0);
+    let sample_rate = match (&args.record, images) {
+        (Some(_), true) => Some(RECORD_RATE.max(args.frame_rate)),
+        (Some(_), false) => Some(RECORD_RATE),
+        (None, true) => Some(args.frame_rate),
+        (None, false) => args.sheet.as_ref().map(|_| RECORD_RATE),
+    };
     let run = run_program(
         &program,
         &scene,
         &registry,
         &RunOptions {
             from_state,
-            record_period,
+            record_period: sample_rate.map(|r| 1.0 / r),
         },
     )?;
+    let frames = if images {
+        frame_samples(&run.samples, args.frame_rate)
+            .into_iter()
+            .map(|sample| {
+                let frame = filmer.frame(&Moment::from_sample(sample))?;
+                Ok(CameraImage {
+                    time: sample.time,
+                    png: frame.rgb.to_png()?,
+                })
+            })
+            .collect::<Result<Vec<_>, RenderError>>()?
+    } else {
+        Vec::new()
+    };
+    if let Some(dir) = &args.frames {
+        write_frames(dir, &frames)?;
+    }
+    if let Some(path) = &args.sheet {
+        write_atomic(path, &run_sheet(&filmer, &run)?.to_png()?)?;
+    }
     if let Some(path) = &args.record {
-        let names: Vec<String> = vlamotor::robot::Robot::panda()
+        let names: Vec<String> = Robot::panda()
             .joint_names()
             .iter()
             .map(|s| s.to_string())
             .collect();
-        vlamotor::export::mcap::write(path, &run.samples, &run.steps, &names)?;
+        let recorded: &[CameraImage] = if args.no_images { &[] } else { &frames };
+        vlamotor::export::mcap::write(
+            path,
+            &Recording {
+                samples: &run.samples,
+                steps: &run.steps,
+                joint_names: &names,
+                images: recorded,
+                camera_frame: "camera",
+            },
+        )?;
     }
     if let Some(path) = &args.save_state {
         write_atomic(path, run.final_state.to_json_string().as_bytes())?;
@@ -126,4 +188,19 @@ pub fn run(args: RunArgs) -> Result<Outcome> {
     } else {
         Outcome::Findings
     })
+}
+
+/// The frames as PNG files in `dir`, with `frames.json` listing each file and its time.
+fn write_frames(dir: &Path, frames: &[CameraImage]) -> Result<()> {
+    std::fs::create_dir_all(dir)
+        .map_err(|e| miette!("cannot create the frames folder {}: {e}", dir.display()))?;
+    let mut index = Vec::with_capacity(frames.len());
+    for (k, frame) in frames.iter().enumerate() {
+        let name = format!("frame_{k:05}.png");
+        write_atomic(&dir.join(&name), &frame.png)?;
+        index.push(serde_json::json!({"file": name, "time_s": (frame.time * 1e4).round() / 1e4}));
+    }
+    let text = serde_json::to_string_pretty(&index).into_diagnostic()?;
+    write_atomic(&dir.join("frames.json"), format!("{text}\n").as_bytes())?;
+    Ok(())
 }

@@ -94,6 +94,9 @@ pub struct StepTrace {
     pub skill: String,
     /// `ok`, `failed`, or `skipped` after an earlier failure.
     pub status: StepStatus,
+    /// Time at the end of the step, seconds (simulated in physics; the plan's nominal time
+    /// when grounding).
+    pub end_time_s: f64,
     /// The grounded operations.
     pub ops: Vec<OpTrace>,
 }
@@ -188,6 +191,7 @@ impl<'a, B: Backend> Interpreter<'a, B> {
                 step: i + 1,
                 skill: step.skill.to_string(),
                 status: StepStatus::Skipped,
+                end_time_s: 0.0,
                 ops: Vec::new(),
             };
             if trace.error.is_none() {
@@ -203,6 +207,7 @@ impl<'a, B: Backend> Interpreter<'a, B> {
                     }
                 }
             }
+            st.end_time_s = round4(self.backend.time());
             trace.steps.push(st);
         }
         trace.duration_s = round4(self.backend.time());

@@ -8,6 +8,7 @@
 pub mod backend;
 pub mod belief;
 pub mod feedback;
+pub mod frames;
 pub mod geometry;
 pub mod interp;
 pub mod physics;

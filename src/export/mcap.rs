@@ -1,12 +1,14 @@
 //! MCAP recordings of runs, with JSON-encoded messages in Foxglove's schemas so they open in
 //! Foxglove: `/tf` (`foxglove.FrameTransforms`: the end effector and every object in the
-//! `world` frame), `/joint_states` (names and positions), `/gripper` (opening), and
-//! `/steps` (one annotation per step: skill and status).
+//! `world` frame), `/joint_states` (names and positions), `/gripper` (opening), `/steps` (one
+//! annotation per step: skill and status, stamped when the step ended) and, when frames were
+//! rendered, `/camera/image` (`foxglove.CompressedImage`, PNG, base64 as JSON requires).
 
 use std::collections::BTreeMap;
 use std::io::Cursor;
 use std::path::Path;
 
+use base64::Engine as _;
 use serde_json::json;
 
 use crate::exec::StepTrace;
@@ -29,6 +31,7 @@ pub enum RecordError {
 const FRAME_TRANSFORMS_SCHEMA: &str = r#"{"title":"foxglove.FrameTransforms","type":"object","properties":{"transforms":{"type":"array","items":{"type":"object","properties":{"timestamp":{"type":"object","properties":{"sec":{"type":"integer"},"nsec":{"type":"integer"}}},"parent_frame_id":{"type":"string"},"child_frame_id":{"type":"string"},"translation":{"type":"object","properties":{"x":{"type":"number"},"y":{"type":"number"},"z":{"type":"number"}}},"rotation":{"type":"object","properties":{"x":{"type":"number"},"y":{"type":"number"},"z":{"type":"number"},"w":{"type":"number"}}}}}}}}"#;
 const JOINT_STATE_SCHEMA: &str = r#"{"title":"vlamotor.JointState","type":"object","properties":{"timestamp":{"type":"object"},"name":{"type":"array","items":{"type":"string"}},"position":{"type":"array","items":{"type":"number"}}}}"#;
 const GRIPPER_SCHEMA: &str = r#"{"title":"vlamotor.Gripper","type":"object","properties":{"timestamp":{"type":"object"},"width":{"type":"number"}}}"#;
+const COMPRESSED_IMAGE_SCHEMA: &str = r#"{"title":"foxglove.CompressedImage","type":"object","properties":{"timestamp":{"type":"object","properties":{"sec":{"type":"integer"},"nsec":{"type":"integer"}}},"frame_id":{"type":"string"},"data":{"type":"string","contentEncoding":"base64"},"format":{"type":"string"}}}"#;
 const STEP_SCHEMA: &str = r#"{"title":"vlamotor.Step","type":"object","properties":{"timestamp":{"type":"object"},"step":{"type":"integer"},"skill":{"type":"string"},"status":{"type":"string"}}}"#;
 
 fn stamp(t: f64) -> serde_json::Value {
@@ -40,13 +43,39 @@ fn nanos(t: f64) -> u64 {
     (t.max(0.0) * 1e9).round() as u64
 }
 
-/// Encode a recording of `samples` (and the steps' outcomes, stamped at the end of the run)
-/// as MCAP bytes.
-pub fn encode(
-    samples: &[Sample],
-    steps: &[StepTrace],
-    joint_names: &[String],
-) -> Result<Vec<u8>, RecordError> {
+/// One camera frame of a recording.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CameraImage {
+    /// Simulated time, seconds.
+    pub time: f64,
+    /// The frame, PNG-encoded.
+    pub png: Vec<u8>,
+}
+
+/// Everything a recording holds.
+#[derive(Debug, Clone, Copy)]
+pub struct Recording<'a> {
+    /// The world sampled over time.
+    pub samples: &'a [Sample],
+    /// The steps' outcomes, each stamped at its end.
+    pub steps: &'a [StepTrace],
+    /// Names of the arm joints, in the samples' order.
+    pub joint_names: &'a [String],
+    /// Camera frames (may be empty).
+    pub images: &'a [CameraImage],
+    /// The camera's frame id in `/camera/image`.
+    pub camera_frame: &'a str,
+}
+
+/// Encode a recording as MCAP bytes.
+pub fn encode(recording: &Recording<'_>) -> Result<Vec<u8>, RecordError> {
+    let Recording {
+        samples,
+        steps,
+        joint_names,
+        images,
+        camera_frame,
+    } = *recording;
     let mut writer = ::mcap::Writer::new(Cursor::new(Vec::new()))?;
     let none = BTreeMap::new();
     let tf_schema = writer.add_schema(
@@ -66,22 +95,20 @@ pub fn encode(
     let js = writer.add_channel(js_schema, "/joint_states", "json", &none)?;
     let gr = writer.add_channel(gr_schema, "/gripper", "json", &none)?;
     let st = writer.add_channel(st_schema, "/steps", "json", &none)?;
-    let mut sequence = 0u32;
-    let mut write = |writer: &mut ::mcap::Writer<Cursor<Vec<u8>>>,
-                     channel: u16,
-                     t: f64,
-                     value: serde_json::Value|
-     -> Result<(), RecordError> {
-        sequence += 1;
-        let header = ::mcap::records::MessageHeader {
-            channel_id: channel,
-            sequence,
-            log_time: nanos(t),
-            publish_time: nanos(t),
-        };
-        writer.write_to_known_channel(&header, value.to_string().as_bytes())?;
-        Ok(())
+    let camera = if images.is_empty() {
+        None
+    } else {
+        let schema = writer.add_schema(
+            "foxglove.CompressedImage",
+            "jsonschema",
+            COMPRESSED_IMAGE_SCHEMA.as_bytes(),
+        )?;
+        Some(writer.add_channel(schema, "/camera/image", "json", &none)?)
     };
+    // Messages are gathered, then written in time order (a stable sort keeps each
+    // instant's messages in channel order), so readers that stream without the index see
+    // the run as it happened.
+    let mut messages: Vec<(f64, u16, serde_json::Value)> = Vec::new();
     for s in samples {
         let frame = |child: &str, p: [f64; 3], q: [f64; 4]| {
             json!({"timestamp": stamp(s.time), "parent_frame_id": "world", "child_frame_id": child,
@@ -90,42 +117,54 @@ pub fn encode(
         };
         let mut transforms = vec![frame("end_effector", s.ee_position, s.ee_quaternion)];
         transforms.extend(s.objects.iter().map(|(id, p, q)| frame(id, *p, *q)));
-        write(&mut writer, tf, s.time, json!({"transforms": transforms}))?;
-        write(
-            &mut writer,
+        messages.push((s.time, tf, json!({"transforms": transforms})));
+        messages.push((
+            s.time,
             js,
-            s.time,
             json!({"timestamp": stamp(s.time), "name": joint_names, "position": s.joints}),
-        )?;
-        write(
-            &mut writer,
-            gr,
+        ));
+        messages.push((
             s.time,
+            gr,
             json!({"timestamp": stamp(s.time), "width": s.gripper}),
-        )?;
+        ));
     }
-    let end = samples.last().map_or(0.0, |s| s.time);
+    if let Some(channel) = camera {
+        for image in images {
+            let data = base64::engine::general_purpose::STANDARD.encode(&image.png);
+            messages.push((
+                image.time,
+                channel,
+                json!({"timestamp": stamp(image.time), "frame_id": camera_frame, "data": data, "format": "png"}),
+            ));
+        }
+    }
     for step in steps {
         let status = serde_json::to_value(step.status).unwrap_or_default();
-        write(
-            &mut writer,
+        let t = step.end_time_s;
+        messages.push((
+            t,
             st,
-            end,
-            json!({"timestamp": stamp(end), "step": step.step, "skill": step.skill, "status": status}),
-        )?;
+            json!({"timestamp": stamp(t), "step": step.step, "skill": step.skill, "status": status}),
+        ));
+    }
+    messages.sort_by(|a, b| a.0.total_cmp(&b.0));
+    for (sequence, (t, channel, value)) in (1u32..).zip(messages) {
+        let header = ::mcap::records::MessageHeader {
+            channel_id: channel,
+            sequence,
+            log_time: nanos(t),
+            publish_time: nanos(t),
+        };
+        writer.write_to_known_channel(&header, value.to_string().as_bytes())?;
     }
     writer.finish()?;
     Ok(writer.into_inner().into_inner())
 }
 
 /// Encode and write atomically.
-pub fn write(
-    path: &Path,
-    samples: &[Sample],
-    steps: &[StepTrace],
-    joint_names: &[String],
-) -> Result<(), RecordError> {
-    let bytes = encode(samples, steps, joint_names)?;
+pub fn write(path: &Path, recording: &Recording<'_>) -> Result<(), RecordError> {
+    let bytes = encode(recording)?;
     write_atomic(path, &bytes)?;
     Ok(())
 }

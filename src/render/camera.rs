@@ -76,6 +76,11 @@ impl WristMount {
             height,
         }
     }
+
+    /// Check the size and field of view before any hand pose is known.
+    pub fn validate(&self) -> Result<(), RenderError> {
+        PinholeCamera::wrist(&Isometry3::identity(), self).map(|_| ())
+    }
 }
 
 impl PinholeCamera {

@@ -46,8 +46,8 @@ pub use perturb::{CameraPerturbation, Perturbation, PerturbationRanges};
 pub use sheet::{SheetOptions, contact_sheet};
 pub use trace::{Frame, RenderOptions};
 pub use world::{
-    Capsule, Instance, InstanceKind, InstanceMap, OrientedBox, OrientedCylinder, RobotGeometry,
-    SEG_BACKGROUND, SEG_FIRST_OBJECT, SEG_ROBOT, SEG_TABLE, World,
+    Capsule, Instance, InstanceKind, InstanceMap, ObjectPose, OrientedBox, OrientedCylinder,
+    RobotGeometry, SEG_BACKGROUND, SEG_FIRST_OBJECT, SEG_ROBOT, SEG_TABLE, World,
 };
 
 /// Why nothing could be rendered. Every variant is a parameter a user controls.

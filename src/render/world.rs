@@ -2,7 +2,7 @@
 //! into solids with an instance id and a material, prepared once and rendered from any
 //! number of cameras.
 
-use nalgebra::{Isometry3, Matrix3, Vector3};
+use nalgebra::{Isometry3, Matrix3, Quaternion, Rotation3, UnitQuaternion, Vector3};
 use serde::Serialize;
 
 use super::RenderError;
@@ -156,6 +156,35 @@ const ROBOT_ALBEDO: [f32; 3] = [0.55, 0.55, 0.57];
 /// Albedo of the robot's boxes (fingers): a darker grey so the gripper reads apart.
 const FINGER_ALBEDO: [f32; 3] = [0.25, 0.25, 0.27];
 
+/// Where an object is at some moment: its bounding-box centre and orientation in the scene
+/// frame (what a simulator state or a recorded sample holds).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ObjectPose {
+    /// The object's id in the scene.
+    pub id: String,
+    /// Centre of the bounding box, metres.
+    pub position: [f64; 3],
+    /// Orientation as a quaternion `[x, y, z, w]` (normalised here).
+    pub rotation: [f64; 4],
+}
+
+impl ObjectPose {
+    fn rotation_matrix(&self, what: &str) -> Result<Matrix3<f64>, RenderError> {
+        let [x, y, z, w] = self.rotation;
+        let q = Quaternion::new(w, x, y, z);
+        let norm = q.norm();
+        if !(norm.is_finite() && norm > 1e-9) {
+            return Err(RenderError::BadGeometry {
+                what: what.to_string(),
+                problem: format!("orientation {:?} is not a rotation", self.rotation),
+            });
+        }
+        Ok(*UnitQuaternion::from_quaternion(q)
+            .to_rotation_matrix()
+            .matrix())
+    }
+}
+
 /// The prepared scene: solids, instance map and lighting, ready to render.
 #[derive(Debug, Clone)]
 pub struct World {
@@ -171,6 +200,24 @@ impl World {
     /// non-positive dimensions are errors (a scene loaded from a file has been validated;
     /// one built in code may not have been).
     pub fn new(scene: &Scene, robot: Option<&RobotGeometry>) -> Result<World, RenderError> {
+        World::with_poses(scene, robot, &[])
+    }
+
+    /// Like [`World::new`], with the objects named in `poses` drawn where those say (a
+    /// moment of a simulation: objects may have tipped over) instead of at the scene's
+    /// start poses. A pose for an object the scene does not have is an error, since it
+    /// means the poses come from another scene.
+    pub fn with_poses(
+        scene: &Scene,
+        robot: Option<&RobotGeometry>,
+        poses: &[ObjectPose],
+    ) -> Result<World, RenderError> {
+        if let Some(stray) = poses.iter().find(|p| scene.object(&p.id).is_none()) {
+            return Err(RenderError::BadGeometry {
+                what: format!("object `{}`", stray.id),
+                problem: "is posed but the scene has no such object".into(),
+            });
+        }
         let count = scene.objects.len();
         if count > usize::from(u16::MAX - SEG_FIRST_OBJECT) {
             return Err(RenderError::TooManyObjects { count });
@@ -238,7 +285,13 @@ impl World {
                 color: seg_color(id),
             });
             let what = format!("object `{}`", object.id);
-            let p = object.pose.position;
+            let (p, rotation) = match poses.iter().find(|p| p.id == object.id) {
+                Some(pose) => (pose.position, pose.rotation_matrix(&what)?),
+                None => (
+                    object.pose.position,
+                    *Rotation3::from_axis_angle(&Vector3::z_axis(), object.pose.yaw).matrix(),
+                ),
+            };
             check_dims(&what, &[p[0], p[1], p[2], object.pose.yaw], &[])?;
             let albedo = object.color.map(|c| c.clamp(0.0, 1.0) as f32);
             if object.color.iter().any(|c| !c.is_finite()) {
@@ -248,7 +301,7 @@ impl World {
                 });
             }
             let centre = Vector3::from(p);
-            let yaw = object.pose.yaw;
+            let world_to_local = rotation.transpose();
             let mut push = |solid| {
                 items.push(Item {
                     solid,
@@ -260,13 +313,17 @@ impl World {
             match object.shape {
                 Shape::Box { size } => {
                     check_dims(&what, &size, &[0, 1, 2])?;
-                    push(Solid::yawed_box(centre, yaw, Vector3::from(size) / 2.0));
+                    push(Solid::Box {
+                        center: centre,
+                        world_to_local,
+                        half: Vector3::from(size) / 2.0,
+                    });
                 }
                 Shape::Cylinder { radius, height } => {
                     check_dims(&what, &[radius, height], &[0, 1])?;
                     push(Solid::Cylinder {
                         center: centre,
-                        world_to_local: Matrix3::identity(),
+                        world_to_local,
                         radius,
                         half_height: height / 2.0,
                     });
@@ -281,13 +338,11 @@ impl World {
                 Shape::Container { size, wall } => {
                     check_dims(&what, &[size[0], size[1], size[2], wall], &[0, 1, 2, 3])?;
                     for (offset, half) in container_boxes(size, wall) {
-                        let (s, c) = yaw.sin_cos();
-                        let rotated = Vector3::new(
-                            c * offset.x - s * offset.y,
-                            s * offset.x + c * offset.y,
-                            offset.z,
-                        );
-                        push(Solid::yawed_box(centre + rotated, yaw, half));
+                        push(Solid::Box {
+                            center: centre + rotation * offset,
+                            world_to_local,
+                            half,
+                        });
                     }
                 }
             }

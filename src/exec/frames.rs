@@ -1,0 +1,283 @@
+//! Pictures of a run: camera frames of recorded moments and the contact sheet a person reads
+//! a failure from.
+//!
+//! Frames are rendered *after* the run from the recorded [`Sample`]s (arm joints, gripper
+//! opening, every object's full pose), not inside the physics loop: the simulation's timing
+//! and results do not depend on whether anyone is filming, and the frame rate, camera and
+//! image size can be chosen freely without touching the run.
+
+use nalgebra::Isometry3;
+
+use super::physics::Sample;
+use super::run::RunReport;
+use crate::render::{
+    self, Frame, ObjectPose, PinholeCamera, RenderError, RenderOptions, RgbImage, RobotGeometry,
+    SheetOptions, WristMount,
+};
+use crate::robot::Robot;
+use crate::scene::Scene;
+use crate::sim::SimState;
+
+/// The link a wrist camera is mounted on.
+const WRIST_LINK: &str = "panda_hand";
+
+/// What the world looks like at one instant: enough to draw it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Moment {
+    /// Simulated time, seconds.
+    pub time: f64,
+    /// Arm joints, radians.
+    pub joints: Vec<f64>,
+    /// Gripper opening, metres.
+    pub gripper: f64,
+    /// Every object's pose.
+    pub objects: Vec<ObjectPose>,
+}
+
+impl Moment {
+    /// The moment a recorded sample holds.
+    pub fn from_sample(sample: &Sample) -> Moment {
+        Moment {
+            time: sample.time,
+            joints: sample.joints.clone(),
+            gripper: sample.gripper,
+            objects: sample
+                .objects
+                .iter()
+                .map(|(id, position, rotation)| ObjectPose {
+                    id: id.clone(),
+                    position: *position,
+                    rotation: *rotation,
+                })
+                .collect(),
+        }
+    }
+
+    /// The moment a saved simulator state holds.
+    pub fn from_state(state: &SimState) -> Moment {
+        Moment {
+            time: state.time,
+            joints: state.arm_joints.clone(),
+            gripper: state.gripper.width,
+            objects: state
+                .objects
+                .iter()
+                .map(|o| ObjectPose {
+                    id: o.id.clone(),
+                    position: o.position,
+                    rotation: o.rotation,
+                })
+                .collect(),
+        }
+    }
+}
+
+/// Where the camera is.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Viewpoint {
+    /// A camera fixed in the scene.
+    Fixed(PinholeCamera),
+    /// A camera on the hand, moving with it.
+    Wrist(WristMount),
+}
+
+/// Renders moments of one scene from one viewpoint.
+#[derive(Debug, Clone)]
+pub struct Filmer<'a> {
+    scene: &'a Scene,
+    robot: Option<Robot>,
+    viewpoint: Viewpoint,
+    options: RenderOptions,
+}
+
+impl<'a> Filmer<'a> {
+    /// A filmer of `scene` with its robot `robot` (none: the robot is left out, and a wrist
+    /// camera is an error), seen from `viewpoint`.
+    pub fn new(
+        scene: &'a Scene,
+        robot: Option<Robot>,
+        viewpoint: Viewpoint,
+        options: RenderOptions,
+    ) -> Filmer<'a> {
+        Filmer {
+            scene,
+            robot,
+            viewpoint,
+            options,
+        }
+    }
+
+    /// The camera at `moment` (a wrist camera follows the hand).
+    pub fn camera(&self, moment: &Moment) -> Result<PinholeCamera, RenderError> {
+        match &self.viewpoint {
+            Viewpoint::Fixed(camera) => Ok(camera.clone()),
+            Viewpoint::Wrist(mount) => {
+                let no_hand = |problem: String| RenderError::BadGeometry {
+                    what: "the wrist camera".into(),
+                    problem,
+                };
+                let robot = self
+                    .robot
+                    .as_ref()
+                    .ok_or_else(|| no_hand("rides on the robot, which is left out".into()))?;
+                let hand: Isometry3<f64> = render::link_pose(
+                    robot,
+                    &moment.joints,
+                    moment.gripper,
+                    self.scene.robot.base,
+                    WRIST_LINK,
+                )?
+                .ok_or_else(|| no_hand(format!("the robot has no link `{WRIST_LINK}`")))?;
+                PinholeCamera::wrist(&hand, mount)
+            }
+        }
+    }
+
+    /// The scene as it is at `moment`, ready to render from any camera.
+    pub fn world(&self, moment: &Moment) -> Result<render::World, RenderError> {
+        let arm = match &self.robot {
+            Some(robot) => Some(RobotGeometry::posed(
+                robot,
+                &moment.joints,
+                moment.gripper,
+                self.scene.robot.base,
+            )?),
+            None => None,
+        };
+        render::World::with_poses(self.scene, arm.as_ref(), &moment.objects)
+    }
+
+    /// The render options in use.
+    pub fn options(&self) -> &RenderOptions {
+        &self.options
+    }
+
+    /// RGB, depth and segmentation of `moment`.
+    pub fn frame(&self, moment: &Moment) -> Result<Frame, RenderError> {
+        self.world(moment)?
+            .render(&self.camera(moment)?, &self.options)
+    }
+}
+
+/// The samples to turn into frames at `rate` frames per second: the first sample, then the
+/// first one at or after every further `1 / rate` seconds.
+pub fn frame_samples(samples: &[Sample], rate: f64) -> Vec<&Sample> {
+    let period = if rate.is_finite() && rate > 0.0 {
+        1.0 / rate
+    } else {
+        f64::INFINITY
+    };
+    let mut next = f64::NEG_INFINITY;
+    let mut out = Vec::new();
+    for s in samples {
+        if s.time + 1e-9 >= next {
+            out.push(s);
+            // Frames stay on the grid of the rate, but a long gap between samples (or the
+            // start) must not leave a backlog of frame times behind.
+            next = if next + period < s.time {
+                s.time + period
+            } else {
+                next + period
+            };
+        }
+    }
+    out
+}
+
+/// The key moments of a run with their captions: the start, the end of every step that ran
+/// (its number, skill and status), and the final state.
+pub fn key_moments(report: &RunReport) -> Vec<(Moment, String)> {
+    let mut out = Vec::new();
+    if let Some(first) = report.samples.first() {
+        out.push((Moment::from_sample(first), "start".to_string()));
+    }
+    for step in &report.steps {
+        if step.status == super::StepStatus::Skipped {
+            continue;
+        }
+        // The last sample taken before the step ended (samples come at a fixed period).
+        let Some(sample) = report
+            .samples
+            .iter()
+            .rev()
+            .find(|s| s.time <= step.end_time_s + 1e-6)
+        else {
+            continue;
+        };
+        let status = match step.status {
+            super::StepStatus::Ok => "ok",
+            super::StepStatus::Failed => "FAILED",
+            super::StepStatus::Skipped => "skipped",
+        };
+        out.push((
+            Moment::from_sample(sample),
+            format!("{}. {} {status}", step.step, step.skill),
+        ));
+    }
+    let verdict = match &report.feedback {
+        None => "final: success".to_string(),
+        Some(f) => format!("final: {}", f.error_signal.kind.as_str()),
+    };
+    out.push((Moment::from_state(&report.final_state), verdict));
+    out
+}
+
+/// A contact sheet of a run's key moments ([`key_moments`]), each captioned.
+pub fn run_sheet(filmer: &Filmer<'_>, report: &RunReport) -> Result<RgbImage, RenderError> {
+    let moments = key_moments(report);
+    let frames = moments
+        .iter()
+        .map(|(m, caption)| Ok((filmer.frame(m)?.rgb, caption.as_str())))
+        .collect::<Result<Vec<_>, RenderError>>()?;
+    let refs: Vec<(&RgbImage, &str)> = frames.iter().map(|(f, c)| (f, *c)).collect();
+    render::contact_sheet(
+        &refs,
+        &SheetOptions {
+            columns: Some(4.min(refs.len() as u32)),
+            ..SheetOptions::default()
+        },
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sample(time: f64) -> Sample {
+        Sample {
+            time,
+            joints: crate::scene::READY_JOINTS.to_vec(),
+            gripper: 0.08,
+            ee_position: [0.0; 3],
+            ee_quaternion: [0.0, 0.0, 0.0, 1.0],
+            objects: Vec::new(),
+        }
+    }
+
+    #[test]
+    fn frames_are_taken_at_the_rate() {
+        let samples: Vec<Sample> = (0..31).map(|i| sample(f64::from(i) / 30.0)).collect();
+        let picked: Vec<f64> = frame_samples(&samples, 10.0)
+            .iter()
+            .map(|s| s.time)
+            .collect();
+        assert_eq!(picked.len(), 11, "{picked:?}");
+        for (k, t) in picked.iter().enumerate() {
+            assert!((t - k as f64 * 0.1).abs() < 1e-9, "{picked:?}");
+        }
+        // At a rate above the sampling rate every sample is a frame; zero gives the first.
+        assert_eq!(frame_samples(&samples, 100.0).len(), 31);
+        assert_eq!(frame_samples(&samples, 0.0).len(), 1);
+        assert!(frame_samples(&[], 10.0).is_empty());
+    }
+
+    #[test]
+    fn a_gap_in_the_samples_does_not_burst_frames() {
+        let samples = [sample(0.0), sample(5.0), sample(5.01), sample(5.1)];
+        let picked: Vec<f64> = frame_samples(&samples, 10.0)
+            .iter()
+            .map(|s| s.time)
+            .collect();
+        assert_eq!(picked, vec![0.0, 5.0, 5.1]);
+    }
+}
