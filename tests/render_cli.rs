@@ -13,6 +13,17 @@ fn vlamotor(args: &[&str]) -> Output {
         .expect("run vlamotor")
 }
 
+/// Run with `--format json` among `args`; it must succeed; its stdout parsed.
+fn json_ok(args: &[&str]) -> serde_json::Value {
+    let out = vlamotor(args);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
 fn temp_dir(name: &str) -> PathBuf {
     let dir =
         std::env::temp_dir().join(format!("vlamotor-render-cli-{name}-{}", std::process::id()));
@@ -82,7 +93,7 @@ fn perturbation_seed_is_reproducible_and_reported() {
     let dir = temp_dir("perturb");
     let run = |name: &str, seed: &str| {
         let path = dir.join(name);
-        let out = vlamotor(&[
+        let summary = json_ok(&[
             "render",
             "--scene",
             &example("pick_up/cube.scene.json"),
@@ -99,12 +110,6 @@ fn perturbation_seed_is_reproducible_and_reported() {
             "--format",
             "json",
         ]);
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-        let summary: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
         (std::fs::read(path).unwrap(), summary)
     };
     let (a, summary) = run("a.png", "11");
@@ -196,7 +201,7 @@ fn looking_at_nothing_warns_but_succeeds() {
 
 #[test]
 fn bench_render_reports_times() {
-    let out = vlamotor(&[
+    let v = json_ok(&[
         "bench",
         "render",
         "--width",
@@ -208,12 +213,6 @@ fn bench_render_reports_times() {
         "--format",
         "json",
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(v["frames"], 3);
     assert!(v["median_ms"].as_f64().unwrap() > 0.0);
 }
@@ -222,7 +221,7 @@ fn bench_render_reports_times() {
 fn a_run_is_filmed_recorded_and_summed_up_in_a_contact_sheet() {
     let dir = temp_dir("run");
     let p = |n: &str| dir.join(n).display().to_string();
-    let out = vlamotor(&[
+    let report = json_ok(&[
         "run",
         &example("pick_up/missed_cube.repair"),
         "--scene",
@@ -244,12 +243,6 @@ fn a_run_is_filmed_recorded_and_summed_up_in_a_contact_sheet() {
         "--format",
         "json",
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let report: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     let steps = report["steps"].as_array().unwrap();
     let duration = report["duration_s"].as_f64().unwrap();
 
@@ -296,7 +289,7 @@ fn a_run_is_filmed_recorded_and_summed_up_in_a_contact_sheet() {
     python_reads_images(&dir.join("run.mcap"), index.len());
 
     // `render --state` draws the end of the run: the cube is no longer where it started.
-    let out = vlamotor(&[
+    let summary = json_ok(&[
         "render",
         "--scene",
         &example("pick_up/cube.scene.json"),
@@ -311,12 +304,6 @@ fn a_run_is_filmed_recorded_and_summed_up_in_a_contact_sheet() {
         "--format",
         "json",
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let summary: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert!((summary["time_s"].as_f64().unwrap() - duration).abs() < 0.01);
     let end = RgbImage::from_png(&std::fs::read(dir.join("end.png")).unwrap()).unwrap();
     assert!(vlamotor::render::differing_fraction(&last, &end, 10) < 0.02);

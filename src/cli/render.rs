@@ -79,35 +79,23 @@ impl CameraArgs {
             self.width.unwrap_or(scene_size.0),
             self.height.unwrap_or(scene_size.1),
         );
-        let view = match self.camera {
-            ViewArg::Scene => CameraView::Scene,
-            ViewArg::Front => CameraView::Front,
-            ViewArg::Top => CameraView::Top,
-            ViewArg::Side => CameraView::Side,
+        let fixed = |view| -> Result<Viewpoint> {
+            let camera = PinholeCamera::view(view, scene, w, h)?;
+            Ok(Viewpoint::Fixed(camera.perturbed(&perturbation.camera)?))
+        };
+        let viewpoint = match self.camera {
+            ViewArg::Scene => fixed(CameraView::Scene)?,
+            ViewArg::Front => fixed(CameraView::Front)?,
+            ViewArg::Top => fixed(CameraView::Top)?,
+            ViewArg::Side => fixed(CameraView::Side)?,
             ViewArg::Wrist => {
                 let mount = WristMount::panda_default(w, h);
                 mount.validate()?;
-                return Ok((
-                    Filmer::new(
-                        scene,
-                        robot,
-                        Viewpoint::Wrist(mount),
-                        self.options(&perturbation),
-                    ),
-                    perturbation,
-                ));
+                Viewpoint::Wrist(mount)
             }
         };
-        let camera = PinholeCamera::view(view, scene, w, h)?.perturbed(&perturbation.camera)?;
-        Ok((
-            Filmer::new(
-                scene,
-                robot,
-                Viewpoint::Fixed(camera),
-                self.options(&perturbation),
-            ),
-            perturbation,
-        ))
+        let options = self.options(&perturbation);
+        Ok((Filmer::new(scene, robot, viewpoint, options), perturbation))
     }
 
     fn options(&self, perturbation: &Perturbation) -> RenderOptions {
