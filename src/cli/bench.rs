@@ -1,5 +1,6 @@
 //! `vlamotor bench ...`: IK and planning benchmarks on problem files, render frame times,
-//! and test selection on synthetic latents (`bench_select`).
+//! test selection on synthetic latents (`bench_select`) and whole runs in physics
+//! (`bench_run`).
 
 use std::path::{Path, PathBuf};
 
@@ -27,6 +28,8 @@ pub enum BenchCommand {
     Render(super::render::BenchRenderArgs),
     /// Exact nearest-neighbour search and test selection on random latents.
     Select(super::bench_select::BenchSelectArgs),
+    /// Check, ground and simulate a program end to end: wall time per run, real-time factor.
+    Run(super::bench_run::BenchRunArgs),
 }
 
 /// Arguments of `bench ik`.
@@ -194,5 +197,6 @@ pub fn run(command: BenchCommand) -> Result<Outcome> {
         BenchCommand::Plan(args) => plan(args),
         BenchCommand::Render(args) => super::render::bench(args),
         BenchCommand::Select(args) => super::bench_select::run(args),
+        BenchCommand::Run(args) => super::bench_run::run(args),
     }
 }

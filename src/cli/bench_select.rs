@@ -220,7 +220,7 @@ pub fn run(args: BenchSelectArgs) -> Result<Outcome> {
 }
 
 /// The 1/5/15-minute load averages where the OS reports them (Linux), to note contention.
-fn load_average() -> Option<[f64; 3]> {
+pub fn load_average() -> Option<[f64; 3]> {
     let text = std::fs::read_to_string("/proc/loadavg").ok()?;
     let mut fields = text.split_whitespace().map(|f| f.parse::<f64>().ok());
     Some([fields.next()??, fields.next()??, fields.next()??])

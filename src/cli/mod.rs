@@ -1,6 +1,7 @@
 //! Argument definitions shared by all subcommands, and one module per command group.
 
 pub mod bench;
+pub mod bench_run;
 pub mod bench_select;
 pub mod check;
 pub mod common;
@@ -54,7 +55,7 @@ pub enum Command {
     Render(render::RenderArgs),
     /// Choose the test budget from a candidate pool by distance-aware uncertainty.
     Select(select::SelectArgs),
-    /// Benchmarks: IK, motion planning, rendering, test selection.
+    /// Benchmarks: IK, motion planning, rendering, test selection, whole runs.
     #[command(subcommand)]
     Bench(bench::BenchCommand),
 }

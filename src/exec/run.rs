@@ -1,14 +1,19 @@
 //! A whole run in physics: settle the scene, interpret the program, judge the task, and
 //! explain a failure with an error signal and a state deviation.
 
+use std::time::{Duration, Instant};
+
+use nalgebra::Vector3;
 use serde::Serialize;
 
-use super::belief::Belief;
+use super::backend::{Backend, RuntimeIssue};
+use super::belief::{Belief, ObjectBelief};
 use super::feedback::{ErrorKind, ErrorSignal};
 use super::interp::{Interpreter, StepTrace};
 use super::physics::{PhysicsBackend, Sample};
 use crate::check::CheckedProgram;
-use crate::robot::Robot;
+use crate::motion::Trajectory;
+use crate::robot::{JointConfig, Robot};
 use crate::scene::{Scene, TaskSpec};
 use crate::sim::tasks::{Checker, TaskReport};
 use crate::sim::{SimError, SimState, World, WorldOptions};
@@ -68,6 +73,97 @@ pub struct RunReport {
     pub samples: Vec<Sample>,
 }
 
+/// Where the wall-clock time of a run went, and how much was simulated (`vlamotor bench
+/// run`). Kept out of [`RunReport`] so that reports of identical runs stay equal.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct RunTimings {
+    /// Building the rapier world (or restoring it from a saved state).
+    pub build: Duration,
+    /// Letting the scene settle before the program starts (physics).
+    pub settle: Duration,
+    /// The interpreter outside the backend: skill expansion, pose evaluation, IK and motion
+    /// planning — grounding.
+    pub ground: Duration,
+    /// Inside the physics backend: stepping rapier, posing the arm, the gripper servo, the
+    /// grasp watch and the task checker, plus the final rest.
+    pub physics: Duration,
+    /// Physics steps taken by this run, settling included.
+    pub steps: u64,
+    /// Simulated seconds of this run, settling included.
+    pub simulated_s: f64,
+}
+
+impl RunTimings {
+    /// Wall time spent stepping the world (settling and executing).
+    pub fn physics_wall(&self) -> Duration {
+        self.settle + self.physics
+    }
+
+    /// Simulated seconds per wall-clock second of physics (`None` before any physics ran).
+    pub fn real_time_factor(&self) -> Option<f64> {
+        let wall = self.physics_wall().as_secs_f64();
+        (wall > 0.0).then(|| self.simulated_s / wall)
+    }
+}
+
+/// A backend that adds the wall time spent in `inner` to `spent`, so a run can tell
+/// grounding (the interpreter between calls) from physics (inside them).
+struct Timed<B> {
+    inner: B,
+    spent: Duration,
+}
+
+impl<B> Timed<B> {
+    fn measure<T>(&mut self, f: impl FnOnce(&mut B) -> T) -> T {
+        let start = Instant::now();
+        let out = f(&mut self.inner);
+        self.spent += start.elapsed();
+        out
+    }
+}
+
+impl<B: Backend> Backend for Timed<B> {
+    fn joints(&self) -> JointConfig {
+        self.inner.joints()
+    }
+
+    fn gripper_width(&self) -> f64 {
+        self.inner.gripper_width()
+    }
+
+    fn follow(&mut self, trajectory: &Trajectory) -> Result<(), RuntimeIssue> {
+        self.measure(|b| b.follow(trajectory))
+    }
+
+    fn set_gripper(&mut self, width: f64) {
+        self.measure(|b| b.set_gripper(width))
+    }
+
+    fn close_gripper(&mut self) -> f64 {
+        self.measure(|b| b.close_gripper())
+    }
+
+    fn grasp(&mut self, object: &ObjectBelief) -> Result<(), RuntimeIssue> {
+        self.measure(|b| b.grasp(object))
+    }
+
+    fn open_gripper(&mut self) {
+        self.measure(|b| b.open_gripper())
+    }
+
+    fn wait(&mut self, seconds: f64) {
+        self.measure(|b| b.wait(seconds))
+    }
+
+    fn locate(&mut self, id: &str) -> Option<(Vector3<f64>, f64)> {
+        self.measure(|b| b.locate(id))
+    }
+
+    fn time(&self) -> f64 {
+        self.inner.time()
+    }
+}
+
 /// Run a checked program in `scene`; the task is the program's, else the scene's.
 pub fn run_program(
     program: &CheckedProgram,
@@ -75,13 +171,34 @@ pub fn run_program(
     registry: &Registry,
     options: &RunOptions,
 ) -> Result<RunReport, SimError> {
+    run_program_timed(program, scene, registry, options).map(|(report, _)| report)
+}
+
+/// [`run_program`], also saying where the wall-clock time went ([`RunTimings`]).
+pub fn run_program_timed(
+    program: &CheckedProgram,
+    scene: &Scene,
+    registry: &Registry,
+    options: &RunOptions,
+) -> Result<(RunReport, RunTimings), SimError> {
     let robot = Robot::panda();
-    let mut world = match &options.from_state {
-        Some(state) => World::from_state(scene, &robot, WorldOptions::default(), state)?,
+    let mut timings = RunTimings::default();
+    let started = Instant::now();
+    let (mut world, start_time) = match &options.from_state {
+        Some(state) => {
+            let w = World::from_state(scene, &robot, WorldOptions::default(), state)?;
+            timings.build = started.elapsed();
+            let t = w.time();
+            (w, t)
+        }
         None => {
             let mut w = World::new(scene, &robot, WorldOptions::default())?;
+            timings.build = started.elapsed();
+            let t = w.time();
+            let settling = Instant::now();
             w.settle(1.0);
-            w
+            timings.settle = settling.elapsed();
+            (w, t)
         }
     };
     let _ = world.take_events();
@@ -109,13 +226,20 @@ pub fn run_program(
             o.pose.yaw = s.yaw;
         }
     }
+    let backend = Timed {
+        inner: backend,
+        spent: Duration::ZERO,
+    };
+    let interpreting = Instant::now();
     let mut interpreter = Interpreter::new(registry, scene, robot, backend);
     interpreter.belief = Belief::from_scene(&belief_scene);
     let trace = interpreter.run(program);
-    let mut backend = interpreter.backend;
+    let mut timed = interpreter.backend;
+    timings.ground = interpreting.elapsed().saturating_sub(timed.spent);
     // Let the world come to rest so the final verdict is about where things stay.
-    use super::backend::Backend as _;
-    backend.wait(0.5);
+    timed.wait(0.5);
+    timings.physics = timed.spent;
+    let backend = timed.inner;
     let report = backend.report().cloned();
     let success_final = report.as_ref().is_some_and(|r| r.success_final);
     let error = trace.error.clone().or_else(|| {
@@ -151,11 +275,13 @@ pub fn run_program(
         })
     });
     let world = backend.world();
+    timings.simulated_s = world.time() - start_time;
+    timings.steps = (timings.simulated_s / world.dt()).round() as u64;
     let feedback = error.map(|error_signal| Feedback {
         error_signal,
         state_deviation: deviation(world, task.as_ref(), scene),
     });
-    Ok(RunReport {
+    let run = RunReport {
         success: feedback.is_none() && (task.is_none() || success_final),
         steps: trace.steps,
         checker: report,
@@ -163,7 +289,8 @@ pub fn run_program(
         duration_s: (world.time() * 1e4).round() / 1e4,
         final_state: world.snapshot(),
         samples: backend.samples,
-    })
+    };
+    Ok((run, timings))
 }
 
 fn deviation(world: &World, task: Option<&TaskSpec>, scene: &Scene) -> StateDeviation {
