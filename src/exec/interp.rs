@@ -74,8 +74,13 @@ impl From<&Pose> for PoseOut {
     fn from(p: &Pose) -> PoseOut {
         let t = p.translation.vector;
         let mut q = p.rotation.into_inner().coords;
-        // q and −q are the same rotation; print the one with w ≥ 0.
-        if q.w < 0.0 {
+        // q and −q are the same rotation; print the one whose first clearly non-zero
+        // component (w, then x, y, z) is positive, so a half turn (w ≈ 0) prints one way.
+        let lead = [q.w, q.x, q.y, q.z]
+            .into_iter()
+            .find(|c| c.abs() > 1e-6)
+            .unwrap_or(1.0);
+        if lead < 0.0 {
             q = -q;
         }
         PoseOut {
@@ -633,7 +638,11 @@ impl<'a, B: Backend> Interpreter<'a, B> {
                 op.gripper = Some(round4(self.backend.gripper_width()));
                 op.note = Some(format!("holding {}", o.id));
             }
-            "wait" => self.backend.wait(arg(0).scalar().unwrap_or(0.0)),
+            "wait" => {
+                let seconds = arg(0).scalar().unwrap_or(0.0);
+                self.backend.wait(seconds);
+                op.duration_s = Some(round4(seconds));
+            }
             "check" => {
                 let kind = match arg(0) {
                     Val::Task(t) => t.as_str().to_string(),
@@ -670,4 +679,33 @@ impl<'a, B: Backend> Interpreter<'a, B> {
 fn describe_pose(p: &Pose) -> String {
     let t = p.translation.vector;
     format!("({:.3}, {:.3}, {:.3}) m", t.x, t.y, t.z)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::{Translation3, UnitQuaternion, Vector3};
+
+    #[test]
+    fn a_rotation_prints_one_way_whatever_the_sign_of_its_quaternion() {
+        // A half turn about a horizontal axis has w = 0: both signs must print alike.
+        let half_turn = UnitQuaternion::from_axis_angle(
+            &nalgebra::Unit::new_normalize(Vector3::new(0.9915, 0.1299, 0.0)),
+            std::f64::consts::PI,
+        );
+        let flipped = UnitQuaternion::new_unchecked(-half_turn.into_inner());
+        let at = Translation3::new(0.1, 0.2, 0.3);
+        let a = PoseOut::from(&Pose::from_parts(at, half_turn));
+        let b = PoseOut::from(&Pose::from_parts(at, flipped));
+        assert_eq!(a, b);
+        assert!(a.quaternion[0] > 0.0, "{:?}", a.quaternion);
+        // With w clearly non-zero, w is the positive one.
+        let tilt = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), 0.5);
+        let q = PoseOut::from(&Pose::from_parts(
+            at,
+            UnitQuaternion::new_unchecked(-tilt.into_inner()),
+        ))
+        .quaternion;
+        assert!(q[3] > 0.0 && q[0] > 0.0, "{q:?}");
+    }
 }
