@@ -3,7 +3,7 @@
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use vlamotor::robot::Robot;
-use vlamotor::scene::{SCENE_FORMAT, Scene};
+use vlamotor::scene::Scene;
 use vlamotor::sim::catalog::object;
 use vlamotor::sim::{World, WorldOptions};
 
@@ -13,21 +13,13 @@ fn scene() -> Scene {
             .expect("catalog kind")
             .scene_object(id, xy, 0.3, 0.0)
     };
-    Scene {
-        format: SCENE_FORMAT,
-        task: None,
-        objects: vec![
-            place("cube", "cube", [0.45, 0.1]),
-            place("can", "can", [0.5, -0.12]),
-            place("sphere", "ball", [0.35, 0.25]),
-            place("bowl", "bowl", [0.6, 0.2]),
-            place("basket", "basket", [0.4, -0.35]),
-        ],
-        table: Default::default(),
-        robot: Default::default(),
-        camera: None,
-        lighting: Default::default(),
-    }
+    Scene::with_objects(vec![
+        place("cube", "cube", [0.45, 0.1]),
+        place("can", "can", [0.5, -0.12]),
+        place("sphere", "ball", [0.35, 0.25]),
+        place("bowl", "bowl", [0.6, 0.2]),
+        place("basket", "basket", [0.4, -0.35]),
+    ])
 }
 
 fn bench(c: &mut Criterion) {

@@ -3,20 +3,12 @@
 
 use nalgebra::{Translation3, Vector3};
 use vlamotor::robot::{Ik, IkOptions, Pose, Robot};
-use vlamotor::scene::{SCENE_FORMAT, Scene, SceneObject};
+use vlamotor::scene::{Scene, SceneObject};
 use vlamotor::sim::catalog::object;
 use vlamotor::sim::{SimState, World, WorldOptions};
 
 fn scene(objects: Vec<SceneObject>) -> Scene {
-    Scene {
-        format: SCENE_FORMAT,
-        task: None,
-        objects,
-        table: Default::default(),
-        robot: Default::default(),
-        camera: None,
-        lighting: Default::default(),
-    }
+    Scene::with_objects(objects)
 }
 
 fn catalog(kind: &str, id: &str, xy: [f64; 2]) -> SceneObject {

@@ -286,6 +286,20 @@ fn default_intensity() -> f64 {
 }
 
 impl Scene {
+    /// A scene of `objects` with every optional block at its default: the standard table,
+    /// the Panda at the origin in its ready pose, no task, no camera, default lighting.
+    pub fn with_objects(objects: Vec<SceneObject>) -> Scene {
+        Scene {
+            format: SCENE_FORMAT,
+            task: None,
+            objects,
+            table: Default::default(),
+            robot: Default::default(),
+            camera: None,
+            lighting: Default::default(),
+        }
+    }
+
     /// The object with this id.
     pub fn object(&self, id: &str) -> Option<&SceneObject> {
         self.objects.iter().find(|o| o.id == id)

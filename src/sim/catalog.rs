@@ -107,7 +107,7 @@ pub fn object(kind: &str) -> Option<CatalogEntry> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::scene::{SCENE_FORMAT, Scene};
+    use crate::scene::Scene;
 
     #[test]
     fn embedded_catalog_parses_and_every_entry_is_a_valid_object() {
@@ -119,15 +119,7 @@ mod tests {
             .enumerate()
             .map(|(i, e)| e.scene_object(&format!("o{i}"), [0.3, 0.0], 0.0, 0.0))
             .collect();
-        let scene = Scene {
-            format: SCENE_FORMAT,
-            task: None,
-            objects,
-            table: Default::default(),
-            robot: Default::default(),
-            camera: None,
-            lighting: Default::default(),
-        };
+        let scene = Scene::with_objects(objects);
         assert_eq!(scene.problems(), Vec::<String>::new());
     }
 

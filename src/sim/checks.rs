@@ -234,19 +234,10 @@ fn norm(v: [f64; 3]) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::scene::SCENE_FORMAT;
     use crate::sim::catalog::object;
 
     fn scene(objects: Vec<SceneObject>) -> Scene {
-        Scene {
-            format: SCENE_FORMAT,
-            task: None,
-            objects,
-            table: Default::default(),
-            robot: Default::default(),
-            camera: None,
-            lighting: Default::default(),
-        }
+        Scene::with_objects(objects)
     }
 
     fn kinds(s: &Scene) -> Vec<(String, WarningKind)> {
