@@ -16,8 +16,8 @@
 
 use nalgebra::{Translation3, Vector3};
 use rapier3d::prelude::{
-    CoefficientCombineRule, ColliderBuilder, PhysicsWorld, RigidBodyBuilder, RigidBodyHandle,
-    RigidBodyVelocity,
+    CoefficientCombineRule, ColliderBuilder, FrictionModel, PhysicsWorld, RigidBodyBuilder,
+    RigidBodyHandle, RigidBodyVelocity,
 };
 use serde::Serialize;
 
@@ -202,6 +202,20 @@ impl World {
         // Tabletop objects are centimetres: rapier's defaults (tuned for metre-sized bodies)
         // would let a resting cube sink 5 mm.
         params.length_unit = 0.1;
+        // Every step re-derives what touches what from fresh contacts: the gripper servoes on
+        // the pads' impulses and grasps, supports and collisions are read from each point's
+        // `dist`. Rapier's contact recycling reuses a pair's points from an earlier full
+        // update while it judges the pair to have barely moved; pads closing on a resting
+        // cube were first seen 3.3 mm inside it (the grip locked at 41 N, holding even a
+        // μ 0.02 cube), and a hand coming down onto a basket's rim read the same 1.7 mm gap
+        // for 0.9 s and never touched it.
+        params.contact_recycling = false;
+        // One Coulomb friction constraint per contact point. With the default simplified
+        // model (one per manifold, plus a twist constraint) the grip on a can, held on the
+        // two lines where the pads touch it, dipped to 6 N on some steps and the can crept
+        // down the pads; per point the force stays within a newton of the servo's 20 N and
+        // the can holds still. It costs no measurable time (benches/sim.rs).
+        params.friction_model = FrictionModel::Coulomb;
 
         let t = &scene.table;
         let table_body = phys.insert_body(
