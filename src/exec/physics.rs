@@ -23,8 +23,9 @@ pub const SLIP_TOLERANCE: f64 = 0.01;
 /// Seconds of simulated time between two task-checker updates.
 pub const CHECK_PERIOD: f64 = 0.1;
 
-/// Seconds the fingers get to close or open.
-const GRIPPER_TIME: f64 = 0.6;
+/// Seconds the fingers get to close or open: 0.4 s from fully open to a 4 cm object at
+/// 0.1 m/s, then up to 0.8 s for the servo's 4 mm of squeeze at 5 mm/s.
+const GRIPPER_TIME: f64 = 1.2;
 
 /// One recorded sample of the world, for recordings.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]

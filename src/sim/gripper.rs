@@ -7,9 +7,19 @@
 //! force is below the target and eases open above it, never past `max_squeeze` beyond first
 //! contact (1–3 mm per pad) nor wider than first contact. So the pads grip with a real
 //! force (20 N by default, the Franka Hand's usual setting), and friction — μ of pad times
-//! μ of object — decides whether the object holds, as it does on the robot. If the object
-//! slips out (the pads lose contact), the fingers close on toward the command. This is pure
-//! state, tested without physics.
+//! μ of object — decides whether the object holds, as it does on the robot. If the pads lose
+//! contact, the fingers close on gently to the deepest squeeze and, with nothing between
+//! them there (the object slipped out), on toward the command. This is pure state, tested
+//! without physics.
+//!
+//! *Why the servo averages two steps and squeezes slowly:* the pads are kinematic, so the
+//! force they measure depends on how fast they move into the object as much as on how deep
+//! they are. On a heavy object a 50 µm step inward reads 35 N more, the next step outward
+//! 35 N less; a servo acting on each step alone beat 6 N / 38 N forever, and the object crept
+//! out during the weak steps. The mean of two steps cancels that beat, and a squeeze speed of
+//! a few millimetres per second keeps the kicks small. *Why contact is not forgotten at
+//! once:* a cylinder nudged by the first touch leaves one pad for a step or two; closing on at
+//! full speed then drove the pads a millimetre into it and remembered that as the surface.
 
 use serde::{Deserialize, Serialize};
 
@@ -22,9 +32,16 @@ pub const DEFAULT_FORCE: f64 = 20.0;
 /// Default deepest squeeze past first contact, metres of opening (2 mm per pad).
 pub const DEFAULT_MAX_SQUEEZE: f64 = 0.004;
 
-/// Opening change per newton of force error per step, m/N: slow enough to stay stable on
-/// the stiffest contacts (a few 10⁴ N/m of opening), fast enough to reach 20 N in ~0.1 s.
+/// Opening change per newton of force error per step, m/N (capped at [`SQUEEZE_SPEED`]):
+/// slow enough to stay stable on the stiffest contacts (a few 10⁴ N/m of opening), fast
+/// enough to reach 20 N in a few tenths of a second.
 const COMPLIANCE: f64 = 4.0e-6;
+
+/// Fastest the fingers squeeze or ease off while in contact, opening per second.
+const SQUEEZE_SPEED: f64 = 0.005;
+
+/// Relative force error the servo accepts without moving the fingers.
+const FORCE_TOLERANCE: f64 = 0.15;
 
 /// The gripper's state.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -35,6 +52,9 @@ pub struct Gripper {
     pub target: f64,
     /// Opening at which both pads first touched during the current close, if they have.
     pub contact_width: Option<f64>,
+    /// Grip force measured in the previous step, newtons (the servo acts on the mean of two).
+    #[serde(default)]
+    pub force: f64,
 }
 
 /// Limits and gains of the gripper.
@@ -57,6 +77,7 @@ impl Gripper {
             width,
             target: width,
             contact_width: None,
+            force: 0.0,
         }
     }
 
@@ -70,17 +91,34 @@ impl Gripper {
         limits: &GripperLimits,
     ) -> f64 {
         let step = limits.speed * dt;
+        let squeeze = SQUEEZE_SPEED * dt;
+        let valid = |f: f64| if f.is_finite() { f.max(0.0) } else { 0.0 };
+        let force = valid(force);
+        let mean = 0.5 * (force + valid(self.force));
+        self.force = if both_touching { force } else { 0.0 };
         if self.target >= self.width {
             self.contact_width = None;
             self.width = (self.width + step).min(self.target);
-        } else if both_touching {
-            let first = *self.contact_width.get_or_insert(self.width);
-            let deepest = self.target.max(first - limits.max_squeeze);
-            let force = if force.is_finite() { force } else { 0.0 };
-            let close = ((limits.force - force) * COMPLIANCE).clamp(-step, step);
-            self.width = (self.width - close).clamp(deepest.min(first), first);
+        } else if let Some(first) = self.contact_width.or(both_touching.then_some(self.width)) {
+            self.contact_width = Some(first);
+            let deepest = self.target.max(first - limits.max_squeeze).min(first);
+            if both_touching {
+                let error = limits.force - mean;
+                let close = if error.abs() <= FORCE_TOLERANCE * limits.force {
+                    0.0
+                } else {
+                    (error * COMPLIANCE).clamp(-squeeze, squeeze)
+                };
+                self.width = (self.width - close).clamp(deepest, first);
+            } else if self.width > deepest {
+                // Contact lost for a moment, or the object is leaving: close on gently.
+                self.width = (self.width - squeeze).max(deepest);
+            } else {
+                // Squeezed as deep as allowed with nothing between the pads: it is gone.
+                self.contact_width = None;
+                self.width = (self.width - step).max(self.target);
+            }
         } else {
-            self.contact_width = None;
             self.width = (self.width - step).max(self.target);
         }
         self.width = self.width.clamp(0.0, limits.max_width);
@@ -111,12 +149,18 @@ mod tests {
         }
         assert!((w - 0.07).abs() < 1e-9, "{w}");
         // Both pads touch at 0.07 on a contact of 20 kN/m per metre of opening: the
-        // fingers servo to 20 N (1 mm of squeeze) and hold.
+        // fingers servo to 20 N (1 mm of squeeze) within the servo's tolerance, and hold.
         for _ in 0..200 {
             let force = (0.07 - w) * 20_000.0;
             w = g.update(dt, true, force, &L);
         }
-        assert!((w - 0.069).abs() < 1e-6, "{w}");
+        assert!((w - 0.069).abs() <= FORCE_TOLERANCE * 0.001 + 1e-9, "{w}");
+        let held = w;
+        for _ in 0..50 {
+            let force = (0.07 - w) * 20_000.0;
+            w = g.update(dt, true, force, &L);
+        }
+        assert_eq!(w, held, "within the tolerance the fingers stay still");
         assert!(g.contact_width.is_some_and(|c| (c - 0.07).abs() < 1e-9));
         // A soft object never reaches 20 N: the squeeze stops at 4 mm.
         for _ in 0..200 {
@@ -128,10 +172,31 @@ mod tests {
             w = g.update(dt, true, 1e6, &L);
         }
         assert!((w - 0.07).abs() < 1e-9, "{w}");
-        // The object slips out: closing resumes toward the command.
+        // Contact lost: the fingers close on gently, in case it was a moment's bounce…
         let before = w;
         w = g.update(dt, false, 0.0, &L);
-        assert!(w < before && g.contact_width.is_none());
+        assert!((before - w - 0.005 * dt).abs() < 1e-12 && g.contact_width.is_some());
+        // … and past the deepest squeeze with nothing between them, at full speed again.
+        for _ in 0..200 {
+            w = g.update(dt, false, 0.0, &L);
+        }
+        assert!(g.contact_width.is_none() && w < 0.066 - 0.1 * dt, "{w}");
+    }
+
+    #[test]
+    fn a_force_that_beats_from_step_to_step_does_not_drive_the_servo() {
+        // A stiff contact that reads high on every squeeze and low on every release: the
+        // two-step mean sees the steady 20 N and the fingers hold still.
+        let mut g = Gripper::at(0.07);
+        g.target = 0.0;
+        g.contact_width = Some(0.07);
+        g.width = 0.0695;
+        let dt = 1.0 / 240.0;
+        for k in 0..100 {
+            let force = if k % 2 == 0 { 35.0 } else { 5.0 };
+            g.update(dt, true, force, &L);
+        }
+        assert!((g.width - 0.0695).abs() < 1e-4, "{}", g.width);
     }
 
     #[test]
@@ -140,6 +205,7 @@ mod tests {
             width: 0.05,
             target: 0.2,
             contact_width: Some(0.052),
+            force: 0.0,
         };
         for _ in 0..1000 {
             g.update(1.0 / 240.0, true, 0.0, &L);

@@ -84,6 +84,12 @@ impl SimState {
         {
             out.push("gripper widths must be finite numbers".to_string());
         }
+        if !g.force.is_finite() || g.force < 0.0 {
+            out.push(format!(
+                "gripper force {} must be a non-negative number",
+                g.force
+            ));
+        }
         for o in &self.objects {
             let numbers = o
                 .position
@@ -120,7 +126,10 @@ mod tests {
             time: f64::NAN,
             steps: 0,
             arm_joints: vec![0.0, f64::INFINITY],
-            gripper: Gripper::at(f64::NAN),
+            gripper: Gripper {
+                force: f64::NAN,
+                ..Gripper::at(f64::NAN)
+            },
             objects: vec![ObjectState {
                 id: "cube".into(),
                 position: [0.0; 3],
@@ -131,6 +140,6 @@ mod tests {
             }],
         };
         let p = s.problems();
-        assert_eq!(p.len(), 5, "{p:?}");
+        assert_eq!(p.len(), 6, "{p:?}");
     }
 }
