@@ -1,26 +1,62 @@
-//! Programs run in physics: every example succeeds in its scene, and variants fail for the
-//! right reason with the right error signal.
+//! Programs run in physics: every example succeeds in its scene, held objects stay in the
+//! hand (or slip out when friction cannot carry them), and variants fail for the right
+//! reason with the right error signal.
 
 use std::path::Path;
 
+use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 use vlamotor::check::input::detect_form;
 use vlamotor::check::{CheckOptions, check_text};
+use vlamotor::exec::physics::{SLIP_TOLERANCE, Sample};
 use vlamotor::exec::run::{RunOptions, RunReport, run_program};
-use vlamotor::scene::Scene;
+use vlamotor::scene::{SCENE_FORMAT, Scene};
+use vlamotor::sim::catalog::object;
 use vlamotor::skills::Registry;
 
 fn run(text: &str, scene_path: &str) -> RunReport {
-    let registry = Registry::builtin();
     let scene = Scene::from_path(Path::new(scene_path)).unwrap();
+    run_in(text, &scene, &RunOptions::default())
+}
+
+fn run_in(text: &str, scene: &Scene, run_options: &RunOptions) -> RunReport {
+    let registry = Registry::builtin();
     let options = CheckOptions {
-        scene: Some(&scene),
+        scene: Some(scene),
         ..CheckOptions::default()
     };
     let report = check_text(text, detect_form("p.repair", text), &registry, &options);
     let program = report
         .program
         .unwrap_or_else(|| panic!("does not check: {:#?}", report.diagnostics));
-    run_program(&program, &scene, &registry, &RunOptions::default()).unwrap()
+    run_program(&program, scene, &registry, run_options).unwrap()
+}
+
+/// A scene with one catalog object, `thing`, on the table in front of the robot.
+fn one_object(kind: &str, yaw: f64) -> Scene {
+    let thing = object(kind)
+        .unwrap_or_else(|| panic!("{kind} in catalog"))
+        .scene_object("thing", [0.5, 0.0], yaw, 0.0);
+    Scene {
+        format: SCENE_FORMAT,
+        task: None,
+        objects: vec![thing],
+        table: Default::default(),
+        robot: Default::default(),
+        camera: None,
+        lighting: Default::default(),
+    }
+}
+
+/// Position of `thing` in the TCP frame at a recorded sample.
+fn thing_in_tcp(s: &Sample) -> Vector3<f64> {
+    let (_, p, _) = s
+        .objects
+        .iter()
+        .find(|(id, _, _)| id == "thing")
+        .expect("thing recorded");
+    let [x, y, z, w] = s.ee_quaternion;
+    let ee = UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z));
+    ee.inverse() * (Vector3::from(*p) - Vector3::from(s.ee_position))
 }
 
 fn kind(r: &RunReport) -> Option<&'static str> {
@@ -101,16 +137,70 @@ fn unreachable_target_is_reported() {
 }
 
 #[test]
-#[ignore = "known gap: in the interpreter's grasp sequence a μ 0.02 cube is still held (sim::World's own lift test does slip it); see the issue note"]
+fn can_cube_and_sphere_are_lifted_10_cm_and_held_1_s_without_slipping() {
+    for (kind, yaw) in [("can", 0.0), ("cube", 0.3), ("sphere", 0.0)] {
+        let r = run_in(
+            "task pick_up(thing)\nmove_to_pregrasp(thing)\nretry_grasp(thing, lift: 10 cm)\nstabilize_grasp(thing, settle: 1 s)\n",
+            &one_object(kind, yaw),
+            &RunOptions {
+                from_state: None,
+                record_period: Some(1.0 / 60.0),
+            },
+        );
+        assert!(r.success, "{kind}: {:?}", r.feedback);
+        // The grasp is the lowest the hand goes; the lift starts after its last sample there.
+        // From then on the object must stay where the fingers closed on it, against the hand.
+        let s = &r.samples;
+        let low = s
+            .iter()
+            .map(|x| x.ee_position[2])
+            .fold(f64::INFINITY, f64::min);
+        let grasp = s
+            .iter()
+            .rposition(|x| x.ee_position[2] < low + 5e-4)
+            .unwrap();
+        let top = s[grasp..]
+            .iter()
+            .position(|x| x.ee_position[2] > low + 0.0999)
+            .map(|i| grasp + i)
+            .unwrap_or_else(|| panic!("{kind}: the hand never rose 10 cm"));
+        let held = thing_in_tcp(&s[grasp]);
+        let slip = s[grasp..]
+            .iter()
+            .map(|x| (thing_in_tcp(x) - held).norm())
+            .fold(0.0, f64::max);
+        let z = |x: &Sample| x.objects.iter().find(|o| o.0 == "thing").unwrap().1[2];
+        let lift = z(s.last().unwrap()) - z(&s[grasp]);
+        let hold = s.last().unwrap().time - s[top].time;
+        eprintln!(
+            "{kind}: slip {:.2} mm over a {:.1} mm lift and {hold:.2} s held",
+            slip * 1e3,
+            lift * 1e3
+        );
+        assert!(
+            slip <= SLIP_TOLERANCE,
+            "{kind} slipped {:.1} mm",
+            slip * 1e3
+        );
+        assert!(lift > 0.095, "{kind} rose only {:.1} mm", lift * 1e3);
+        assert!(hold >= 1.0, "{kind} held only {hold:.2} s");
+    }
+}
+
+#[test]
 fn low_friction_object_slips() {
+    // 0.125 kg weighs 1.23 N; two pads at 20 N with μ 1.1 × 0.02 carry at most 0.88 N, so
+    // the cube slides out of the fingers as soon as the lift starts.
     let r = run(
         "task pick_up(red_cube)\nmove_to_pregrasp(red_cube)\nretry_grasp(red_cube)\nstabilize_grasp(red_cube, settle: 2 s)\n",
         "tests/data/run/slippery_cube.scene.json",
     );
-    assert!(
-        matches!(kind(&r), Some("grasp-slipped" | "object-dropped")),
-        "{:?}",
-        r.feedback
+    let f = r.feedback.as_ref().expect("the run fails");
+    eprintln!("{:?}", f.error_signal);
+    assert_eq!(kind(&r), Some("grasp-slipped"), "{f:?}");
+    assert_eq!(
+        f.error_signal.step, 2,
+        "during the lift of retry_grasp: {f:?}"
     );
 }
 
