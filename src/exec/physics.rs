@@ -297,9 +297,13 @@ impl Backend for PhysicsBackend {
                 message: format!("grasping `{}` failed: {why}{hint}", object.id),
             });
         }
-        let tcp = self.world.ee_pose();
-        if let Some(pose) = self.object_pose(&object.id) {
-            self.held = Some((object.id.clone(), tcp.inv_mul(&pose)));
+        // A re-grasp of what the hand already holds keeps the reference from the first
+        // grasp, so slip that builds up over several steps is still caught.
+        if !regrasp {
+            let tcp = self.world.ee_pose();
+            if let Some(pose) = self.object_pose(&object.id) {
+                self.held = Some((object.id.clone(), tcp.inv_mul(&pose)));
+            }
         }
         Ok(())
     }
