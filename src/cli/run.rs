@@ -62,6 +62,9 @@ pub struct RunArgs {
 /// Samples per second kept for recordings: enough for smooth playback in Foxglove.
 const RECORD_RATE: f64 = 30.0;
 
+/// Most raw pixel bytes a run may film (the PNGs are kept in memory for the recording).
+const MAX_FRAME_BYTES: u64 = 2_000_000_000;
+
 /// Most camera frames per second.
 const MAX_FRAME_RATE: f64 = 60.0;
 
@@ -102,8 +105,24 @@ pub fn run(args: RunArgs) -> Result<Outcome> {
             record_period: sample_rate.map(|r| 1.0 / r),
         },
     )?;
+    // The end state first: whatever goes wrong with the pictures, the run is not lost.
+    if let Some(path) = &args.save_state {
+        write_atomic(path, run.final_state.to_json_string().as_bytes())?;
+    }
     let frames = if images {
-        frame_samples(&run.samples, args.frame_rate)
+        let picked = frame_samples(&run.samples, args.frame_rate);
+        let (w, h) = filmer.image_size();
+        let raw = picked.len() as u64 * u64::from(w) * u64::from(h) * 3;
+        if raw > MAX_FRAME_BYTES {
+            return Err(miette!(
+                help = "lower --frame-rate, --width or --height",
+                "{} frames of {w} × {h} would be {:.1} GB of pixels, more than the {} GB a run may film",
+                picked.len(),
+                raw as f64 / 1e9,
+                MAX_FRAME_BYTES / 1_000_000_000
+            ));
+        }
+        picked
             .into_iter()
             .map(|sample| {
                 let frame = filmer.frame(&Moment::from_sample(sample))?;
@@ -139,9 +158,6 @@ pub fn run(args: RunArgs) -> Result<Outcome> {
                 camera_frame: "camera",
             },
         )?;
-    }
-    if let Some(path) = &args.save_state {
-        write_atomic(path, run.final_state.to_json_string().as_bytes())?;
     }
     match args.format {
         Format::Json => print_json(&run)?,

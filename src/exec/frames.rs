@@ -147,6 +147,14 @@ impl<'a> Filmer<'a> {
         render::World::with_poses(self.scene, arm.as_ref(), &moment.objects)
     }
 
+    /// Width and height of the frames, pixels.
+    pub fn image_size(&self) -> (u32, u32) {
+        match &self.viewpoint {
+            Viewpoint::Fixed(camera) => (camera.width, camera.height),
+            Viewpoint::Wrist(mount) => (mount.width, mount.height),
+        }
+    }
+
     /// The render options in use.
     pub fn options(&self) -> &RenderOptions {
         &self.options
