@@ -404,3 +404,136 @@ fn bad_frame_options_are_usage_errors() {
     assert!(stderr.contains("rides on the robot"), "{stderr}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn the_wrist_camera_films_a_run_and_renders_a_scene() {
+    let dir = temp_dir("wrist");
+    let p = |n: &str| dir.join(n).display().to_string();
+    let scene = example("pick_up/cube.scene.json");
+    for camera in ["front", "wrist"] {
+        let out = vlamotor(&[
+            "run",
+            &example("pick_up/missed_cube.repair"),
+            "--scene",
+            &scene,
+            "--camera",
+            camera,
+            "--width",
+            "48",
+            "--height",
+            "32",
+            "--frames",
+            &p(camera),
+        ]);
+        assert!(
+            out.status.success(),
+            "{camera}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+    let frame = |camera: &str, k: usize| {
+        RgbImage::from_png(
+            &std::fs::read(dir.join(camera).join(format!("frame_{k:05}.png"))).unwrap(),
+        )
+        .unwrap()
+    };
+    // The wrist view differs from the front view, and moves with the hand between frames.
+    assert!(vlamotor::render::differing_fraction(&frame("front", 0), &frame("wrist", 0), 10) > 0.2);
+    assert!(
+        vlamotor::render::differing_fraction(&frame("wrist", 0), &frame("wrist", 20), 10) > 0.05
+    );
+    // `render --camera wrist` with a perturbation reports only the lighting it applied.
+    let summary = json_ok(&[
+        "render",
+        "--scene",
+        &scene,
+        "--camera",
+        "wrist",
+        "--perturb-seed",
+        "3",
+        "-o",
+        &p("w.png"),
+        "--format",
+        "json",
+    ]);
+    assert_eq!(
+        summary["perturbation"]["camera"]["shift"],
+        serde_json::json!([0.0, 0.0, 0.0])
+    );
+    assert_ne!(summary["perturbation"]["lighting_scale"], 1.0);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn picture_problems_are_found_before_the_run_or_do_not_lose_it() {
+    let dir = temp_dir("pictures");
+    let p = |n: &str| dir.join(n).display().to_string();
+    let scene = example("pick_up/cube.scene.json");
+    let program = example("pick_up/missed_cube.repair");
+    // A sheet wider than the limit is refused before anything runs or is written.
+    let out = vlamotor(&[
+        "run",
+        &program,
+        "--scene",
+        &scene,
+        "--width",
+        "4096",
+        "--height",
+        "8",
+        "--sheet",
+        &p("sheet.png"),
+        "--save-state",
+        &p("end.json"),
+    ]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert!(stderr.contains("contact sheet"), "{stderr}");
+    assert!(!dir.join("end.json").exists(), "refused before the run");
+
+    // Frames written into a folder that held a longer run's frames replace them.
+    let frames = dir.join("frames");
+    std::fs::create_dir_all(&frames).unwrap();
+    std::fs::write(frames.join("frame_99999.png"), b"old").unwrap();
+    std::fs::write(frames.join("notes.txt"), b"mine").unwrap();
+    let report = json_ok(&[
+        "run",
+        &program,
+        "--scene",
+        &scene,
+        "--width",
+        "32",
+        "--height",
+        "24",
+        "--frames",
+        &p("frames"),
+        "--save-state",
+        &p("end.json"),
+        "--format",
+        "json",
+    ]);
+    assert!(report["steps"].is_array());
+    assert!(
+        !frames.join("frame_99999.png").exists(),
+        "stale frame removed"
+    );
+    assert!(
+        frames.join("notes.txt").exists(),
+        "other files are left alone"
+    );
+    assert!(frames.join("frame_00000.png").exists());
+
+    // A state from another scene is refused with a reason.
+    let out = vlamotor(&[
+        "render",
+        "--scene",
+        &example("put_on/coke_can_on_plate.scene.json"),
+        "--state",
+        &p("end.json"),
+        "-o",
+        &p("x.png"),
+    ]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert!(stderr.contains("scene it was saved from"), "{stderr}");
+    let _ = std::fs::remove_dir_all(&dir);
+}

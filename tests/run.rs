@@ -262,6 +262,7 @@ fn a_recording_reads_back_as_mcap() {
                 .rgb
                 .to_png()
                 .unwrap(),
+            camera_pose: ([1.3, 0.0, 0.8], [0.0, 0.0, 0.0, 1.0]),
         })
         .collect();
     assert_eq!(images.len(), 3);
@@ -275,6 +276,7 @@ fn a_recording_reads_back_as_mcap() {
     .unwrap();
     let mut topics = std::collections::BTreeMap::<String, usize>::new();
     let mut last_time = 0;
+    let mut camera_poses = 0;
     for message in mcap::MessageStream::new(&bytes).unwrap() {
         let message = message.unwrap();
         *topics.entry(message.channel.topic.clone()).or_default() += 1;
@@ -289,7 +291,13 @@ fn a_recording_reads_back_as_mcap() {
                     .iter()
                     .map(|t| t["child_frame_id"].as_str().unwrap())
                     .collect();
-                assert!(frames.contains(&"end_effector") && frames.contains(&"red_cube"));
+                if frames == ["camera"] {
+                    // The camera's pose, at an image's time.
+                    camera_poses += 1;
+                    assert_eq!(v["transforms"][0]["translation"]["x"], 1.3);
+                } else {
+                    assert!(frames.contains(&"end_effector") && frames.contains(&"red_cube"));
+                }
             }
             "/camera/image" => {
                 let schema = message.channel.schema.as_ref().unwrap();
@@ -310,7 +318,8 @@ fn a_recording_reads_back_as_mcap() {
             _ => {}
         }
     }
-    assert_eq!(topics["/tf"], r.samples.len());
+    assert_eq!(topics["/tf"], r.samples.len() + images.len());
+    assert_eq!(camera_poses, images.len());
     assert_eq!(topics["/joint_states"], r.samples.len());
     assert_eq!(topics["/camera/image"], 3);
     assert_eq!(topics["/steps"], 2);

@@ -4,7 +4,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use clap::{Args, ValueEnum};
-use miette::{IntoDiagnostic, Result};
+use miette::{IntoDiagnostic, Result, miette};
 use serde_json::json;
 
 use vlamotor::exec::frames::{Filmer, Moment, Viewpoint};
@@ -67,9 +67,13 @@ impl CameraArgs {
         scene: &'a Scene,
         robot: Option<Robot>,
     ) -> Result<(Filmer<'a>, Perturbation)> {
-        let perturbation = self.perturb_seed.map_or_else(Perturbation::default, |s| {
+        let mut perturbation = self.perturb_seed.map_or_else(Perturbation::default, |s| {
             Perturbation::sample(s, &PerturbationRanges::VLATEST)
         });
+        if self.camera == ViewArg::Wrist {
+            // Fixed to the hand: only the lighting changes (and is reported).
+            perturbation.camera = Default::default();
+        }
         let scene_size = scene
             .camera
             .as_ref()
@@ -143,7 +147,19 @@ pub struct RenderArgs {
 pub fn run(args: RenderArgs) -> Result<Outcome> {
     let scene = Scene::from_path(&args.scene)?;
     let moment = match &args.state {
-        Some(path) => Moment::from_state(&load_state(path)?),
+        Some(path) => {
+            let state = load_state(path)?;
+            if let Some(stray) = state.objects.iter().find(|o| scene.object(&o.id).is_none()) {
+                return Err(miette!(
+                    help = "render a state with the scene it was saved from",
+                    "{}: the state has an object `{}` that {} does not",
+                    path.display(),
+                    stray.id,
+                    args.scene.display()
+                ));
+            }
+            Moment::from_state(&state)
+        }
         None => Moment {
             time: 0.0,
             joints: scene.robot.start_joints().to_vec(),

@@ -5,9 +5,10 @@ use std::path::{Path, PathBuf};
 use clap::Args;
 use miette::{IntoDiagnostic, Result, miette};
 
+use nalgebra::UnitQuaternion;
 use vlamotor::check::CheckOptions;
-use vlamotor::exec::frames::{Moment, frame_samples, run_sheet};
-use vlamotor::exec::run::{RunOptions, run_program};
+use vlamotor::exec::frames::{Filmer, Moment, check_run_sheet, frame_samples, run_sheet};
+use vlamotor::exec::run::{RunOptions, RunReport, run_program};
 use vlamotor::export::mcap::{CameraImage, Recording};
 use vlamotor::fsio::write_atomic;
 use vlamotor::render::RenderError;
@@ -90,12 +91,18 @@ pub fn run(args: RunArgs) -> Result<Outcome> {
         holding: None,
     };
     let program = load_checked_program(&args.program, &registry, &options)?;
-    let sample_rate = match (&args.record, images) {
-        (Some(_), true) => Some(RECORD_RATE.max(args.frame_rate)),
-        (Some(_), false) => Some(RECORD_RATE),
-        (None, true) => Some(args.frame_rate),
-        (None, false) => args.sheet.as_ref().map(|_| RECORD_RATE),
-    };
+    if args.sheet.is_some() {
+        check_run_sheet(&filmer, program.steps.len())?;
+    }
+    let pictures = args.record.is_some() || args.frames.is_some() || args.sheet.is_some();
+    // Samples at the recording rate at least, so the sheet's step ends are never far off.
+    let sample_rate = pictures.then(|| {
+        if images {
+            RECORD_RATE.max(args.frame_rate)
+        } else {
+            RECORD_RATE
+        }
+    });
     let run = run_program(
         &program,
         &scene,
@@ -105,10 +112,28 @@ pub fn run(args: RunArgs) -> Result<Outcome> {
             record_period: sample_rate.map(|r| 1.0 / r),
         },
     )?;
-    // The end state first: whatever goes wrong with the pictures, the run is not lost.
+    // The end state first, and the report whatever happens to the pictures: the run is not
+    // lost to a failed image.
     if let Some(path) = &args.save_state {
         write_atomic(path, run.final_state.to_json_string().as_bytes())?;
     }
+    let written = write_pictures(&args, &filmer, &run, images);
+    print_report(&run, args.format)?;
+    written?;
+    Ok(if run.success {
+        Outcome::Ok
+    } else {
+        Outcome::Findings
+    })
+}
+
+/// Frames, the recording and the contact sheet the arguments ask for, in that order.
+fn write_pictures(
+    args: &RunArgs,
+    filmer: &Filmer<'_>,
+    run: &RunReport,
+    images: bool,
+) -> Result<()> {
     let frames = if images {
         let picked = frame_samples(&run.samples, args.frame_rate);
         let (w, h) = filmer.image_size();
@@ -125,22 +150,18 @@ pub fn run(args: RunArgs) -> Result<Outcome> {
         picked
             .into_iter()
             .map(|sample| {
-                let frame = filmer.frame(&Moment::from_sample(sample))?;
+                let (frame, camera) = filmer.shot(&Moment::from_sample(sample))?;
+                let q = UnitQuaternion::from_rotation_matrix(&camera.rotation).into_inner();
                 Ok(CameraImage {
                     time: sample.time,
                     png: frame.rgb.to_png()?,
+                    camera_pose: (camera.eye.coords.into(), [q.i, q.j, q.k, q.w]),
                 })
             })
             .collect::<Result<Vec<_>, RenderError>>()?
     } else {
         Vec::new()
     };
-    if let Some(dir) = &args.frames {
-        write_frames(dir, &frames)?;
-    }
-    if let Some(path) = &args.sheet {
-        write_atomic(path, &run_sheet(&filmer, &run)?.to_png()?)?;
-    }
     if let Some(path) = &args.record {
         let names: Vec<String> = Robot::panda()
             .joint_names()
@@ -159,8 +180,19 @@ pub fn run(args: RunArgs) -> Result<Outcome> {
             },
         )?;
     }
-    match args.format {
-        Format::Json => print_json(&run)?,
+    if let Some(dir) = &args.frames {
+        write_frames(dir, &frames)?;
+    }
+    if let Some(path) = &args.sheet {
+        write_atomic(path, &run_sheet(filmer, run)?.to_png()?)?;
+    }
+    Ok(())
+}
+
+/// The report on stdout.
+fn print_report(run: &RunReport, format: Format) -> Result<()> {
+    match format {
+        Format::Json => print_json(run)?,
         Format::Human => {
             for s in &run.steps {
                 outln!("{:>3}. {:<28} {:?}", s.step, s.skill, s.status);
@@ -199,11 +231,7 @@ pub fn run(args: RunArgs) -> Result<Outcome> {
             }
         }
     }
-    Ok(if run.success {
-        Outcome::Ok
-    } else {
-        Outcome::Findings
-    })
+    Ok(())
 }
 
 /// The frames as PNG files in `dir`, with `frames.json` listing each file and its time.
@@ -218,5 +246,25 @@ fn write_frames(dir: &Path, frames: &[CameraImage]) -> Result<()> {
     }
     let text = serde_json::to_string_pretty(&index).into_diagnostic()?;
     write_atomic(&dir.join("frames.json"), format!("{text}\n").as_bytes())?;
+    // Frames of an earlier, longer run into the same folder would read as part of this one.
+    let entries = std::fs::read_dir(dir)
+        .map_err(|e| miette!("cannot list the frames folder {}: {e}", dir.display()))?;
+    for entry in entries.flatten() {
+        let name = entry.file_name();
+        let stale = name
+            .to_str()
+            .and_then(|n| n.strip_prefix("frame_")?.strip_suffix(".png"))
+            .filter(|k| k.len() == 5 && k.bytes().all(|b| b.is_ascii_digit()))
+            .and_then(|k| k.parse::<usize>().ok())
+            .is_some_and(|k| k >= frames.len());
+        if stale {
+            std::fs::remove_file(entry.path()).map_err(|e| {
+                miette!(
+                    "cannot remove the old frame {}: {e}",
+                    entry.path().display()
+                )
+            })?;
+        }
+    }
     Ok(())
 }

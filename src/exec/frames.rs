@@ -18,6 +18,9 @@ use crate::robot::Robot;
 use crate::scene::Scene;
 use crate::sim::SimState;
 
+/// Half the rounding step of [`super::StepTrace::end_time_s`], seconds.
+const END_TIME_TOLERANCE: f64 = 5e-5;
+
 /// The link a wrist camera is mounted on.
 const WRIST_LINK: &str = "panda_hand";
 
@@ -162,8 +165,14 @@ impl<'a> Filmer<'a> {
 
     /// RGB, depth and segmentation of `moment`.
     pub fn frame(&self, moment: &Moment) -> Result<Frame, RenderError> {
-        self.world(moment)?
-            .render(&self.camera(moment)?, &self.options)
+        self.shot(moment).map(|(frame, _)| frame)
+    }
+
+    /// [`Filmer::frame`], with the camera it was taken from (a wrist camera moves).
+    pub fn shot(&self, moment: &Moment) -> Result<(Frame, PinholeCamera), RenderError> {
+        let camera = self.camera(moment)?;
+        let frame = self.world(moment)?.render(&camera, &self.options)?;
+        Ok((frame, camera))
     }
 }
 
@@ -203,12 +212,13 @@ pub fn key_moments(report: &RunReport) -> Vec<(Moment, String)> {
         if step.status == super::StepStatus::Skipped {
             continue;
         }
-        // The last sample taken before the step ended (samples come at a fixed period).
+        // The last sample taken before the step ended (samples come at a fixed period);
+        // the end time is rounded to 0.1 ms, hence the tolerance.
         let Some(sample) = report
             .samples
             .iter()
             .rev()
-            .find(|s| s.time <= step.end_time_s + 1e-6)
+            .find(|s| s.time <= step.end_time_s + END_TIME_TOLERANCE)
         else {
             continue;
         };
@@ -230,6 +240,24 @@ pub fn key_moments(report: &RunReport) -> Vec<(Moment, String)> {
     out
 }
 
+/// Most frames per row of a run's contact sheet.
+const SHEET_COLUMNS: u32 = 4;
+
+fn sheet_options(cells: usize) -> SheetOptions {
+    SheetOptions {
+        columns: Some(SHEET_COLUMNS.min(cells.max(1) as u32)),
+        ..SheetOptions::default()
+    }
+}
+
+/// Check, before running, that the contact sheet of a program of `steps` steps can be made
+/// at this filmer's image size (the sheet has at most `steps + 2` cells).
+pub fn check_run_sheet(filmer: &Filmer<'_>, steps: usize) -> Result<(), RenderError> {
+    let (w, h) = filmer.image_size();
+    let cells = steps + 2;
+    render::sheet_size(cells, w, h, &sheet_options(cells)).map(|_| ())
+}
+
 /// A contact sheet of a run's key moments ([`key_moments`]), each captioned.
 pub fn run_sheet(filmer: &Filmer<'_>, report: &RunReport) -> Result<RgbImage, RenderError> {
     let moments = key_moments(report);
@@ -238,13 +266,7 @@ pub fn run_sheet(filmer: &Filmer<'_>, report: &RunReport) -> Result<RgbImage, Re
         .map(|(m, caption)| Ok((filmer.frame(m)?.rgb, caption.as_str())))
         .collect::<Result<Vec<_>, RenderError>>()?;
     let refs: Vec<(&RgbImage, &str)> = frames.iter().map(|(f, c)| (f, *c)).collect();
-    render::contact_sheet(
-        &refs,
-        &SheetOptions {
-            columns: Some(4.min(refs.len() as u32)),
-            ..SheetOptions::default()
-        },
-    )
+    render::contact_sheet(&refs, &sheet_options(refs.len()))
 }
 
 #[cfg(test)]
@@ -277,6 +299,79 @@ mod tests {
         assert_eq!(frame_samples(&samples, 100.0).len(), 31);
         assert_eq!(frame_samples(&samples, 0.0).len(), 1);
         assert!(frame_samples(&[], 10.0).is_empty());
+    }
+
+    fn step(n: usize, status: super::super::StepStatus, end: f64) -> super::super::StepTrace {
+        super::super::StepTrace {
+            step: n,
+            skill: format!("skill_{n}"),
+            status,
+            end_time_s: end,
+            ops: Vec::new(),
+        }
+    }
+
+    #[test]
+    fn key_moments_are_the_start_each_step_end_and_the_final_state() {
+        use super::super::StepStatus::{Failed, Ok, Skipped};
+        use crate::exec::feedback::{ErrorKind, ErrorSignal};
+        use crate::exec::run::{Feedback, StateDeviation};
+        // Samples every 1/30 s; step 1 ends on the sample at 7/30 s, which its end time,
+        // rounded to 0.1 ms, reads as 0.2333: that sample, not the one before, shows it.
+        let samples: Vec<Sample> = (0..31).map(|i| sample(f64::from(i) / 30.0)).collect();
+        let mut final_state = crate::sim::SimState {
+            format: crate::sim::state::STATE_FORMAT,
+            time: 1.5,
+            steps: 360,
+            arm_joints: crate::scene::READY_JOINTS.to_vec(),
+            gripper: crate::sim::gripper::Gripper::at(0.02),
+            objects: Vec::new(),
+        };
+        final_state.gripper.width = 0.02;
+        let report = RunReport {
+            success: false,
+            steps: vec![
+                step(1, Ok, 0.2333),
+                step(2, Failed, 0.5667),
+                step(3, Skipped, 0.5667),
+            ],
+            checker: None,
+            feedback: Some(Feedback {
+                error_signal: ErrorSignal {
+                    kind: ErrorKind::GraspMissed,
+                    step: 2,
+                    message: String::new(),
+                },
+                state_deviation: StateDeviation {
+                    object_position: None,
+                    target_offset: None,
+                    ee_to_object: None,
+                    gripper_width: 0.02,
+                    grasped: false,
+                },
+            }),
+            duration_s: 1.5,
+            final_state,
+            samples,
+        };
+        let moments = key_moments(&report);
+        let summary: Vec<(f64, &str)> = moments
+            .iter()
+            .map(|(m, caption)| ((m.time * 1e4).round() / 1e4, caption.as_str()))
+            .collect();
+        assert_eq!(
+            summary,
+            vec![
+                (0.0, "start"),
+                (0.2333, "1. skill_1 ok"),
+                (0.5667, "2. skill_2 FAILED"),
+                (1.5, "final: grasp-missed"),
+            ]
+        );
+        assert_eq!(
+            moments[3].0.gripper, 0.02,
+            "the final moment is the saved state"
+        );
     }
 
     #[test]

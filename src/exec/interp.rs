@@ -73,19 +73,18 @@ fn round4(v: f64) -> f64 {
 impl From<&Pose> for PoseOut {
     fn from(p: &Pose) -> PoseOut {
         let t = p.translation.vector;
-        let mut q = p.rotation.into_inner().coords;
-        // q and −q are the same rotation; print the one whose first clearly non-zero
+        let q = p.rotation.into_inner().coords;
+        let mut quaternion = [round4(q.x), round4(q.y), round4(q.z), round4(q.w)];
+        // q and −q are the same rotation; print the one whose first non-zero printed
         // component (w, then x, y, z) is positive, so a half turn (w ≈ 0) prints one way.
-        let lead = [q.w, q.x, q.y, q.z]
-            .into_iter()
-            .find(|c| c.abs() > 1e-6)
-            .unwrap_or(1.0);
-        if lead < 0.0 {
-            q = -q;
+        // Decided after rounding: a w of −3e-6 prints as 0 and must not choose the sign.
+        let [x, y, z, w] = quaternion;
+        if [w, x, y, z].into_iter().find(|c| *c != 0.0).unwrap_or(1.0) < 0.0 {
+            quaternion = quaternion.map(|c| if c == 0.0 { 0.0 } else { -c });
         }
         PoseOut {
             position: [round4(t.x), round4(t.y), round4(t.z)],
-            quaternion: [round4(q.x), round4(q.y), round4(q.z), round4(q.w)],
+            quaternion,
         }
     }
 }
@@ -694,6 +693,16 @@ mod tests {
             std::f64::consts::PI,
         );
         let flipped = UnitQuaternion::new_unchecked(-half_turn.into_inner());
+        // And nearly a half turn: w of a few 1e-6, below the printed precision, either sign.
+        let nearly = |w: f64| {
+            let v = Vector3::new(0.9915, 0.1299, 0.0).normalize() * (1.0 - w * w).sqrt();
+            UnitQuaternion::new_normalize(nalgebra::Quaternion::new(w, v.x, v.y, v.z))
+        };
+        let at0 = Translation3::new(0.0, 0.0, 0.0);
+        assert_eq!(
+            PoseOut::from(&Pose::from_parts(at0, nearly(-2.6e-6))),
+            PoseOut::from(&Pose::from_parts(at0, nearly(2.6e-6)))
+        );
         let at = Translation3::new(0.1, 0.2, 0.3);
         let a = PoseOut::from(&Pose::from_parts(at, half_turn));
         let b = PoseOut::from(&Pose::from_parts(at, flipped));

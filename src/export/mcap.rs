@@ -2,7 +2,8 @@
 //! Foxglove: `/tf` (`foxglove.FrameTransforms`: the end effector and every object in the
 //! `world` frame), `/joint_states` (names and positions), `/gripper` (opening), `/steps` (one
 //! annotation per step: skill and status, stamped when the step ended) and, when frames were
-//! rendered, `/camera/image` (`foxglove.CompressedImage`, PNG, base64 as JSON requires).
+//! rendered, `/camera/image` (`foxglove.CompressedImage`, PNG, base64 as JSON requires) with
+//! the camera's pose on `/tf` at each image's time.
 
 use std::collections::BTreeMap;
 use std::io::Cursor;
@@ -35,8 +36,15 @@ const COMPRESSED_IMAGE_SCHEMA: &str = r#"{"title":"foxglove.CompressedImage","ty
 const STEP_SCHEMA: &str = r#"{"title":"vlamotor.Step","type":"object","properties":{"timestamp":{"type":"object"},"step":{"type":"integer"},"skill":{"type":"string"},"status":{"type":"string"}}}"#;
 
 fn stamp(t: f64) -> serde_json::Value {
-    let ns = (t.max(0.0) * 1e9).round() as u64;
+    let ns = nanos(t);
     json!({"sec": ns / 1_000_000_000, "nsec": ns % 1_000_000_000})
+}
+
+/// A `foxglove.FrameTransform` of `child` in the `world` frame.
+fn transform(t: f64, child: &str, p: [f64; 3], q: [f64; 4]) -> serde_json::Value {
+    json!({"timestamp": stamp(t), "parent_frame_id": "world", "child_frame_id": child,
+           "translation": {"x": p[0], "y": p[1], "z": p[2]},
+           "rotation": {"x": q[0], "y": q[1], "z": q[2], "w": q[3]}})
 }
 
 fn nanos(t: f64) -> u64 {
@@ -50,6 +58,10 @@ pub struct CameraImage {
     pub time: f64,
     /// The frame, PNG-encoded.
     pub png: Vec<u8>,
+    /// Where the camera was: position and orientation `[x, y, z, w]` of its optical frame
+    /// (x right, y down, z forward) in the world. Published on `/tf` so Foxglove can place
+    /// the image in 3D.
+    pub camera_pose: ([f64; 3], [f64; 4]),
 }
 
 /// Everything a recording holds.
@@ -110,13 +122,17 @@ pub fn encode(recording: &Recording<'_>) -> Result<Vec<u8>, RecordError> {
     // the run as it happened.
     let mut messages: Vec<(f64, u16, serde_json::Value)> = Vec::new();
     for s in samples {
-        let frame = |child: &str, p: [f64; 3], q: [f64; 4]| {
-            json!({"timestamp": stamp(s.time), "parent_frame_id": "world", "child_frame_id": child,
-                   "translation": {"x": p[0], "y": p[1], "z": p[2]},
-                   "rotation": {"x": q[0], "y": q[1], "z": q[2], "w": q[3]}})
-        };
-        let mut transforms = vec![frame("end_effector", s.ee_position, s.ee_quaternion)];
-        transforms.extend(s.objects.iter().map(|(id, p, q)| frame(id, *p, *q)));
+        let mut transforms = vec![transform(
+            s.time,
+            "end_effector",
+            s.ee_position,
+            s.ee_quaternion,
+        )];
+        transforms.extend(
+            s.objects
+                .iter()
+                .map(|(id, p, q)| transform(s.time, id, *p, *q)),
+        );
         messages.push((s.time, tf, json!({"transforms": transforms})));
         messages.push((
             s.time,
@@ -131,6 +147,12 @@ pub fn encode(recording: &Recording<'_>) -> Result<Vec<u8>, RecordError> {
     }
     if let Some(channel) = camera {
         for image in images {
+            let (p, q) = image.camera_pose;
+            messages.push((
+                image.time,
+                tf,
+                json!({"transforms": [transform(image.time, camera_frame, p, q)]}),
+            ));
             let data = base64::engine::general_purpose::STANDARD.encode(&image.png);
             messages.push((
                 image.time,

@@ -43,7 +43,7 @@ pub use arm::link_pose;
 pub use camera::{CameraView, MAX_IMAGE_SIDE, PinholeCamera, WristMount};
 pub use image::{DepthImage, RgbImage, SegImage, differing_fraction};
 pub use perturb::{CameraPerturbation, Perturbation, PerturbationRanges};
-pub use sheet::{SheetOptions, contact_sheet};
+pub use sheet::{SheetOptions, contact_sheet, sheet_size};
 pub use trace::{Frame, RenderOptions};
 pub use world::{
     Capsule, Instance, InstanceKind, InstanceMap, ObjectPose, OrientedBox, OrientedCylinder,
@@ -132,10 +132,7 @@ pub enum RenderError {
     EmptySheet,
     /// The contact sheet would exceed the size limit.
     #[error("the contact sheet would be {width} × {height} pixels; at most {max} per side")]
-    #[diagnostic(
-        code(render::sheet_too_large),
-        help("use fewer or smaller frames, or set the number of columns")
-    )]
+    #[diagnostic(code(render::sheet_too_large), help("use fewer or smaller frames"))]
     SheetTooLarge {
         /// Sheet width.
         width: u64,

@@ -59,31 +59,18 @@ pub fn contact_sheet(
             });
         }
     }
-    let n = frames.len() as u64;
-    let columns = u64::from(
-        options
-            .columns
-            .unwrap_or_else(|| (n as f64).sqrt().ceil() as u32)
-            .max(1),
-    )
-    .min(n);
-    let rows = n.div_ceil(columns);
-    let scale = options.scale.clamp(1, 16);
     let frame_w = frames.iter().map(|(f, _)| f.width).max().unwrap_or(0);
     let frame_h = frames.iter().map(|(f, _)| f.height).max().unwrap_or(0);
+    let Layout {
+        columns,
+        cell_w,
+        cell_h,
+        width,
+        height,
+    } = layout(frames.len(), frame_w, frame_h, options)?;
+    let scale = options.scale.clamp(1, 16);
     let chars_per_line = (frame_w / (ADVANCE * scale)).max(1) as usize;
-    let caption_h = options.caption_lines * LINE_HEIGHT * scale;
     let pad = u64::from(options.padding);
-    let cell_w = u64::from(frame_w).max(u64::from(text_width("...", scale))) + 2 * pad;
-    let cell_h = u64::from(frame_h) + u64::from(caption_h) + 2 * pad + u64::from(scale * 2);
-    let (width, height) = (columns * cell_w, rows * cell_h);
-    if width > u64::from(MAX_SHEET_SIDE) || height > u64::from(MAX_SHEET_SIDE) {
-        return Err(RenderError::SheetTooLarge {
-            width,
-            height,
-            max: MAX_SHEET_SIDE,
-        });
-    }
     let mut sheet = RgbImage::filled(width as u32, height as u32, options.background);
     for (k, (frame, caption)) in frames.iter().enumerate() {
         let (col, row) = (k as u64 % columns, k as u64 / columns);
@@ -111,6 +98,69 @@ pub fn contact_sheet(
         }
     }
     Ok(sheet)
+}
+
+/// The size of the sheet `count` frames of at most `frame_w` × `frame_h` pixels would make,
+/// or why it cannot be made (none, or larger than [`MAX_SHEET_SIDE`]): to check before the
+/// frames exist.
+pub fn sheet_size(
+    count: usize,
+    frame_w: u32,
+    frame_h: u32,
+    options: &SheetOptions,
+) -> Result<(u32, u32), RenderError> {
+    let l = layout(count, frame_w, frame_h, options)?;
+    // `layout` bounds both sides by MAX_SHEET_SIDE, a u32.
+    Ok((l.width as u32, l.height as u32))
+}
+
+/// Grid of a sheet, pixels.
+struct Layout {
+    columns: u64,
+    cell_w: u64,
+    cell_h: u64,
+    width: u64,
+    height: u64,
+}
+
+fn layout(
+    count: usize,
+    frame_w: u32,
+    frame_h: u32,
+    options: &SheetOptions,
+) -> Result<Layout, RenderError> {
+    if count == 0 {
+        return Err(RenderError::EmptySheet);
+    }
+    let n = count as u64;
+    let columns = u64::from(
+        options
+            .columns
+            .unwrap_or_else(|| (n as f64).sqrt().ceil() as u32)
+            .max(1),
+    )
+    .min(n);
+    let rows = n.div_ceil(columns);
+    let scale = options.scale.clamp(1, 16);
+    let caption_h = options.caption_lines * LINE_HEIGHT * scale;
+    let pad = u64::from(options.padding);
+    let cell_w = u64::from(frame_w).max(u64::from(text_width("...", scale))) + 2 * pad;
+    let cell_h = u64::from(frame_h) + u64::from(caption_h) + 2 * pad + u64::from(scale * 2);
+    let (width, height) = (columns * cell_w, rows * cell_h);
+    if width > u64::from(MAX_SHEET_SIDE) || height > u64::from(MAX_SHEET_SIDE) {
+        return Err(RenderError::SheetTooLarge {
+            width,
+            height,
+            max: MAX_SHEET_SIDE,
+        });
+    }
+    Ok(Layout {
+        columns,
+        cell_w,
+        cell_h,
+        width,
+        height,
+    })
 }
 
 /// Greedy word wrap to `width` characters and at most `lines` lines; words longer than a
