@@ -61,6 +61,15 @@ pub struct CameraArgs {
 }
 
 impl CameraArgs {
+    /// Whether any option differs from its default.
+    pub fn is_set(&self) -> bool {
+        self.camera != ViewArg::default()
+            || self.width.is_some()
+            || self.height.is_some()
+            || self.perturb_seed.is_some()
+            || self.no_shadows
+    }
+
     /// The filmer of `scene` these options describe, with the perturbation drawn.
     pub fn filmer<'a>(
         &self,

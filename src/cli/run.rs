@@ -95,6 +95,11 @@ pub fn run(args: RunArgs) -> Result<Outcome> {
         check_run_sheet(&filmer, program.steps.len())?;
     }
     let pictures = args.record.is_some() || args.frames.is_some() || args.sheet.is_some();
+    if !pictures && args.view.is_set() {
+        eprintln!(
+            "warning: camera options only matter with --frames, --sheet or --record; nothing is filmed"
+        );
+    }
     // Samples at the recording rate at least, so the sheet's step ends are never far off.
     let sample_rate = pictures.then(|| {
         if images {
