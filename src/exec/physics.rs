@@ -44,33 +44,80 @@ pub struct Sample {
     pub objects: Vec<(String, [f64; 3], [f64; 4])>,
 }
 
+/// Moments on a fixed grid `origin + k · period` of simulated time.
+///
+/// *Why a grid and not "the last moment plus a period":* the physics clock only ticks in
+/// whole steps, so a period that does not divide the step rate is always overshot a little;
+/// restarting from the overshoot added it to every interval (45 Hz came out as 40 Hz, 7 Hz as
+/// 6.86 Hz). On a grid each moment is the first step at or after its grid time, and the rate
+/// is exact on average.
+#[derive(Debug, Clone, Copy)]
+struct Grid {
+    origin: f64,
+    period: f64,
+    /// Index of the next grid time still to come.
+    next: u64,
+}
+
+impl Grid {
+    /// A grid whose first moment is `origin`.
+    fn starting(origin: f64, period: f64) -> Grid {
+        Grid {
+            origin,
+            period,
+            next: 0,
+        }
+    }
+
+    /// Whether `t` has reached the next grid time. If so, the grid moves on to the first grid
+    /// time after `t`: points missed by a long step are skipped, not caught up in a burst. A
+    /// period that is not positive is due on every call.
+    fn due(&mut self, t: f64) -> bool {
+        // The clock is `start + steps · dt` in floating point: allow for its rounding.
+        const EPS: f64 = 1e-9;
+        // NaN as well as zero and negative periods: due every time.
+        if self.period.is_nan() || self.period <= 0.0 {
+            return true;
+        }
+        let at = self.origin + self.next as f64 * self.period;
+        if t + EPS < at {
+            return false;
+        }
+        // Grid points at or before `t`; the cast saturates (an infinite period gives 0).
+        let passed = ((t + EPS - self.origin) / self.period).floor().max(0.0) as u64;
+        self.next = passed.saturating_add(1).max(self.next.saturating_add(1));
+        true
+    }
+}
+
 /// Runs grounded programs in rapier.
 pub struct PhysicsBackend {
     world: World,
     checker: Option<Checker>,
-    next_check: f64,
+    check_grid: Grid,
     held: Option<(String, Pose)>,
-    record_period: Option<f64>,
-    next_record: f64,
+    record_grid: Option<Grid>,
     /// Samples recorded so far (when recording).
     pub samples: Vec<Sample>,
 }
 
 impl PhysicsBackend {
     /// Wrap a world; `checker` judges the task as the run goes; `record_period` keeps a sample
-    /// every so many seconds.
+    /// every so many seconds, on a fixed grid from the world's time now (each sample is the
+    /// first physics step at or after its grid time; a period that is not positive keeps
+    /// every step).
     pub fn new(
         world: World,
         checker: Option<Checker>,
         record_period: Option<f64>,
     ) -> PhysicsBackend {
+        let t = world.time();
         let mut b = PhysicsBackend {
             world,
             checker,
-            next_check: 0.0,
+            check_grid: Grid::starting(t, CHECK_PERIOD),
             held: None,
-            record_period,
-            next_record: 0.0,
+            record_grid: record_period.map(|p| Grid::starting(t, p)),
             samples: Vec::new(),
         };
         b.observe();
@@ -105,14 +152,13 @@ impl PhysicsBackend {
     /// Checker and recording on their periods.
     fn observe(&mut self) {
         let t = self.world.time();
-        if t + 1e-9 >= self.next_check {
-            if let Some(c) = &mut self.checker {
-                c.update(&self.world.task_snapshot());
-            }
-            self.next_check = t + CHECK_PERIOD;
+        if self.check_grid.due(t)
+            && let Some(c) = &mut self.checker
+        {
+            c.update(&self.world.task_snapshot());
         }
-        if let Some(period) = self.record_period
-            && t + 1e-9 >= self.next_record
+        if let Some(grid) = &mut self.record_grid
+            && grid.due(t)
         {
             let ee = self.world.ee_pose();
             let q = ee.rotation.into_inner().coords;
@@ -129,7 +175,6 @@ impl PhysicsBackend {
                     .map(|o| (o.id, o.position, o.rotation))
                     .collect(),
             });
-            self.next_record = t + period;
         }
     }
 
@@ -326,5 +371,65 @@ impl Backend for PhysicsBackend {
 
     fn time(&self) -> f64 {
         self.world.time()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::robot::Robot;
+    use crate::scene::Scene;
+    use crate::sim::WorldOptions;
+
+    fn backend(record_period: f64) -> PhysicsBackend {
+        let world = World::new(
+            &Scene::with_objects(Vec::new()),
+            &Robot::panda(),
+            WorldOptions::default(),
+        )
+        .expect("an empty scene builds");
+        PhysicsBackend::new(world, None, Some(record_period))
+    }
+
+    #[test]
+    fn recordings_keep_rates_that_do_not_divide_the_step_rate() {
+        // 7 Hz and 45 Hz do not divide 240 Hz: restarting the period from each (late) sample
+        // gave 6.86 Hz and 40 Hz.
+        for rate in [7.0, 45.0, 30.0] {
+            let mut b = backend(1.0 / rate);
+            let dt = b.world().dt();
+            let seconds = 3.0;
+            b.wait(seconds);
+            let expected = (rate * seconds) as usize + 1;
+            assert_eq!(b.samples.len(), expected, "{rate} Hz");
+            for (k, s) in b.samples.iter().enumerate() {
+                let grid = k as f64 / rate;
+                assert!(
+                    s.time + 1e-9 >= grid && s.time < grid + dt,
+                    "{rate} Hz: sample {k} at {} for grid time {grid}",
+                    s.time
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn a_late_clock_skips_grid_points_instead_of_bursting() {
+        let mut g = Grid::starting(1.0, 0.1);
+        assert!(g.due(1.0));
+        assert!(!g.due(1.05));
+        // Jumped past 1.1, 1.2 and 1.3: one moment now, the next at 1.4.
+        assert!(g.due(1.35));
+        assert!(!g.due(1.36));
+        assert!(!g.due(1.4 - 1e-6));
+        assert!(g.due(1.4));
+        assert!(!g.due(1.4));
+        // Step-clock rounding still lands on the grid point.
+        assert!(g.due(1.5 - 1e-12));
+        // Not positive: every call.
+        let mut every = Grid::starting(0.0, 0.0);
+        assert!(every.due(0.0) && every.due(0.0));
+        let mut once = Grid::starting(0.0, f64::INFINITY);
+        assert!(once.due(0.0) && !once.due(1e9));
     }
 }
