@@ -90,6 +90,12 @@ impl SimState {
                 g.force
             ));
         }
+        if !g.lost_for.is_finite() || g.lost_for < 0.0 {
+            out.push(format!(
+                "gripper lost_for {} must be a non-negative number of seconds",
+                g.lost_for
+            ));
+        }
         for o in &self.objects {
             let numbers = o
                 .position
@@ -128,6 +134,7 @@ mod tests {
             arm_joints: vec![0.0, f64::INFINITY],
             gripper: Gripper {
                 force: f64::NAN,
+                lost_for: -1.0,
                 ..Gripper::at(f64::NAN)
             },
             objects: vec![ObjectState {
@@ -140,6 +147,18 @@ mod tests {
             }],
         };
         let p = s.problems();
-        assert_eq!(p.len(), 6, "{p:?}");
+        assert_eq!(p.len(), 7, "{p:?}");
+    }
+
+    #[test]
+    fn a_state_saved_before_the_gripper_kept_its_loss_time_still_loads() {
+        let text = r#"{
+            "format": 1, "time": 1.5, "steps": 360, "arm_joints": [0.0],
+            "gripper": { "width": 0.05, "target": 0.0, "contact_width": 0.052, "force": 19.0 },
+            "objects": []
+        }"#;
+        let s = SimState::from_json_str(text).expect("old state parses");
+        assert_eq!(s.gripper.lost_for, 0.0);
+        assert!(s.problems().is_empty(), "{:?}", s.problems());
     }
 }
