@@ -10,7 +10,7 @@ use vlamotor::check::input::detect_form;
 use vlamotor::check::{CheckOptions, check_text};
 use vlamotor::exec::frames::{Filmer, Moment, Viewpoint, frame_samples};
 use vlamotor::exec::physics::{SLIP_TOLERANCE, Sample};
-use vlamotor::exec::run::{RunOptions, RunReport, run_program};
+use vlamotor::exec::run::{RunOptions, RunReport, run_program, run_program_timed};
 use vlamotor::export::mcap::{CameraImage, Recording};
 use vlamotor::render::{CameraView, PinholeCamera, RenderOptions, RgbImage};
 use vlamotor::robot::Robot;
@@ -181,6 +181,40 @@ fn can_cube_and_sphere_are_lifted_10_cm_and_held_1_s_without_slipping() {
         );
         assert!(lift > 0.095, "{kind} rose only {:.1} mm", lift * 1e3);
         assert!(hold >= 1.0, "{kind} held only {hold:.2} s");
+    }
+}
+
+#[test]
+fn timings_count_the_steps_the_world_took() {
+    // The count comes from the world's step counter, so it agrees with the saved states'
+    // `steps` both from the scene's start and from a restored state (whose counter does not
+    // start at zero).
+    let scene = Scene::from_path(Path::new("examples/pick_up/cube.scene.json")).unwrap();
+    let registry = Registry::builtin();
+    let text = "task pick_up(red_cube)\nmove_to_pregrasp(red_cube)\n";
+    let options = CheckOptions {
+        scene: Some(&scene),
+        ..CheckOptions::default()
+    };
+    let program = check_text(text, detect_form("p.repair", text), &registry, &options)
+        .program
+        .expect("checks");
+    let (first, t1) =
+        run_program_timed(&program, &scene, &registry, &RunOptions::default()).unwrap();
+    assert!(t1.steps > 0);
+    assert_eq!(t1.steps, first.final_state.steps);
+    let continued = RunOptions {
+        from_state: Some(first.final_state.clone()),
+        ..RunOptions::default()
+    };
+    let (second, t2) = run_program_timed(&program, &scene, &registry, &continued).unwrap();
+    assert!(t2.steps > 0);
+    assert_eq!(t2.steps, second.final_state.steps - first.final_state.steps);
+    for t in [t1, t2] {
+        assert!(
+            (t.steps as f64 - t.simulated_s * 240.0).abs() < 1e-6,
+            "{t:?}"
+        );
     }
 }
 

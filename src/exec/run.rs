@@ -184,21 +184,21 @@ pub fn run_program_timed(
     let robot = Robot::panda();
     let mut timings = RunTimings::default();
     let started = Instant::now();
-    let (mut world, start_time) = match &options.from_state {
+    let (mut world, start_time, start_steps) = match &options.from_state {
         Some(state) => {
             let w = World::from_state(scene, &robot, WorldOptions::default(), state)?;
             timings.build = started.elapsed();
-            let t = w.time();
-            (w, t)
+            let (t, n) = (w.time(), w.steps());
+            (w, t, n)
         }
         None => {
             let mut w = World::new(scene, &robot, WorldOptions::default())?;
             timings.build = started.elapsed();
-            let t = w.time();
+            let (t, n) = (w.time(), w.steps());
             let settling = Instant::now();
             w.settle(1.0);
             timings.settle = settling.elapsed();
-            (w, t)
+            (w, t, n)
         }
     };
     let _ = world.take_events();
@@ -276,7 +276,9 @@ pub fn run_program_timed(
     });
     let world = backend.world();
     timings.simulated_s = world.time() - start_time;
-    timings.steps = (timings.simulated_s / world.dt()).round() as u64;
+    // Counted by the world, not derived from the simulated time, so a check that the two
+    // agree (steps ≈ simulated × rate) means something.
+    timings.steps = world.steps().saturating_sub(start_steps);
     let feedback = error.map(|error_signal| Feedback {
         error_signal,
         state_deviation: deviation(world, task.as_ref(), scene),

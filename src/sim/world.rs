@@ -522,6 +522,12 @@ impl World {
         self.start_time + self.steps as f64 * self.dt
     }
 
+    /// Physics steps taken since the scene's start, counting those of a restored state (the
+    /// `steps` of [`World::snapshot`]).
+    pub fn steps(&self) -> u64 {
+        self.start_steps + self.steps
+    }
+
     /// Length of one physics step, seconds.
     pub fn dt(&self) -> f64 {
         self.dt
@@ -656,7 +662,7 @@ impl World {
         SimState {
             format: STATE_FORMAT,
             time: self.time(),
-            steps: self.start_steps + self.steps,
+            steps: self.steps(),
             arm_joints: self.q.clone(),
             gripper: self.gripper,
             objects: self.objects(),
