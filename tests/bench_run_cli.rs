@@ -65,4 +65,30 @@ fn bench_run_refuses_zero_repetitions() {
         .output()
         .expect("run vlamotor");
     assert_eq!(o.status.code(), Some(2));
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(stderr.contains("from 1 to 10000"), "{stderr}");
+}
+
+#[test]
+fn bench_run_refuses_a_huge_repetition_count_as_a_usage_error() {
+    // Used to reach `Vec::with_capacity` and abort with a capacity overflow.
+    for count in [
+        "18446744073709551615",
+        "10001",
+        "99999999999999999999999",
+        "-3",
+    ] {
+        let o = Command::new(env!("CARGO_BIN_EXE_vlamotor"))
+            .args(["bench", "run", &format!("--repetitions={count}")])
+            .env("NO_COLOR", "1")
+            .output()
+            .expect("run vlamotor");
+        let stderr = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{count}: {stderr}");
+        assert!(
+            stderr.contains("--repetitions") && stderr.contains("from 1 to 10000"),
+            "{count}: {stderr}"
+        );
+        assert!(!stderr.contains("panicked"), "{count}: {stderr}");
+    }
 }

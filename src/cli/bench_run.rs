@@ -10,7 +10,7 @@ use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use clap::Args;
-use miette::{IntoDiagnostic, Result, miette};
+use miette::{Result, miette};
 use serde::Serialize;
 
 use vlamotor::check::input::{MAX_PROGRAM_BYTES, detect_form};
@@ -33,6 +33,23 @@ const DEFAULT_SCENE: &str = include_str!("../../examples/put_on/coke_can_on_plat
 /// Its name in reports.
 const DEFAULT_SCENE_NAME: &str = "examples/put_on/coke_can_on_plate.scene.json";
 
+/// Most timed runs one invocation may ask for (each takes tens of milliseconds in a release
+/// build, so this is several minutes).
+const MAX_REPETITIONS: u32 = 10_000;
+
+/// `--repetitions`: one message for every bad value, a huge one included (clap's ranged
+/// parser says only "number too large to fit in target type" for those).
+fn parse_repetitions(text: &str) -> std::result::Result<u32, String> {
+    match text.trim().parse::<u64>() {
+        Ok(n) if n >= 1 && n <= u64::from(MAX_REPETITIONS) => {
+            u32::try_from(n).map_err(|e| e.to_string())
+        }
+        _ => Err(format!(
+            "must be a whole number from 1 to {MAX_REPETITIONS}"
+        )),
+    }
+}
+
 /// Arguments of `vlamotor bench run`.
 #[derive(Debug, Args)]
 pub struct BenchRunArgs {
@@ -42,9 +59,11 @@ pub struct BenchRunArgs {
     /// The scene (default: the embedded put-on example).
     #[arg(long, value_name = "SCENE")]
     pub scene: Option<PathBuf>,
-    /// Timed runs (after one untimed warm-up run).
-    #[arg(long, default_value_t = 20)]
-    pub repetitions: usize,
+    /// Timed runs (after one untimed warm-up run), 1 to 10000.
+    // Bounded here because the per-run lists are allocated up front: an unbounded count
+    // overflowed the allocation instead of being a usage error.
+    #[arg(long, default_value_t = 20, value_parser = parse_repetitions)]
+    pub repetitions: u32,
     /// Output format.
     #[arg(long, value_enum, default_value_t)]
     pub format: Format,
@@ -106,7 +125,7 @@ struct BenchRunReport {
     scene: String,
     program_steps: usize,
     success: bool,
-    repetitions: usize,
+    repetitions: u32,
     /// Check + build the world + settle + ground + simulate, per run.
     wall_ms: Spread,
     phases_median_ms: Phases,
@@ -154,9 +173,6 @@ fn once(
 
 /// Run `vlamotor bench run`.
 pub fn run(args: BenchRunArgs) -> Result<Outcome> {
-    if args.repetitions == 0 {
-        return Err(miette!("--repetitions must be at least 1"));
-    }
     let (registry, _) = args.skills.load()?;
     let (text, program_name) = match &args.program {
         Some(p) => (read_text(p, MAX_PROGRAM_BYTES)?, p.display().to_string()),
@@ -168,15 +184,17 @@ pub fn run(args: BenchRunArgs) -> Result<Outcome> {
     let (scene, scene_name) = match &args.scene {
         Some(p) => (Scene::from_path(p)?, p.display().to_string()),
         None => (
-            serde_json::from_str::<Scene>(DEFAULT_SCENE).into_diagnostic()?,
+            // The same validation as a scene file, so an edited example cannot slip past it.
+            Scene::from_json_str(DEFAULT_SCENE, DEFAULT_SCENE_NAME)?,
             DEFAULT_SCENE_NAME.to_string(),
         ),
     };
     // Warm-up: the first run pays for page faults and cold caches, not for vlamotor.
     let (_, first, _) = once(&text, &program_name, &scene, &registry)?;
-    let mut wall = Vec::with_capacity(args.repetitions);
+    let repetitions = args.repetitions as usize;
+    let mut wall = Vec::with_capacity(repetitions);
     let mut phases: [Vec<f64>; 5] = Default::default();
-    let mut physics_wall = Vec::with_capacity(args.repetitions);
+    let mut physics_wall = Vec::with_capacity(repetitions);
     let mut deterministic = true;
     let mut last = None;
     for _ in 0..args.repetitions {
