@@ -6,11 +6,11 @@
 //! knows no kinematics; [`RobotGeometry::posed`] builds the primitives from the robot
 //! model's forward kinematics at a joint configuration.
 //!
-//! **How.** Ray casting against the analytic solids ([`primitives`]), not triangle
+//! **How.** Ray casting against the analytic solids (`primitives`), not triangle
 //! rasterisation: every shape here has a closed-form ray intersection, so images are
 //! exact (a cylinder's silhouette is round at any size, the depth of a plane is exact to
 //! rounding), there is no tessellation to choose or cache, and a pixel's depth and id come
-//! with its colour for free. With tens of solids and screen-space tile culling ([`trace`])
+//! with its colour for free. With tens of solids and screen-space tile culling (`trace`)
 //! a 224 × 224 frame costs a few milliseconds; a BVH would not pay for itself.
 //! Arithmetic is `f64` (nalgebra) throughout — on a CPU, scalar `f64` costs what `f32`
 //! does, and the depth test needs millimetres at metres — and images are stored as `u8`
