@@ -69,6 +69,22 @@ pub fn read_text(path: &Path, max: u64) -> Result<String, FileError> {
 /// Write `contents` to `path` atomically: a temporary file in the same directory, synced,
 /// then renamed over the target, so readers never see a half-written file.
 pub fn write_atomic(path: &Path, contents: &[u8]) -> Result<(), FileError> {
+    write_atomic_with(path, |file| {
+        file.write_all(contents).map_err(|source| FileError::Io {
+            action: "write",
+            path: path.to_path_buf(),
+            source,
+        })
+    })
+}
+
+/// [`write_atomic`] for output produced piece by piece: `fill` writes into the (buffered)
+/// temporary file; only if it succeeds is the file synced and renamed over `path`. On any
+/// error the temporary file is removed and `path` is untouched.
+pub fn write_atomic_with<E: From<FileError>>(
+    path: &Path,
+    fill: impl FnOnce(&mut std::io::BufWriter<std::fs::File>) -> Result<(), E>,
+) -> Result<(), E> {
     let io = |action, source| FileError::Io {
         action,
         path: path.to_path_buf(),
@@ -84,11 +100,14 @@ pub fn write_atomic(path: &Path, contents: &[u8]) -> Result<(), FileError> {
         .unwrap_or_else(|| "out".into());
     let tmp = dir.join(format!(".{name}.{}.tmp", std::process::id()));
     let result = (|| {
-        let mut file =
+        let file =
             std::fs::File::create(&tmp).map_err(|e| io("create a temporary file beside", e))?;
-        file.write_all(contents).map_err(|e| io("write", e))?;
+        let mut out = std::io::BufWriter::new(file);
+        fill(&mut out)?;
+        let file = out.into_inner().map_err(|e| io("write", e.into_error()))?;
         file.sync_all().map_err(|e| io("sync", e))?;
-        std::fs::rename(&tmp, path).map_err(|e| io("replace", e))
+        std::fs::rename(&tmp, path).map_err(|e| io("replace", e))?;
+        Ok(())
     })();
     if result.is_err() {
         let _ = std::fs::remove_file(&tmp);
@@ -99,6 +118,36 @@ pub fn write_atomic(path: &Path, contents: &[u8]) -> Result<(), FileError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_failed_fill_leaves_the_old_file_and_no_temporary() {
+        let dir = std::env::temp_dir().join(format!("vlamotor-fsio-fill-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("rec.bin");
+        write_atomic(&path, b"old").unwrap();
+        let failed: Result<(), FileError> = write_atomic_with(&path, |out| {
+            out.write_all(b"half of a new").unwrap();
+            Err(FileError::Io {
+                action: "encode",
+                path: path.clone(),
+                source: std::io::Error::other("the encoder gave up"),
+            })
+        });
+        assert!(failed.is_err());
+        assert_eq!(std::fs::read(&path).unwrap(), b"old");
+        let left: Vec<_> = std::fs::read_dir(&dir).unwrap().flatten().collect();
+        assert_eq!(left.len(), 1, "{left:?}");
+        write_atomic_with::<FileError>(&path, |out| {
+            out.write_all(b"new").map_err(|e| FileError::Io {
+                action: "write",
+                path: path.clone(),
+                source: e,
+            })
+        })
+        .unwrap();
+        assert_eq!(std::fs::read(&path).unwrap(), b"new");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
 
     #[test]
     fn atomic_write_then_bounded_read() {

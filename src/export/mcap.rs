@@ -6,7 +6,7 @@
 //! the camera's pose on `/tf` at each image's time.
 
 use std::collections::BTreeMap;
-use std::io::Cursor;
+use std::io::{Cursor, Seek, Write};
 use std::path::Path;
 
 use base64::Engine as _;
@@ -14,7 +14,7 @@ use serde_json::json;
 
 use crate::exec::StepTrace;
 use crate::exec::physics::Sample;
-use crate::fsio::{FileError, write_atomic};
+use crate::fsio::{FileError, write_atomic_with};
 
 /// Why a recording could not be written.
 #[derive(Debug, thiserror::Error, miette::Diagnostic)]
@@ -79,8 +79,26 @@ pub struct Recording<'a> {
     pub camera_frame: &'a str,
 }
 
+/// What one message of a recording is, by index into the [`Recording`]'s slices: the
+/// messages are built one at a time as they are written, so an image's base64 copy never
+/// outlives its own message.
+#[derive(Clone, Copy)]
+enum Message {
+    Transforms(usize),
+    Joints(usize),
+    Gripper(usize),
+    CameraPose(usize),
+    Image(usize),
+    Step(usize),
+}
+
 /// Encode a recording as MCAP bytes.
 pub fn encode(recording: &Recording<'_>) -> Result<Vec<u8>, RecordError> {
+    Ok(encode_to(Cursor::new(Vec::new()), recording)?.into_inner())
+}
+
+/// Encode a recording into `out` and hand it back.
+pub fn encode_to<W: Write + Seek>(out: W, recording: &Recording<'_>) -> Result<W, RecordError> {
     let Recording {
         samples,
         steps,
@@ -88,7 +106,7 @@ pub fn encode(recording: &Recording<'_>) -> Result<Vec<u8>, RecordError> {
         images,
         camera_frame,
     } = *recording;
-    let mut writer = ::mcap::Writer::new(Cursor::new(Vec::new()))?;
+    let mut writer = ::mcap::Writer::new(out)?;
     let none = BTreeMap::new();
     let tf_schema = writer.add_schema(
         "foxglove.FrameTransforms",
@@ -117,61 +135,76 @@ pub fn encode(recording: &Recording<'_>) -> Result<Vec<u8>, RecordError> {
         )?;
         Some(writer.add_channel(schema, "/camera/image", "json", &none)?)
     };
-    // Messages are gathered, then written in time order (a stable sort keeps each
-    // instant's messages in channel order), so readers that stream without the index see
-    // the run as it happened.
-    let mut messages: Vec<(f64, u16, serde_json::Value)> = Vec::new();
-    for s in samples {
-        let mut transforms = vec![transform(
-            s.time,
-            "end_effector",
-            s.ee_position,
-            s.ee_quaternion,
-        )];
-        transforms.extend(
-            s.objects
-                .iter()
-                .map(|(id, p, q)| transform(s.time, id, *p, *q)),
-        );
-        messages.push((s.time, tf, json!({"transforms": transforms})));
-        messages.push((
-            s.time,
-            js,
-            json!({"timestamp": stamp(s.time), "name": joint_names, "position": s.joints}),
-        ));
-        messages.push((
-            s.time,
-            gr,
-            json!({"timestamp": stamp(s.time), "width": s.gripper}),
-        ));
+    // Written in time order (a stable sort keeps each instant's messages in the order
+    // listed here), so readers that stream without the index see the run as it happened.
+    let mut order: Vec<(f64, Message)> = Vec::new();
+    for (i, s) in samples.iter().enumerate() {
+        order.push((s.time, Message::Transforms(i)));
+        order.push((s.time, Message::Joints(i)));
+        order.push((s.time, Message::Gripper(i)));
     }
-    if let Some(channel) = camera {
-        for image in images {
-            let (p, q) = image.camera_pose;
-            messages.push((
-                image.time,
-                tf,
-                json!({"transforms": [transform(image.time, camera_frame, p, q)]}),
-            ));
-            let data = base64::engine::general_purpose::STANDARD.encode(&image.png);
-            messages.push((
-                image.time,
-                channel,
-                json!({"timestamp": stamp(image.time), "frame_id": camera_frame, "data": data, "format": "png"}),
-            ));
+    if camera.is_some() {
+        for (i, image) in images.iter().enumerate() {
+            order.push((image.time, Message::CameraPose(i)));
+            order.push((image.time, Message::Image(i)));
         }
     }
-    for step in steps {
-        let status = serde_json::to_value(step.status).unwrap_or_default();
-        let t = step.end_time_s;
-        messages.push((
-            t,
-            st,
-            json!({"timestamp": stamp(t), "step": step.step, "skill": step.skill, "status": status}),
-        ));
+    for (i, step) in steps.iter().enumerate() {
+        order.push((step.end_time_s, Message::Step(i)));
     }
-    messages.sort_by(|a, b| a.0.total_cmp(&b.0));
-    for (sequence, (t, channel, value)) in (1u32..).zip(messages) {
+    order.sort_by(|a, b| a.0.total_cmp(&b.0));
+    for (sequence, (t, message)) in (1u32..).zip(order) {
+        let (channel, value) = match message {
+            Message::Transforms(i) => {
+                let s = &samples[i];
+                let mut transforms = vec![transform(
+                    s.time,
+                    "end_effector",
+                    s.ee_position,
+                    s.ee_quaternion,
+                )];
+                transforms.extend(
+                    s.objects
+                        .iter()
+                        .map(|(id, p, q)| transform(s.time, id, *p, *q)),
+                );
+                (tf, json!({"transforms": transforms}))
+            }
+            Message::Joints(i) => {
+                let s = &samples[i];
+                (
+                    js,
+                    json!({"timestamp": stamp(s.time), "name": joint_names, "position": s.joints}),
+                )
+            }
+            Message::Gripper(i) => {
+                let s = &samples[i];
+                (gr, json!({"timestamp": stamp(s.time), "width": s.gripper}))
+            }
+            Message::CameraPose(i) => {
+                let (p, q) = images[i].camera_pose;
+                (
+                    tf,
+                    json!({"transforms": [transform(t, camera_frame, p, q)]}),
+                )
+            }
+            Message::Image(i) => {
+                let Some(channel) = camera else { continue };
+                let data = base64::engine::general_purpose::STANDARD.encode(&images[i].png);
+                (
+                    channel,
+                    json!({"timestamp": stamp(t), "frame_id": camera_frame, "data": data, "format": "png"}),
+                )
+            }
+            Message::Step(i) => {
+                let step = &steps[i];
+                let status = serde_json::to_value(step.status).unwrap_or_default();
+                (
+                    st,
+                    json!({"timestamp": stamp(t), "step": step.step, "skill": step.skill, "status": status}),
+                )
+            }
+        };
         let header = ::mcap::records::MessageHeader {
             channel_id: channel,
             sequence,
@@ -181,12 +214,11 @@ pub fn encode(recording: &Recording<'_>) -> Result<Vec<u8>, RecordError> {
         writer.write_to_known_channel(&header, value.to_string().as_bytes())?;
     }
     writer.finish()?;
-    Ok(writer.into_inner().into_inner())
+    Ok(writer.into_inner())
 }
 
-/// Encode and write atomically.
+/// Encode straight into a temporary file beside `path`, then rename it over `path`: a
+/// recording is never held in memory whole, and readers never see half of one.
 pub fn write(path: &Path, recording: &Recording<'_>) -> Result<(), RecordError> {
-    let bytes = encode(recording)?;
-    write_atomic(path, &bytes)?;
-    Ok(())
+    write_atomic_with(path, |file| encode_to(file, recording).map(|_| ()))
 }
