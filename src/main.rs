@@ -16,6 +16,7 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     cli::output::init_color();
     let result = match cli.command {
+        Command::Generate(args) => cli::generate::run(args),
         Command::Check(args) => cli::check::run(args),
         Command::VlmCheck(args) => cli::vlm::run(args),
         Command::Fmt(args) => cli::fmt::run(args),

@@ -6,6 +6,7 @@ pub mod bench_select;
 pub mod check;
 pub mod common;
 pub mod fmt;
+pub mod generate;
 pub mod ground;
 pub mod output;
 pub mod plan;
@@ -30,6 +31,8 @@ pub struct Cli {
 /// Every subcommand of `vlamotor`.
 #[derive(Debug, Subcommand)]
 pub enum Command {
+    /// Sample candidate test scenes (VLATest-style) for the four tasks into a directory.
+    Generate(generate::GenerateArgs),
     /// Check Repair programs (`.repair` or `.json`) against the skills and a scene.
     Check(check::CheckArgs),
     /// Validate a model's raw answer: find the program, repair lenient JSON, check it.
