@@ -28,6 +28,16 @@ fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
 }
 
+/// Whether the error text says `phrase`, however miette wrapped its lines.
+fn says(o: &Output, phrase: &str) -> bool {
+    let flat = |s: &str| -> String {
+        s.chars()
+            .filter(|c| !c.is_whitespace() && *c != '|')
+            .collect()
+    };
+    flat(&stderr(o)).contains(&flat(phrase))
+}
+
 fn json_ok(args: &[&str]) -> serde_json::Value {
     let out = vlamotor(args);
     assert!(out.status.success(), "{}", stderr(&out));
@@ -139,11 +149,7 @@ fn other_parameters_need_force_and_replace_the_pool() {
     ];
     let refused = vlamotor(&other);
     assert_eq!(refused.status.code(), Some(2), "{}", stderr(&refused));
-    assert!(
-        stderr(&refused).contains("other parameters"),
-        "{}",
-        stderr(&refused)
-    );
+    assert!(says(&refused, "other parameters"), "{}", stderr(&refused));
     assert_eq!(read_index(&dir).params.seed, 1, "the old pool is untouched");
 
     let mut forced = other.to_vec();
@@ -201,7 +207,7 @@ fn bad_arguments_exit_2() {
     let out = vlamotor(&[
         "generate", "--task", "pick_up", "--count", "100001", "--seed", "1", "-o", d,
     ]);
-    assert!(stderr(&out).contains("1 to 100000"), "{}", stderr(&out));
+    assert!(says(&out, "1 to 100000"), "{}", stderr(&out));
     // A file where the directory should be.
     let file = dir.join("plain");
     std::fs::write(&file, "x").unwrap();
@@ -223,11 +229,7 @@ fn bad_arguments_exit_2() {
         "generate", "--task", "pick_up", "--count", "1", "--seed", "1", "-o", d,
     ]);
     assert_eq!(out.status.code(), Some(2));
-    assert!(
-        stderr(&out).contains("not a vlamotor pool index"),
-        "{}",
-        stderr(&out)
-    );
+    assert!(says(&out, "not a vlamotor pool index"), "{}", stderr(&out));
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
