@@ -1,0 +1,315 @@
+//! Closed-loop episodes: a policy drives the simulated Panda at [`CONTROL_RATE`] with 7-D
+//! end-effector deltas, the way OpenVLA- and Bridge-style VLAs act, and the task checker
+//! judges every control step.
+//!
+//! Each control step: the policy sees an [`Observation`], returns an [`Action`] (translation
+//! and roll/pitch/yaw deltas of the TCP in the base frame, clipped to
+//! [`MAX_STEP_TRANSLATION`] and [`MAX_STEP_ROTATION`], and a gripper command, 1 open, 0
+//! closed); the target TCP pose is solved by IK from the current joints, the arm is streamed
+//! there linearly in joint space over the step's physics substeps, and the force-servoed
+//! gripper opens or closes. An unreachable target leaves the arm where it is (counted in
+//! [`Episode::ik_failures`]): a real controller would refuse it too.
+
+use nalgebra::{Translation3, UnitQuaternion, Vector3};
+use serde::Serialize;
+
+use crate::robot::{Ik, IkOptions, JointConfig, Pose, Robot};
+use crate::scene::{Scene, TaskSpec};
+use crate::sim::tasks::{Checker, TaskReport};
+use crate::sim::{SimError, SimState, World, WorldOptions};
+use crate::task::TaskKind;
+
+/// Policy decisions per second (VLATest and SimplerEnv run VLAs at about this rate).
+pub const CONTROL_RATE: f64 = 10.0;
+
+/// Largest TCP translation per control step, metres (larger commands are scaled down).
+pub const MAX_STEP_TRANSLATION: f64 = 0.05;
+
+/// Largest TCP rotation per control step, radians (per axis).
+pub const MAX_STEP_ROTATION: f64 = 0.25;
+
+/// Gripper opening for an "open" command.
+const OPEN_WIDTH: f64 = 0.08;
+
+/// Seconds the scene settles before the first observation.
+const SETTLE_TIME: f64 = 1.0;
+
+/// The episode length VLATest uses: 80 control steps to pick up, 120 for the other tasks.
+pub fn default_horizon(kind: TaskKind) -> usize {
+    match kind {
+        TaskKind::PickUp => 80,
+        _ => 120,
+    }
+}
+
+/// One control command.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Action {
+    /// TCP translation (x, y, z, metres) then rotation (roll, pitch, yaw about the base
+    /// axes, radians), applied to the current TCP pose.
+    pub delta: [f64; 6],
+    /// Gripper command: 1 open, 0 closed (a value ≥ 0.5 opens).
+    pub gripper: f64,
+}
+
+impl Action {
+    /// Stay put with the gripper as commanded.
+    pub fn hold(gripper: f64) -> Action {
+        Action {
+            delta: [0.0; 6],
+            gripper,
+        }
+    }
+}
+
+/// What a policy sees at a control step.
+pub struct Observation<'a> {
+    /// The control step, from 0.
+    pub step: usize,
+    /// The task's instruction.
+    pub instruction: &'a str,
+    /// Proprioception: TCP position (3, metres), TCP roll/pitch/yaw (3, radians), gripper
+    /// opening (metres) and gripper opening as a fraction of fully open.
+    pub state: [f64; 8],
+    /// The scene the episode runs.
+    pub scene: &'a Scene,
+    /// The simulated world. Only privileged policies (the scripted expert) read object
+    /// poses from it; a camera renders from it.
+    pub world: &'a World,
+}
+
+/// A policy's answer at a control step.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PolicyOutput {
+    /// What to do.
+    pub action: Action,
+    /// The policy's latent (its fused hidden state before the action head), when it has one.
+    pub latent: Option<Vec<f32>>,
+}
+
+/// Something that acts: the policy under test, an expert, a client of a policy server.
+pub trait Policy {
+    /// A short name for records.
+    fn name(&self) -> &str;
+    /// Called once before an episode.
+    fn reset(&mut self, scene: &Scene, task: &TaskSpec);
+    /// The action at this observation.
+    fn act(&mut self, observation: &Observation<'_>) -> Result<PolicyOutput, String>;
+}
+
+/// Why an episode could not run.
+#[derive(Debug, thiserror::Error, miette::Diagnostic)]
+pub enum EpisodeError {
+    /// The scene has no task to judge.
+    #[error("the scene has no task, so an episode has nothing to judge")]
+    #[diagnostic(
+        code(campaign::no_task),
+        help("add a `task` block to the scene (kind, object, target)")
+    )]
+    NoTask,
+    /// The simulator refused the scene or a command.
+    #[error(transparent)]
+    #[diagnostic(transparent)]
+    Sim(#[from] SimError),
+    /// The checker refused the task.
+    #[error("the task cannot be judged: {0}")]
+    #[diagnostic(code(campaign::bad_task))]
+    Task(String),
+    /// The policy failed.
+    #[error("the policy failed at step {step}: {message}")]
+    #[diagnostic(code(campaign::policy_failed))]
+    Policy {
+        /// The control step.
+        step: usize,
+        /// What it said.
+        message: String,
+    },
+}
+
+/// Options of an episode.
+#[derive(Debug, Clone, Default)]
+pub struct EpisodeOptions {
+    /// Control steps (default: [`default_horizon`] of the task).
+    pub horizon: Option<usize>,
+}
+
+/// A finished episode.
+#[derive(Debug, Clone, Serialize)]
+pub struct Episode {
+    /// The policy's name.
+    pub policy: String,
+    /// The checker at the end: success at the final step, at any step, every predicate.
+    pub report: TaskReport,
+    /// Control steps run.
+    pub steps: usize,
+    /// Simulated seconds, settling excluded.
+    pub duration_s: f64,
+    /// Control steps whose target pose had no IK solution (the arm held still).
+    pub ik_failures: usize,
+    /// The actions as executed (after clipping), one per control step.
+    pub actions: Vec<Action>,
+    /// The latent at the first observation, when the policy gives one.
+    pub first_latent: Option<Vec<f32>>,
+    /// The world at the end (for `--from-state` repairs).
+    #[serde(skip)]
+    pub final_state: SimState,
+}
+
+/// Proprioception of `world` (see [`Observation::state`]).
+pub fn proprio(world: &World) -> [f64; 8] {
+    let tcp = world.ee_pose();
+    let (r, p, y) = tcp.rotation.euler_angles();
+    let w = world.gripper_width();
+    let t = tcp.translation.vector;
+    [t.x, t.y, t.z, r, p, y, w, (w / OPEN_WIDTH).clamp(0.0, 1.0)]
+}
+
+/// An action with non-finite parts replaced (NaN holds still, the gripper keeps its last
+/// command) and its deltas clipped to the per-step limits.
+fn sanitize(action: &Action, last_gripper: f64) -> Action {
+    let mut delta = action.delta.map(|v| if v.is_finite() { v } else { 0.0 });
+    let norm = Vector3::new(delta[0], delta[1], delta[2]).norm();
+    if norm > MAX_STEP_TRANSLATION {
+        for v in &mut delta[..3] {
+            *v *= MAX_STEP_TRANSLATION / norm;
+        }
+    }
+    for v in &mut delta[3..] {
+        *v = v.clamp(-MAX_STEP_ROTATION, MAX_STEP_ROTATION);
+    }
+    let gripper = if action.gripper.is_finite() {
+        action.gripper.clamp(0.0, 1.0)
+    } else {
+        last_gripper
+    };
+    Action { delta, gripper }
+}
+
+/// The TCP pose an action asks for from `tcp`.
+pub fn target_pose(tcp: &Pose, action: &Action) -> Pose {
+    let d = action.delta;
+    let rotation = UnitQuaternion::from_euler_angles(d[3], d[4], d[5]) * tcp.rotation;
+    Pose::from_parts(
+        Translation3::from(tcp.translation.vector + Vector3::new(d[0], d[1], d[2])),
+        rotation,
+    )
+}
+
+/// Run `policy` on `scene` (its task) from a settled start.
+pub fn run_episode(
+    scene: &Scene,
+    policy: &mut dyn Policy,
+    options: &EpisodeOptions,
+) -> Result<Episode, EpisodeError> {
+    let task = scene.task.clone().ok_or(EpisodeError::NoTask)?;
+    let robot = Robot::panda();
+    let mut world = World::new(scene, &robot, WorldOptions::default())?;
+    world.settle(SETTLE_TIME);
+    let _ = world.take_events();
+    let start = world.time();
+    let mut checker = Checker::new(&task, &world.task_snapshot())
+        .map_err(|e| EpisodeError::Task(e.to_string()))?;
+    policy.reset(scene, &task);
+    let ik = Ik::new(&robot);
+    // Small steps from the current joints: damped least squares from there converges, and
+    // staying near the seed keeps the arm from flipping configuration mid-episode.
+    let ik_options = IkOptions {
+        restarts: 0,
+        ..IkOptions::default()
+    };
+    let horizon = options
+        .horizon
+        .unwrap_or_else(|| default_horizon(task.kind));
+    let substeps = (1.0 / (CONTROL_RATE * world.dt())).round().max(1.0) as usize;
+    let mut actions = Vec::with_capacity(horizon);
+    let mut first_latent = None;
+    let mut ik_failures = 0;
+    let mut gripper = 1.0;
+    for step in 0..horizon {
+        let observation = Observation {
+            step,
+            instruction: &task.instruction,
+            state: proprio(&world),
+            scene,
+            world: &world,
+        };
+        let out = policy
+            .act(&observation)
+            .map_err(|message| EpisodeError::Policy { step, message })?;
+        if step == 0 {
+            first_latent = out.latent.clone();
+        }
+        let action = sanitize(&out.action, gripper);
+        gripper = action.gripper;
+        let q0 = JointConfig::from_row_slice(world.arm_joints());
+        let target = target_pose(&world.ee_pose(), &action);
+        let q1 = match ik.solve(&target, &q0, &ik_options) {
+            Ok(solution) => solution.joints,
+            Err(_) => {
+                ik_failures += 1;
+                q0.clone()
+            }
+        };
+        world.set_gripper(if gripper >= 0.5 { OPEN_WIDTH } else { 0.0 })?;
+        for k in 1..=substeps {
+            let q = &q0 + (&q1 - &q0) * (k as f64 / substeps as f64);
+            world.set_arm_target(q.as_slice())?;
+            world.step();
+        }
+        checker.update(&world.task_snapshot());
+        actions.push(action);
+    }
+    Ok(Episode {
+        policy: policy.name().to_string(),
+        report: checker.report().clone(),
+        steps: horizon,
+        duration_s: ((world.time() - start) * 1e4).round() / 1e4,
+        ik_failures,
+        actions,
+        first_latent,
+        final_state: world.snapshot(),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn actions_are_clipped_and_nan_holds_still() {
+        let a = sanitize(
+            &Action {
+                delta: [0.3, 0.4, 0.0, 1.0, -1.0, f64::NAN],
+                gripper: f64::NAN,
+            },
+            0.0,
+        );
+        let t = Vector3::new(a.delta[0], a.delta[1], a.delta[2]);
+        assert!((t.norm() - MAX_STEP_TRANSLATION).abs() < 1e-12);
+        assert!(
+            (a.delta[0] / a.delta[1] - 0.75).abs() < 1e-12,
+            "direction kept"
+        );
+        assert_eq!(&a.delta[3..], &[MAX_STEP_ROTATION, -MAX_STEP_ROTATION, 0.0]);
+        assert_eq!(a.gripper, 0.0, "a NaN gripper keeps the last command");
+    }
+
+    #[test]
+    fn a_target_pose_moves_and_turns_the_tcp_in_the_base_frame() {
+        let tcp = Pose::from_parts(
+            Translation3::new(0.4, 0.0, 0.3),
+            UnitQuaternion::from_euler_angles(std::f64::consts::PI, 0.0, 0.0),
+        );
+        let t = target_pose(
+            &tcp,
+            &Action {
+                delta: [0.01, -0.02, 0.03, 0.0, 0.0, 0.1],
+                gripper: 1.0,
+            },
+        );
+        assert!((t.translation.vector - Vector3::new(0.41, -0.02, 0.33)).norm() < 1e-12);
+        let turn = t.rotation * tcp.rotation.inverse();
+        assert!((turn.angle() - 0.1).abs() < 1e-9);
+        assert!((turn.axis().unwrap().into_inner() - Vector3::z()).norm() < 1e-9);
+    }
+}

@@ -1,0 +1,4 @@
+//! Test campaigns: policies acting in closed loop on scenes, episode by episode.
+
+pub mod episode;
+pub mod expert;
