@@ -1,10 +1,16 @@
 //! The test campaign: the stages of the pipeline that produce and run test cases.
 //!
 //! `generate` is the first stage (`generate ──► test ──► select …`, DESIGN.md): it samples
-//! candidate test scenes VLATest-style for the four tasks. Policies, test runs and coverage
-//! join it here. `campaign` sits above `sim` and `exec` in the layering: it may use every
-//! layer below, and nothing below imports it.
+//! candidate test scenes VLATest-style for the four tasks. `episode` runs a [`episode::Policy`]
+//! in closed loop on a scene (7-D delta actions at 10 Hz, judged by the task checker), and
+//! `expert` is a scripted, privileged policy that solves the tasks (an oracle and a source of
+//! demonstrations). Test runs and coverage join them here.
+//!
+//! `campaign` sits above `sim` and `exec` in the layering: it may use every layer below,
+//! and nothing below imports it.
 
+pub mod episode;
+pub mod expert;
 pub mod generate;
 
 pub use generate::{
