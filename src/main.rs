@@ -17,6 +17,7 @@ fn main() -> ExitCode {
     cli::output::init_color();
     let result = match cli.command {
         Command::Generate(args) => cli::generate::run(args),
+        Command::Test(args) => cli::test::run(args),
         Command::Check(args) => cli::check::run(args),
         Command::VlmCheck(args) => cli::vlm::run(args),
         Command::Fmt(args) => cli::fmt::run(args),

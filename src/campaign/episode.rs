@@ -43,7 +43,7 @@ pub fn default_horizon(kind: TaskKind) -> usize {
 }
 
 /// One control command.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, serde::Deserialize)]
 pub struct Action {
     /// TCP translation (x, y, z, metres) then rotation (roll, pitch, yaw about the base
     /// axes, radians), applied to the current TCP pose.

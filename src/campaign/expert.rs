@@ -22,8 +22,15 @@ const CLEARANCE: f64 = 0.10;
 /// A waypoint is reached within this distance, metres, and this angle, radians.
 const REACHED: (f64, f64) = (0.006, 0.03);
 
-/// Control steps the fingers get to close or open.
+/// Control steps the fingers get to open, and at least to close.
 const GRIPPER_STEPS: usize = 8;
+
+/// Most control steps the fingers get to close: the force servo squeezes slowly, so a light
+/// or round object needs longer before the grip is firm.
+const MAX_CLOSE_STEPS: usize = 20;
+
+/// The grip counts as settled when the opening changes less than this per control step.
+const SETTLED_WIDTH: f64 = 3e-4;
 
 /// Gap between A and B when A is moved near B, beyond their half sizes, metres.
 const NEAR_GAP: f64 = 0.04;
@@ -49,6 +56,7 @@ pub struct ScriptedExpert {
     phase: Phase,
     grasp: Option<Pose>,
     place: Option<Pose>,
+    last_width: f64,
 }
 
 impl Default for ScriptedExpert {
@@ -59,6 +67,7 @@ impl Default for ScriptedExpert {
             phase: Phase::AboveGrasp,
             grasp: None,
             place: None,
+            last_width: f64::NAN,
         }
     }
 }
@@ -161,7 +170,11 @@ impl Policy for ScriptedExpert {
                 (a, done.then_some(Phase::Close(0)))
             }
             Phase::Close(n) => {
-                if n + 1 >= GRIPPER_STEPS {
+                let width = observation.world.gripper_width();
+                let settled = (width - self.last_width).abs() < SETTLED_WIDTH;
+                self.last_width = width;
+                let done = (n + 1 >= GRIPPER_STEPS && settled) || n + 1 >= MAX_CLOSE_STEPS;
+                if done {
                     // Holding: remember where the hand holds A, for the place pose.
                     let mut belief = self.perceive(observation);
                     if let Some(o) = belief.objects.get(&task.object) {
@@ -172,7 +185,7 @@ impl Policy for ScriptedExpert {
                 }
                 (
                     Action::hold(0.0),
-                    Some(if n + 1 >= GRIPPER_STEPS {
+                    Some(if done {
                         Phase::Lift
                     } else {
                         Phase::Close(n + 1)

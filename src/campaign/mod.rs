@@ -12,6 +12,7 @@
 pub mod episode;
 pub mod expert;
 pub mod generate;
+pub mod record;
 
 pub use generate::{
     GENERATOR_VERSION, GenerateError, GenerateRequest, GeneratedScene, IndexEntry, IndexParams,

@@ -23,7 +23,8 @@ use super::Format;
 use super::output::{Outcome, outln, print_json};
 
 /// The name of the pool's index file.
-const INDEX_FILE: &str = "index.json";
+/// (shared with `vlamotor test`)
+pub const INDEX_FILE: &str = "index.json";
 
 /// Largest index file read back (400 000 cases at about 600 bytes each, with room).
 const MAX_INDEX_BYTES: u64 = 1 << 30;
@@ -231,7 +232,7 @@ pub fn run(args: GenerateArgs) -> Result<Outcome> {
 }
 
 /// The index at `path`, if there is one.
-fn read_index(path: &Path) -> Result<Option<PoolIndex>> {
+pub fn read_index(path: &Path) -> Result<Option<PoolIndex>> {
     if !path.exists() {
         return Ok(None);
     }

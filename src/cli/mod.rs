@@ -15,6 +15,7 @@ pub mod robot;
 pub mod run;
 pub mod select;
 pub mod skills;
+pub mod test;
 pub mod vlm;
 
 use clap::{Parser, Subcommand, ValueEnum};
@@ -33,6 +34,8 @@ pub struct Cli {
 pub enum Command {
     /// Sample candidate test scenes (VLATest-style) for the four tasks into a directory.
     Generate(generate::GenerateArgs),
+    /// Run a policy on every case of a generated pool; one run record per case.
+    Test(test::TestArgs),
     /// Check Repair programs (`.repair` or `.json`) against the skills and a scene.
     Check(check::CheckArgs),
     /// Validate a model's raw answer: find the program, repair lenient JSON, check it.

@@ -1,0 +1,239 @@
+//! `vlamotor test`: run a policy on every case of a generated pool, one run record per case.
+//!
+//! Records are `RUNS/<id>.run.json`, each written atomically as soon as its episode ends, so
+//! an interrupted campaign resumes by running the same command again (a case whose record
+//! is there, from the same policy and scene, is not run again), and `--shard K/N` splits a
+//! pool over machines whose record folders merge by copying.
+
+use std::path::{Path, PathBuf};
+
+use clap::{Args, ValueEnum};
+use indicatif::{ProgressBar, ProgressStyle};
+use miette::{IntoDiagnostic, Result, miette};
+use serde::Serialize;
+
+use vlamotor::campaign::episode::{EpisodeOptions, Policy, run_episode};
+use vlamotor::campaign::expert::ScriptedExpert;
+use vlamotor::campaign::record::RunRecord;
+use vlamotor::fsio;
+use vlamotor::scene::Scene;
+use vlamotor::task::TaskKind;
+
+use super::Format;
+use super::generate::{INDEX_FILE, read_index};
+use super::output::{Outcome, outln, print_json};
+
+/// Largest run record read back when resuming.
+const MAX_RECORD_BYTES: u64 = 64 << 20;
+
+/// Most shards a pool may be split into.
+const MAX_SHARDS: usize = 100_000;
+
+/// Arguments of `vlamotor test`.
+#[derive(Debug, Args)]
+pub struct TestArgs {
+    /// The pool directory written by `vlamotor generate` (it holds `index.json`).
+    #[arg(value_name = "POOL")]
+    pub pool: PathBuf,
+    /// The policy to test.
+    #[arg(long, value_enum)]
+    pub policy: PolicyArg,
+    /// Where the run records go (created if missing).
+    #[arg(short, long, value_name = "RUNS")]
+    pub output: PathBuf,
+    /// Run only the cases of shard K of N (cases i with i mod N = K − 1), e.g. `3/8`.
+    #[arg(long, value_name = "K/N", value_parser = parse_shard, default_value = "1/1")]
+    pub shard: Shard,
+    /// Control steps per episode (default: 80 to pick up, 120 for the other tasks).
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=10_000))]
+    pub horizon: Option<u32>,
+    /// What to print on stdout: a summary, or the summary as JSON.
+    #[arg(long, value_enum, default_value_t)]
+    pub format: Format,
+}
+
+/// `--policy` values.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum PolicyArg {
+    /// The scripted expert: privileged (it reads object poses from the simulator), an
+    /// oracle that tells which generated cases can be solved at all.
+    Expert,
+}
+
+/// One shard of a pool: `index` of `count`, both from 1.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Shard {
+    /// K.
+    pub index: usize,
+    /// N.
+    pub count: usize,
+}
+
+fn parse_shard(text: &str) -> Result<Shard, String> {
+    let bad = || format!("`{text}` is not a shard: write K/N with 1 ≤ K ≤ N ≤ {MAX_SHARDS}");
+    let (k, n) = text.split_once('/').ok_or_else(bad)?;
+    let (index, count): (usize, usize) = (
+        k.trim().parse().map_err(|_| bad())?,
+        n.trim().parse().map_err(|_| bad())?,
+    );
+    if index == 0 || index > count || count > MAX_SHARDS {
+        return Err(bad());
+    }
+    Ok(Shard { index, count })
+}
+
+/// Per task: cases run and how many succeeded.
+#[derive(Debug, Default, Serialize)]
+struct TaskSummary {
+    task: String,
+    cases: usize,
+    success_final: usize,
+    success_any: usize,
+}
+
+/// What `vlamotor test` prints.
+#[derive(Debug, Serialize)]
+struct Summary {
+    policy: String,
+    shard: String,
+    cases: usize,
+    resumed: usize,
+    success_final: usize,
+    tasks: Vec<TaskSummary>,
+    failures: std::collections::BTreeMap<String, usize>,
+}
+
+/// Run `vlamotor test`.
+pub fn run(args: TestArgs) -> Result<Outcome> {
+    let index_path = args.pool.join(INDEX_FILE);
+    let index = read_index(&index_path)?.ok_or_else(|| {
+        miette!(
+            help = "make one with `vlamotor generate --task all --count N --seed S -o POOL`",
+            "{} is not a pool: it has no {INDEX_FILE}",
+            args.pool.display()
+        )
+    })?;
+    std::fs::create_dir_all(&args.output)
+        .map_err(|e| miette!("cannot create {}: {e}", args.output.display()))?;
+    let cases: Vec<_> = index
+        .cases
+        .iter()
+        .enumerate()
+        .filter(|(i, _)| i % args.shard.count == args.shard.index - 1)
+        .map(|(_, c)| c)
+        .collect();
+    let mut policy: Box<dyn Policy> = match args.policy {
+        PolicyArg::Expert => Box::new(ScriptedExpert::default()),
+    };
+    let options = EpisodeOptions {
+        horizon: args.horizon.map(|h| h as usize),
+    };
+    let bar = ProgressBar::new(cases.len() as u64);
+    bar.set_style(
+        ProgressStyle::with_template("{bar:40} {pos}/{len} cases, {elapsed} (eta {eta}) {msg}")
+            .into_diagnostic()?,
+    );
+    let mut records = Vec::with_capacity(cases.len());
+    let mut resumed = 0;
+    for case in cases {
+        let path = args.output.join(format!("{}.run.json", case.id));
+        if let Some(done) = finished(&path, policy.name(), &case.file) {
+            resumed += 1;
+            records.push(done);
+            bar.inc(1);
+            continue;
+        }
+        let scene_path = args.pool.join(&case.file);
+        let scene = Scene::from_path(&scene_path)?;
+        let episode = run_episode(&scene, policy.as_mut(), &options)
+            .map_err(|e| miette!("case {} ({}): {e}", case.id, scene_path.display()))?;
+        let record = RunRecord::new(&case.id, &case.file, &case.instruction, &episode);
+        let text = serde_json::to_string_pretty(&record).into_diagnostic()?;
+        fsio::write_atomic(&path, format!("{text}\n").as_bytes())?;
+        bar.set_message(format!(
+            "{} {}",
+            case.id,
+            if record.success_final { "ok" } else { "failed" }
+        ));
+        records.push(record);
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    let summary = summarize(policy.name(), args.shard, resumed, &records);
+    match args.format {
+        Format::Json => print_json(&summary)?,
+        Format::Human => {
+            outln!(
+                "{} on {} cases (shard {}; {} resumed from earlier records): {} succeed at the final step",
+                summary.policy,
+                summary.cases,
+                summary.shard,
+                summary.resumed,
+                summary.success_final
+            );
+            for t in &summary.tasks {
+                outln!(
+                    "  {:<10} {:>5} cases  final {:>5}  any {:>5}",
+                    t.task,
+                    t.cases,
+                    t.success_final,
+                    t.success_any
+                );
+            }
+            for (failure, n) in &summary.failures {
+                outln!("  failed: {failure:<24} {n}");
+            }
+            outln!("records in {}", args.output.display());
+        }
+    }
+    Ok(if summary.success_final == summary.cases {
+        Outcome::Ok
+    } else {
+        Outcome::Findings
+    })
+}
+
+/// The record at `path`, if it is a finished run of this policy on this scene.
+fn finished(path: &Path, policy: &str, scene: &str) -> Option<RunRecord> {
+    let text = fsio::read_text(path, MAX_RECORD_BYTES).ok()?;
+    RunRecord::from_json_str(&text)
+        .ok()
+        .filter(|r| r.policy == policy && r.scene == scene)
+}
+
+fn summarize(policy: &str, shard: Shard, resumed: usize, records: &[RunRecord]) -> Summary {
+    let tasks = [
+        TaskKind::PickUp,
+        TaskKind::MoveTo,
+        TaskKind::PutOn,
+        TaskKind::PutInto,
+    ]
+    .into_iter()
+    .filter_map(|kind| {
+        let of: Vec<&RunRecord> = records.iter().filter(|r| r.task == kind).collect();
+        (!of.is_empty()).then(|| TaskSummary {
+            task: kind.as_str().to_string(),
+            cases: of.len(),
+            success_final: of.iter().filter(|r| r.success_final).count(),
+            success_any: of.iter().filter(|r| r.success_any).count(),
+        })
+    })
+    .collect();
+    let mut failures = std::collections::BTreeMap::new();
+    for r in records {
+        if let Some(f) = &r.failure {
+            *failures
+                .entry(format!("{}: {f}", r.task.as_str()))
+                .or_insert(0) += 1;
+        }
+    }
+    Summary {
+        policy: policy.to_string(),
+        shard: format!("{}/{}", shard.index, shard.count),
+        cases: records.len(),
+        resumed,
+        success_final: records.iter().filter(|r| r.success_final).count(),
+        tasks,
+        failures,
+    }
+}

@@ -1,0 +1,187 @@
+//! `vlamotor test` as a user runs it: a generated pool, the scripted expert, one record per
+//! case, resumable, sharded.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use vlamotor::campaign::record::RunRecord;
+
+fn vlamotor(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_vlamotor"))
+        .args(args)
+        .env("NO_COLOR", "1")
+        .output()
+        .expect("run vlamotor")
+}
+
+fn temp_dir(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("vlamotor-test-cli-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+fn records(dir: &Path) -> Vec<RunRecord> {
+    let mut out: Vec<RunRecord> = std::fs::read_dir(dir)
+        .unwrap()
+        .flatten()
+        .filter(|e| e.file_name().to_string_lossy().ends_with(".run.json"))
+        .map(|e| RunRecord::from_json_str(&std::fs::read_to_string(e.path()).unwrap()).unwrap())
+        .collect();
+    out.sort_by(|a, b| a.id.cmp(&b.id));
+    out
+}
+
+fn summary(out: &Output) -> serde_json::Value {
+    assert!(
+        matches!(out.status.code(), Some(0 | 1)),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
+#[test]
+fn a_pool_is_tested_case_by_case_resumably_and_in_shards() {
+    let dir = temp_dir("pool");
+    let pool = dir.join("pool").display().to_string();
+    let out = vlamotor(&[
+        "generate",
+        "--task",
+        "all",
+        "--count",
+        "2",
+        "--seed",
+        "5",
+        "--profile",
+        "narrow",
+        "-o",
+        &pool,
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+
+    let runs = dir.join("runs");
+    let runs_arg = runs.display().to_string();
+    let first = summary(&vlamotor(&[
+        "test",
+        &pool,
+        "--policy",
+        "expert",
+        "-o",
+        &runs_arg,
+        "--horizon",
+        "60",
+        "--format",
+        "json",
+    ]));
+    assert_eq!(first["cases"], 8);
+    assert_eq!(first["resumed"], 0);
+    let done = records(&runs);
+    assert_eq!(done.len(), 8);
+    for r in &done {
+        assert_eq!(r.policy, "expert");
+        assert_eq!(r.steps, 60);
+        assert!(r.first_action.is_some());
+        assert_eq!(r.failure.is_none(), r.success_final, "{r:?}");
+        assert!(!r.predicates.is_empty());
+        assert!(dir.join("pool").join(&r.scene).exists());
+    }
+    let successes = done.iter().filter(|r| r.success_final).count();
+    assert_eq!(first["success_final"], successes);
+    assert!(successes > 0, "the expert solves some cases");
+
+    // Run again: every case is resumed from its record, nothing reruns.
+    let again = summary(&vlamotor(&[
+        "test",
+        &pool,
+        "--policy",
+        "expert",
+        "-o",
+        &runs_arg,
+        "--horizon",
+        "60",
+        "--format",
+        "json",
+    ]));
+    assert_eq!(again["resumed"], 8);
+    assert_eq!(again["success_final"], first["success_final"]);
+
+    // Two shards cover the pool exactly once, with the same verdicts.
+    let sharded = dir.join("sharded");
+    let sharded_arg = sharded.display().to_string();
+    let mut cases = 0;
+    for shard in ["1/2", "2/2"] {
+        let s = summary(&vlamotor(&[
+            "test",
+            &pool,
+            "--policy",
+            "expert",
+            "-o",
+            &sharded_arg,
+            "--shard",
+            shard,
+            "--horizon",
+            "60",
+            "--format",
+            "json",
+        ]));
+        assert_eq!(s["resumed"], 0, "{shard}");
+        cases += s["cases"].as_u64().unwrap();
+    }
+    assert_eq!(cases, 8);
+    assert_eq!(records(&sharded), done, "deterministic, whatever the shard");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn bad_arguments_are_usage_errors() {
+    let dir = temp_dir("bad");
+    let out_arg = dir.join("runs").display().to_string();
+    let empty = dir.display().to_string();
+    for (args, needle) in [
+        (
+            vec!["test", empty.as_str(), "--policy", "expert", "-o", &out_arg],
+            "not a pool",
+        ),
+        (
+            vec![
+                "test",
+                empty.as_str(),
+                "--policy",
+                "expert",
+                "-o",
+                &out_arg,
+                "--shard",
+                "3/2",
+            ],
+            "not a shard",
+        ),
+        (
+            vec![
+                "test",
+                empty.as_str(),
+                "--policy",
+                "expert",
+                "-o",
+                &out_arg,
+                "--shard",
+                "0/2",
+            ],
+            "not a shard",
+        ),
+        (
+            vec!["test", empty.as_str(), "--policy", "nobody", "-o", &out_arg],
+            "nobody",
+        ),
+    ] {
+        let out = vlamotor(&args);
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {stderr}");
+        assert!(stderr.contains(needle), "{args:?}: {stderr}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
