@@ -78,12 +78,21 @@ fn raised(pose: &Pose, dz: f64) -> Pose {
     p
 }
 
-/// The action that moves `tcp` toward `goal` (clipped later by the episode loop).
+/// Largest TCP step while the hand holds the object, metres: the arm's motion is
+/// kinematic, so a full-speed step would jerk a light or round object out of the grip.
+const CARRY_STEP: f64 = 0.02;
+
+/// The action that moves `tcp` toward `goal`, closed gripper steps limited to
+/// [`CARRY_STEP`] (the episode loop clips every step further).
 fn toward(tcp: &Pose, goal: &Pose, gripper: f64) -> (Action, bool) {
-    let dp = goal.translation.vector - tcp.translation.vector;
+    let mut dp = goal.translation.vector - tcp.translation.vector;
+    if gripper < 0.5 && dp.norm() > CARRY_STEP {
+        dp *= CARRY_STEP / dp.norm();
+    }
     let turn = goal.rotation * tcp.rotation.inverse();
     let (r, p, y) = turn.euler_angles();
-    let reached = dp.norm() < REACHED.0 && turn.angle() < REACHED.1;
+    let reached = (goal.translation.vector - tcp.translation.vector).norm() < REACHED.0
+        && turn.angle() < REACHED.1;
     (
         Action {
             delta: [dp.x, dp.y, dp.z, r, p, y],
