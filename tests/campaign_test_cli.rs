@@ -110,6 +110,36 @@ fn a_pool_is_tested_case_by_case_resumably_and_in_shards() {
     assert_eq!(again["resumed"], 8);
     assert_eq!(again["success_final"], first["success_final"]);
 
+    // Another horizon is another test: nothing is resumed.
+    let other = summary(&vlamotor(&[
+        "test",
+        &pool,
+        "--policy",
+        "expert",
+        "-o",
+        &runs_arg,
+        "--horizon",
+        "5",
+        "--shard",
+        "1/4",
+        "--format",
+        "json",
+    ]));
+    assert_eq!(other["resumed"], 0);
+    assert_eq!(other["cases"], 2);
+    let _ = summary(&vlamotor(&[
+        "test",
+        &pool,
+        "--policy",
+        "expert",
+        "-o",
+        &runs_arg,
+        "--horizon",
+        "60",
+        "--format",
+        "json",
+    ]));
+
     // Two shards cover the pool exactly once, with the same verdicts.
     let sharded = dir.join("sharded");
     let sharded_arg = sharded.display().to_string();
@@ -134,6 +164,19 @@ fn a_pool_is_tested_case_by_case_resumably_and_in_shards() {
     }
     assert_eq!(cases, 8);
     assert_eq!(records(&sharded), done, "deterministic, whatever the shard");
+
+    // An index whose ids or files leave the folders is refused before anything is written.
+    let index_path = dir.join("pool/index.json");
+    let mut index: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(&index_path).unwrap()).unwrap();
+    index["cases"][0]["id"] = "../escaped".into();
+    std::fs::write(&index_path, serde_json::to_vec(&index).unwrap()).unwrap();
+    let evil = dir.join("evil").display().to_string();
+    let out = vlamotor(&["test", &pool, "--policy", "expert", "-o", &evil]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert!(stderr.contains("not a plain file name"), "{stderr}");
+    assert!(!dir.join("escaped.run.json").exists());
     let _ = std::fs::remove_dir_all(&dir);
 }
 

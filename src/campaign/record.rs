@@ -21,6 +21,9 @@ pub struct RunRecord {
     pub id: String,
     /// The scene file, relative to the pool directory.
     pub scene: String,
+    /// [`scene_digest`] of the scene file's text, so a record is never taken for the run of
+    /// a different scene that reuses the name.
+    pub scene_digest: String,
     /// The policy that ran.
     pub policy: String,
     /// The task.
@@ -49,8 +52,15 @@ pub struct RunRecord {
 }
 
 impl RunRecord {
-    /// The record of `episode`, run on case `id` from `scene`.
-    pub fn new(id: &str, scene: &str, instruction: &str, episode: &Episode) -> RunRecord {
+    /// The record of `episode`, run on case `id` from the scene file `scene` whose text has
+    /// the digest `scene_digest`.
+    pub fn new(
+        id: &str,
+        scene: &str,
+        scene_digest: &str,
+        instruction: &str,
+        episode: &Episode,
+    ) -> RunRecord {
         let failure = (!episode.report.success_final).then(|| {
             episode
                 .report
@@ -63,6 +73,7 @@ impl RunRecord {
             format: RECORD_FORMAT,
             id: id.to_string(),
             scene: scene.to_string(),
+            scene_digest: scene_digest.to_string(),
             policy: episode.policy.clone(),
             task: episode.report.kind,
             instruction: instruction.to_string(),
@@ -88,5 +99,29 @@ impl RunRecord {
             ));
         }
         Ok(record)
+    }
+}
+
+/// A stable fingerprint of a scene file's text: 64-bit FNV-1a, in hex. Not cryptographic;
+/// it tells a rerun whether a record belongs to this very scene.
+pub fn scene_digest(text: &str) -> String {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in text.bytes() {
+        h ^= u64::from(b);
+        h = h.wrapping_mul(0x0100_0000_01b3);
+    }
+    format!("{h:016x}")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_digest_is_fnv1a_and_tells_texts_apart() {
+        // FNV-1a 64 reference values.
+        assert_eq!(scene_digest(""), "cbf29ce484222325");
+        assert_eq!(scene_digest("a"), "af63dc4c8601ec8c");
+        assert_ne!(scene_digest("{\"x\": 1}"), scene_digest("{\"x\": 2}"));
     }
 }

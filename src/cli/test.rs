@@ -12,11 +12,11 @@ use indicatif::{ProgressBar, ProgressStyle};
 use miette::{IntoDiagnostic, Result, miette};
 use serde::Serialize;
 
-use vlamotor::campaign::episode::{EpisodeOptions, Policy, run_episode};
+use vlamotor::campaign::episode::{EpisodeOptions, Policy, default_horizon, run_episode};
 use vlamotor::campaign::expert::ScriptedExpert;
-use vlamotor::campaign::record::RunRecord;
+use vlamotor::campaign::record::{RunRecord, scene_digest};
 use vlamotor::fsio;
-use vlamotor::scene::Scene;
+use vlamotor::scene::{MAX_SCENE_BYTES, Scene};
 use vlamotor::task::TaskKind;
 
 use super::Format;
@@ -135,19 +135,38 @@ pub fn run(args: TestArgs) -> Result<Outcome> {
     );
     let mut records = Vec::with_capacity(cases.len());
     let mut resumed = 0;
+    // The index is data: its ids and file names must not steer reads or writes out of the
+    // pool and the runs folder. Checked for every case before any runs.
+    if let Some(case) = cases
+        .iter()
+        .find(|c| !is_plain_name(&c.id) || !is_plain_name(&c.file))
+    {
+        return Err(miette!(
+            help = "regenerate the pool with `vlamotor generate`",
+            "{}: case `{}` (file `{}`) is not a plain file name",
+            index_path.display(),
+            case.id,
+            case.file
+        ));
+    }
     for case in cases {
         let path = args.output.join(format!("{}.run.json", case.id));
-        if let Some(done) = finished(&path, policy.name(), &case.file) {
+        let scene_path = args.pool.join(&case.file);
+        let text = fsio::read_text(&scene_path, MAX_SCENE_BYTES)?;
+        let digest = scene_digest(&text);
+        let scene = Scene::from_json_str(&text, &scene_path.display().to_string())?;
+        let horizon = options
+            .horizon
+            .unwrap_or_else(|| default_horizon(case.task));
+        if let Some(done) = finished(&path, policy.name(), &digest, horizon) {
             resumed += 1;
             records.push(done);
             bar.inc(1);
             continue;
         }
-        let scene_path = args.pool.join(&case.file);
-        let scene = Scene::from_path(&scene_path)?;
         let episode = run_episode(&scene, policy.as_mut(), &options)
             .map_err(|e| miette!("case {} ({}): {e}", case.id, scene_path.display()))?;
-        let record = RunRecord::new(&case.id, &case.file, &case.instruction, &episode);
+        let record = RunRecord::new(&case.id, &case.file, &digest, &case.instruction, &episode);
         let text = serde_json::to_string_pretty(&record).into_diagnostic()?;
         fsio::write_atomic(&path, format!("{text}\n").as_bytes())?;
         bar.set_message(format!(
@@ -193,12 +212,23 @@ pub fn run(args: TestArgs) -> Result<Outcome> {
     })
 }
 
-/// The record at `path`, if it is a finished run of this policy on this scene.
-fn finished(path: &Path, policy: &str, scene: &str) -> Option<RunRecord> {
+/// A single file name of letters, digits, `_`, `-` and `.`, not starting with a dot.
+fn is_plain_name(name: &str) -> bool {
+    !name.is_empty()
+        && !name.starts_with('.')
+        && name.len() <= 255
+        && name
+            .bytes()
+            .all(|b| b.is_ascii_alphanumeric() || matches!(b, b'_' | b'-' | b'.'))
+}
+
+/// The record at `path`, if it is a finished run of this policy, for this many steps, on
+/// the scene with this digest.
+fn finished(path: &Path, policy: &str, digest: &str, horizon: usize) -> Option<RunRecord> {
     let text = fsio::read_text(path, MAX_RECORD_BYTES).ok()?;
     RunRecord::from_json_str(&text)
         .ok()
-        .filter(|r| r.policy == policy && r.scene == scene)
+        .filter(|r| r.policy == policy && r.scene_digest == digest && r.steps == horizon)
 }
 
 fn summarize(policy: &str, shard: Shard, resumed: usize, records: &[RunRecord]) -> Summary {
