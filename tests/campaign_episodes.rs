@@ -44,6 +44,9 @@ impl Policy for Idle {
     fn name(&self) -> &str {
         "idle"
     }
+    fn version(&self) -> &str {
+        "1"
+    }
     fn reset(&mut self, _scene: &Scene, _task: &TaskSpec) {}
     fn act(&mut self, _observation: &Observation<'_>) -> Result<PolicyOutput, String> {
         Ok(PolicyOutput {

@@ -32,13 +32,14 @@ fn records(dir: &Path) -> Vec<RunRecord> {
     out
 }
 
+/// The JSON summary; the exit code is 1 exactly when some case failed.
 fn summary(out: &Output) -> serde_json::Value {
-    assert!(
-        matches!(out.status.code(), Some(0 | 1)),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    serde_json::from_slice(&out.stdout).unwrap()
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap_or_else(|e| {
+        panic!("{e}: {}", String::from_utf8_lossy(&out.stderr));
+    });
+    let failed = v["success_final"] != v["cases"];
+    assert_eq!(out.status.code(), Some(i32::from(failed)), "{v}");
+    v
 }
 
 #[test]
@@ -165,18 +166,45 @@ fn a_pool_is_tested_case_by_case_resumably_and_in_shards() {
     assert_eq!(cases, 8);
     assert_eq!(records(&sharded), done, "deterministic, whatever the shard");
 
-    // An index whose ids or files leave the folders is refused before anything is written.
+    // A shard with no cases is a usage error, not an empty success.
+    let out = vlamotor(&[
+        "test", &pool, "--policy", "expert", "-o", &runs_arg, "--shard", "9/9",
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("has no cases"));
+
+    // An index whose ids or files leave the folders, repeats an id, or disagrees with its
+    // scenes is refused before anything runs.
     let index_path = dir.join("pool/index.json");
-    let mut index: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(&index_path).unwrap()).unwrap();
-    index["cases"][0]["id"] = "../escaped".into();
-    std::fs::write(&index_path, serde_json::to_vec(&index).unwrap()).unwrap();
+    let original = std::fs::read(&index_path).unwrap();
     let evil = dir.join("evil").display().to_string();
-    let out = vlamotor(&["test", &pool, "--policy", "expert", "-o", &evil]);
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(out.status.code(), Some(2), "{stderr}");
-    assert!(stderr.contains("not a plain file name"), "{stderr}");
+    for (field, value, needle) in [
+        (
+            "id",
+            serde_json::json!("../escaped"),
+            "not a plain file name",
+        ),
+        (
+            "file",
+            serde_json::json!("../outside.scene.json"),
+            "not a plain file name",
+        ),
+        ("id", serde_json::json!("pick_up_00001"), "appears twice"),
+        ("object", serde_json::json!("nothing"), "not the one"),
+    ] {
+        let mut index: serde_json::Value = serde_json::from_slice(&original).unwrap();
+        index["cases"][0][field] = value;
+        std::fs::write(&index_path, serde_json::to_vec(&index).unwrap()).unwrap();
+        let out = vlamotor(&["test", &pool, "--policy", "expert", "-o", &evil]);
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{field}: {stderr}");
+        assert!(stderr.contains(needle), "{field}: {stderr}");
+    }
     assert!(!dir.join("escaped.run.json").exists());
+    assert!(
+        std::fs::read_dir(dir.join("evil")).map_or(true, |d| d.count() == 0),
+        "nothing was run"
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }
 

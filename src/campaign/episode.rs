@@ -68,8 +68,10 @@ pub struct Observation<'a> {
     pub step: usize,
     /// The task's instruction.
     pub instruction: &'a str,
-    /// Proprioception: TCP position (3, metres), TCP roll/pitch/yaw (3, radians), gripper
-    /// opening (metres) and gripper opening as a fraction of fully open.
+    /// Proprioception: TCP position (3, metres), TCP orientation as the rotation vector
+    /// from the top-down grasping orientation (3, radians: continuous where policies work,
+    /// unlike Euler angles, whose roll flips between ±π there), gripper opening (metres)
+    /// and gripper opening as a fraction of fully open.
     pub state: [f64; 8],
     /// The scene the episode runs.
     pub scene: &'a Scene,
@@ -91,6 +93,9 @@ pub struct PolicyOutput {
 pub trait Policy {
     /// A short name for records.
     fn name(&self) -> &str;
+    /// What makes this policy's behaviour: a version for a scripted one, a checkpoint's
+    /// fingerprint for a learned one. A record of another version is not resumed.
+    fn version(&self) -> &str;
     /// Called once before an episode.
     fn reset(&mut self, scene: &Scene, task: &TaskSpec);
     /// The action at this observation.
@@ -138,6 +143,8 @@ pub struct EpisodeOptions {
 pub struct Episode {
     /// The policy's name.
     pub policy: String,
+    /// The policy's [`Policy::version`].
+    pub policy_version: String,
     /// The checker at the end: success at the final step, at any step, every predicate.
     pub report: TaskReport,
     /// Control steps run.
@@ -158,16 +165,31 @@ pub struct Episode {
 /// Proprioception of `world` (see [`Observation::state`]).
 pub fn proprio(world: &World) -> [f64; 8] {
     let tcp = world.ee_pose();
-    let (r, p, y) = tcp.rotation.euler_angles();
+    let top_down = UnitQuaternion::from_euler_angles(std::f64::consts::PI, 0.0, 0.0);
+    let r = (tcp.rotation * top_down.inverse()).scaled_axis();
     let w = world.gripper_width();
     let t = tcp.translation.vector;
-    [t.x, t.y, t.z, r, p, y, w, (w / OPEN_WIDTH).clamp(0.0, 1.0)]
+    [
+        t.x,
+        t.y,
+        t.z,
+        r.x,
+        r.y,
+        r.z,
+        w,
+        (w / OPEN_WIDTH).clamp(0.0, 1.0),
+    ]
 }
 
 /// An action with non-finite parts replaced (NaN holds still, the gripper keeps its last
 /// command) and its deltas clipped to the per-step limits.
 fn sanitize(action: &Action, last_gripper: f64) -> Action {
     let mut delta = action.delta.map(|v| if v.is_finite() { v } else { 0.0 });
+    // Each translation component to the limit first, so a huge finite command (whose norm
+    // would overflow) is still a full step in its direction.
+    for v in &mut delta[..3] {
+        *v = v.clamp(-MAX_STEP_TRANSLATION, MAX_STEP_TRANSLATION);
+    }
     let norm = Vector3::new(delta[0], delta[1], delta[2]).norm();
     if norm > MAX_STEP_TRANSLATION {
         for v in &mut delta[..3] {
@@ -261,6 +283,7 @@ pub fn run_episode(
     }
     Ok(Episode {
         policy: policy.name().to_string(),
+        policy_version: policy.version().to_string(),
         report: checker.report().clone(),
         steps: horizon,
         duration_s: ((world.time() - start) * 1e4).round() / 1e4,
@@ -292,6 +315,16 @@ mod tests {
         );
         assert_eq!(&a.delta[3..], &[MAX_STEP_ROTATION, -MAX_STEP_ROTATION, 0.0]);
         assert_eq!(a.gripper, 0.0, "a NaN gripper keeps the last command");
+        let huge = sanitize(
+            &Action {
+                delta: [1e200, 0.0, -1e300, 0.0, 0.0, 0.0],
+                gripper: 1.0,
+            },
+            1.0,
+        );
+        let t = Vector3::new(huge.delta[0], huge.delta[1], huge.delta[2]);
+        assert!((t.norm() - MAX_STEP_TRANSLATION).abs() < 1e-12, "{t:?}");
+        assert!(huge.delta[0] > 0.0 && huge.delta[2] < 0.0);
     }
 
     #[test]

@@ -146,6 +146,11 @@ impl Policy for ScriptedExpert {
         "expert"
     }
 
+    fn version(&self) -> &str {
+        // Bump when the expert's behaviour changes, so old records are run again.
+        "2"
+    }
+
     fn reset(&mut self, _scene: &Scene, task: &TaskSpec) {
         *self = ScriptedExpert {
             task: Some(task.clone()),

@@ -402,7 +402,7 @@ pub fn generate_case(
     seed: u64,
     profile: Profile,
 ) -> Result<GeneratedScene, GenerateError> {
-    case_with(&Catalog::embedded(), task, index, seed, profile)
+    case_with(Catalog::shared(), task, index, seed, profile)
 }
 
 /// The seed of one case: the pool seed, the task and k mixed through SplitMix64, so

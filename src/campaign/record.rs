@@ -26,6 +26,8 @@ pub struct RunRecord {
     pub scene_digest: String,
     /// The policy that ran.
     pub policy: String,
+    /// Its version ([`super::episode::Policy::version`]).
+    pub policy_version: String,
     /// The task.
     pub task: TaskKind,
     /// The instruction the policy was given.
@@ -75,6 +77,7 @@ impl RunRecord {
             scene: scene.to_string(),
             scene_digest: scene_digest.to_string(),
             policy: episode.policy.clone(),
+            policy_version: episode.policy_version.clone(),
             task: episode.report.kind,
             instruction: instruction.to_string(),
             success_final: episode.report.success_final,

@@ -150,6 +150,16 @@ pub fn run(args: GenerateArgs) -> Result<Outcome> {
         ));
     }
 
+    // Replacing a pool: its index goes first, so an interrupted run leaves a folder that is
+    // not a pool (and is finished by rerunning), never an old index over new cases.
+    if previous.as_ref().is_some_and(|old| old.params != params) {
+        std::fs::remove_file(&index_path).map_err(|e| {
+            miette!(
+                "cannot remove the old index `{}`: {e}",
+                index_path.display()
+            )
+        })?;
+    }
     let mut cases = Vec::with_capacity(request.tasks.len() * request.count);
     let (mut written, mut unchanged) = (0, 0);
     let bar = indicatif::ProgressBar::new((request.tasks.len() * request.count) as u64);
@@ -257,7 +267,16 @@ pub fn read_index(path: &Path) -> Result<Option<PoolIndex>> {
 
 /// Write `bytes` to `path` unless it already holds exactly them; whether it wrote.
 fn write_if_changed(path: &Path, bytes: &[u8]) -> Result<bool> {
-    if std::fs::read(path).is_ok_and(|old| old == bytes) {
+    // Read at most one byte more than the new contents: whatever sits at the name (a huge
+    // file, a device) cannot make this read unbounded.
+    let same = std::fs::File::open(path).is_ok_and(|file| {
+        use std::io::Read;
+        let mut old = Vec::with_capacity(bytes.len() + 1);
+        file.take(bytes.len() as u64 + 1)
+            .read_to_end(&mut old)
+            .is_ok_and(|_| old == bytes)
+    });
+    if same {
         return Ok(false);
     }
     fsio::write_atomic(path, bytes)?;

@@ -135,6 +135,24 @@ pub fn run(args: TestArgs) -> Result<Outcome> {
     );
     let mut records = Vec::with_capacity(cases.len());
     let mut resumed = 0;
+    if cases.is_empty() {
+        return Err(miette!(
+            help = "a shard K/N holds the cases i with i mod N = K − 1: use fewer shards",
+            "shard {}/{} of {} has no cases",
+            args.shard.index,
+            args.shard.count,
+            args.pool.display()
+        ));
+    }
+    let mut ids = std::collections::HashSet::new();
+    if let Some(case) = index.cases.iter().find(|c| !ids.insert(c.id.as_str())) {
+        return Err(miette!(
+            help = "regenerate the pool with `vlamotor generate`",
+            "{}: case id `{}` appears twice",
+            index_path.display(),
+            case.id
+        ));
+    }
     // The index is data: its ids and file names must not steer reads or writes out of the
     // pool and the runs folder. Checked for every case before any runs.
     if let Some(case) = cases
@@ -155,10 +173,27 @@ pub fn run(args: TestArgs) -> Result<Outcome> {
         let text = fsio::read_text(&scene_path, MAX_SCENE_BYTES)?;
         let digest = scene_digest(&text);
         let scene = Scene::from_json_str(&text, &scene_path.display().to_string())?;
+        // The scene is what runs: its task must be the one the index lists.
+        let task = scene
+            .task
+            .as_ref()
+            .filter(|t| {
+                t.kind == case.task && t.object == case.object && t.target == case.target
+            })
+            .ok_or_else(|| {
+                miette!(
+                    help = "the pool was edited or half replaced: regenerate it with `vlamotor generate`",
+                    "{}: its task is not the one {} lists for case `{}`",
+                    scene_path.display(),
+                    index_path.display(),
+                    case.id
+                )
+            })?;
+        let instruction = task.instruction.clone();
         let horizon = options
             .horizon
-            .unwrap_or_else(|| default_horizon(case.task));
-        if let Some(done) = finished(&path, policy.name(), &digest, horizon) {
+            .unwrap_or_else(|| default_horizon(task.kind));
+        if let Some(done) = finished(&path, policy.as_ref(), &digest, horizon) {
             resumed += 1;
             records.push(done);
             bar.inc(1);
@@ -166,7 +201,7 @@ pub fn run(args: TestArgs) -> Result<Outcome> {
         }
         let episode = run_episode(&scene, policy.as_mut(), &options)
             .map_err(|e| miette!("case {} ({}): {e}", case.id, scene_path.display()))?;
-        let record = RunRecord::new(&case.id, &case.file, &digest, &case.instruction, &episode);
+        let record = RunRecord::new(&case.id, &case.file, &digest, &instruction, &episode);
         let text = serde_json::to_string_pretty(&record).into_diagnostic()?;
         fsio::write_atomic(&path, format!("{text}\n").as_bytes())?;
         bar.set_message(format!(
@@ -224,11 +259,14 @@ fn is_plain_name(name: &str) -> bool {
 
 /// The record at `path`, if it is a finished run of this policy, for this many steps, on
 /// the scene with this digest.
-fn finished(path: &Path, policy: &str, digest: &str, horizon: usize) -> Option<RunRecord> {
+fn finished(path: &Path, policy: &dyn Policy, digest: &str, horizon: usize) -> Option<RunRecord> {
     let text = fsio::read_text(path, MAX_RECORD_BYTES).ok()?;
-    RunRecord::from_json_str(&text)
-        .ok()
-        .filter(|r| r.policy == policy && r.scene_digest == digest && r.steps == horizon)
+    RunRecord::from_json_str(&text).ok().filter(|r| {
+        r.policy == policy.name()
+            && r.policy_version == policy.version()
+            && r.scene_digest == digest
+            && r.steps == horizon
+    })
 }
 
 fn summarize(policy: &str, shard: Shard, resumed: usize, records: &[RunRecord]) -> Summary {

@@ -75,12 +75,20 @@ pub struct Catalog {
 impl Catalog {
     /// The embedded catalog.
     pub fn embedded() -> Catalog {
-        // The embedded file is fixed at build time and parsed by a unit test, so failure here
-        // is a bug in the shipped asset; an empty catalog keeps callers running regardless.
-        serde_json::from_str(CATALOG_JSON).unwrap_or(Catalog {
-            format: 1,
-            note: String::new(),
-            objects: Vec::new(),
+        Catalog::shared().clone()
+    }
+
+    /// The embedded catalog, parsed once per process (scene generation asks for it per case).
+    pub fn shared() -> &'static Catalog {
+        static CATALOG: std::sync::OnceLock<Catalog> = std::sync::OnceLock::new();
+        CATALOG.get_or_init(|| {
+            // The embedded file is fixed at build time and parsed by a unit test, so failure
+            // here is a bug in the shipped asset; an empty catalog keeps callers running.
+            serde_json::from_str(CATALOG_JSON).unwrap_or(Catalog {
+                format: 1,
+                note: String::new(),
+                objects: Vec::new(),
+            })
         })
     }
 
@@ -101,7 +109,7 @@ impl Catalog {
 
 /// The embedded catalog entry for `kind` (or one of its aliases), if there is one.
 pub fn object(kind: &str) -> Option<CatalogEntry> {
-    Catalog::embedded().get(kind).cloned()
+    Catalog::shared().get(kind).cloned()
 }
 
 #[cfg(test)]
