@@ -185,10 +185,13 @@ pub fn proprio(world: &World) -> [f64; 8] {
 /// command) and its deltas clipped to the per-step limits.
 fn sanitize(action: &Action, last_gripper: f64) -> Action {
     let mut delta = action.delta.map(|v| if v.is_finite() { v } else { 0.0 });
-    // Each translation component to the limit first, so a huge finite command (whose norm
-    // would overflow) is still a full step in its direction.
-    for v in &mut delta[..3] {
-        *v = v.clamp(-MAX_STEP_TRANSLATION, MAX_STEP_TRANSLATION);
+    // Scaled by the largest component first, which keeps the direction: a huge finite
+    // command (whose norm would overflow) is still a full step where it points.
+    let largest = delta[..3].iter().fold(0.0_f64, |m, v| m.max(v.abs()));
+    if largest > MAX_STEP_TRANSLATION {
+        for v in &mut delta[..3] {
+            *v *= MAX_STEP_TRANSLATION / largest;
+        }
     }
     let norm = Vector3::new(delta[0], delta[1], delta[2]).norm();
     if norm > MAX_STEP_TRANSLATION {
