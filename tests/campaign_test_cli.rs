@@ -256,3 +256,104 @@ fn bad_arguments_are_usage_errors() {
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn the_learned_policy_is_trained_from_the_expert_and_records_latents() {
+    let dir = temp_dir("learned");
+    let pool = dir.join("pool").display().to_string();
+    let out = vlamotor(&[
+        "generate",
+        "--task",
+        "pick_up",
+        "--count",
+        "3",
+        "--seed",
+        "11",
+        "--profile",
+        "narrow",
+        "-o",
+        &pool,
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    // Training: the expert's successful episodes on the pool, a few epochs.
+    let weights = dir.join("w.json").display().to_string();
+    let out = vlamotor(&[
+        "train-policy",
+        &pool,
+        "-o",
+        &weights,
+        "--epochs",
+        "2",
+        "--format",
+        "json",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let trained: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert!(
+        trained["demonstrations"].as_u64().unwrap() >= 1,
+        "{trained}"
+    );
+    assert!(trained["samples"].as_u64().unwrap() >= 80);
+    assert!(trained["final_loss"].as_f64().unwrap().is_finite());
+
+    // Testing with those weights, and with the embedded ones: every record has the 64-D
+    // latent of the first observation and says which weights made it.
+    for (name, extra) in [
+        ("trained", vec!["--weights", weights.as_str()]),
+        ("embedded", vec![]),
+    ] {
+        let runs = dir.join(name);
+        let runs_arg = runs.display().to_string();
+        let mut args = vec![
+            "test",
+            pool.as_str(),
+            "--policy",
+            "learned",
+            "-o",
+            &runs_arg,
+            "--horizon",
+            "10",
+            "--format",
+            "json",
+        ];
+        args.extend(extra);
+        let s = summary(&vlamotor(&args));
+        assert_eq!(s["cases"], 3, "{name}");
+        for r in records(&runs) {
+            assert_eq!(r.policy, "learned");
+            assert_eq!(r.first_latent.as_ref().map(Vec::len), Some(64), "{name}");
+            assert!(
+                r.first_latent
+                    .unwrap()
+                    .iter()
+                    .all(|v| v.is_finite() && v.abs() <= 1.0)
+            );
+            if name == "trained" {
+                assert_eq!(r.policy_version, trained["version"].as_str().unwrap());
+            }
+        }
+    }
+    // Weights that are not weights are a usage error.
+    std::fs::write(dir.join("bad.json"), b"{\"format\": 1}").unwrap();
+    let out = vlamotor(&[
+        "test",
+        &pool,
+        "--policy",
+        "learned",
+        "--weights",
+        &dir.join("bad.json").display().to_string(),
+        "-o",
+        &dir.join("x").display().to_string(),
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("not policy weights"));
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -12,6 +12,7 @@
 pub mod episode;
 pub mod expert;
 pub mod generate;
+pub mod learned;
 pub mod record;
 
 pub use generate::{

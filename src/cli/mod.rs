@@ -16,6 +16,7 @@ pub mod run;
 pub mod select;
 pub mod skills;
 pub mod test;
+pub mod train;
 pub mod vlm;
 
 use clap::{Parser, Subcommand, ValueEnum};
@@ -36,6 +37,8 @@ pub enum Command {
     Generate(generate::GenerateArgs),
     /// Run a policy on every case of a generated pool; one run record per case.
     Test(test::TestArgs),
+    /// Train the built-in learned policy on the scripted expert's episodes on a pool.
+    TrainPolicy(train::TrainArgs),
     /// Check Repair programs (`.repair` or `.json`) against the skills and a scene.
     Check(check::CheckArgs),
     /// Validate a model's raw answer: find the program, repair lenient JSON, check it.

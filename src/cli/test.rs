@@ -14,6 +14,7 @@ use serde::Serialize;
 
 use vlamotor::campaign::episode::{EpisodeOptions, Policy, default_horizon, run_episode};
 use vlamotor::campaign::expert::ScriptedExpert;
+use vlamotor::campaign::learned::{LearnedPolicy, builtin_weights};
 use vlamotor::campaign::record::{RunRecord, scene_digest};
 use vlamotor::fsio;
 use vlamotor::scene::{MAX_SCENE_BYTES, Scene};
@@ -25,6 +26,9 @@ use super::output::{Outcome, outln, print_json};
 
 /// Largest run record read back when resuming.
 const MAX_RECORD_BYTES: u64 = 64 << 20;
+
+/// Largest weights file read.
+const MAX_WEIGHTS_BYTES: u64 = 64 << 20;
 
 /// Most shards a pool may be split into.
 const MAX_SHARDS: usize = 100_000;
@@ -38,6 +42,9 @@ pub struct TestArgs {
     /// The policy to test.
     #[arg(long, value_enum)]
     pub policy: PolicyArg,
+    /// Weights of the learned policy (from `vlamotor train-policy`; default: the embedded ones).
+    #[arg(long, value_name = "FILE")]
+    pub weights: Option<PathBuf>,
     /// Where the run records go (created if missing).
     #[arg(short, long, value_name = "RUNS")]
     pub output: PathBuf,
@@ -58,6 +65,8 @@ pub enum PolicyArg {
     /// The scripted expert: privileged (it reads object poses from the simulator), an
     /// oracle that tells which generated cases can be solved at all.
     Expert,
+    /// The built-in learned policy (embedded weights, or `--weights`), with latents.
+    Learned,
 }
 
 /// One shard of a pool: `index` of `count`, both from 1.
@@ -124,6 +133,24 @@ pub fn run(args: TestArgs) -> Result<Outcome> {
         .collect();
     let mut policy: Box<dyn Policy> = match args.policy {
         PolicyArg::Expert => Box::new(ScriptedExpert::default()),
+        PolicyArg::Learned => {
+            let (weights, origin) = match args.weights.as_deref() {
+                Some(path) => {
+                    let text = fsio::read_text(path, MAX_WEIGHTS_BYTES)?;
+                    let weights = serde_json::from_str(&text)
+                        .map_err(|e| miette!("{}: not policy weights: {e}", path.display()))?;
+                    (weights, path.display().to_string())
+                }
+                None => (
+                    builtin_weights().map_err(|e| miette!("the embedded policy weights: {e}"))?,
+                    "the embedded weights".to_string(),
+                ),
+            };
+            Box::new(
+                LearnedPolicy::new(weights)
+                    .map_err(|e| miette!("{origin}: bad policy weights: {e}"))?,
+            )
+        }
     };
     let options = EpisodeOptions {
         horizon: args.horizon.map(|h| h as usize),
