@@ -281,6 +281,7 @@ fn the_learned_policy_is_trained_from_the_expert_and_records_latents() {
     );
     // Training: the expert's successful episodes on the pool, a few epochs.
     let weights = dir.join("w.json").display().to_string();
+    let dataset = dir.join("ds").display().to_string();
     let out = vlamotor(&[
         "train-policy",
         &pool,
@@ -288,6 +289,8 @@ fn the_learned_policy_is_trained_from_the_expert_and_records_latents() {
         &weights,
         "--epochs",
         "2",
+        "--dataset",
+        &dataset,
         "--format",
         "json",
     ]);
@@ -341,6 +344,64 @@ fn the_learned_policy_is_trained_from_the_expert_and_records_latents() {
             }
         }
     }
+    // Selection on the records, against the training set the policy was trained on: the
+    // picks are record ids, as many as the budget, each once.
+    let runs = dir.join("trained").display().to_string();
+    let out = vlamotor(&[
+        "select",
+        &runs,
+        "--train",
+        &dataset,
+        "--budget",
+        "2",
+        "--k-train",
+        "5",
+        "--k-redundancy",
+        "1",
+        "--format",
+        "json",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let selection: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let picked: Vec<&str> = selection["selected"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| p["id"].as_str().unwrap())
+        .collect();
+    assert_eq!(picked.len(), 2);
+    assert_ne!(picked[0], picked[1]);
+    let ids: Vec<String> = records(&dir.join("trained"))
+        .into_iter()
+        .map(|r| r.id)
+        .collect();
+    assert!(
+        picked.iter().all(|p| ids.iter().any(|i| i == p)),
+        "{picked:?}"
+    );
+    // Records without latents (the expert's) cannot be selected from.
+    let expert_runs = dir.join("expert").display().to_string();
+    let s = summary(&vlamotor(&[
+        "test",
+        &pool,
+        "--policy",
+        "expert",
+        "-o",
+        &expert_runs,
+        "--horizon",
+        "10",
+        "--format",
+        "json",
+    ]));
+    assert_eq!(s["cases"], 3);
+    let out = vlamotor(&["select", &expert_runs, "--train", &dataset, "--budget", "2"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("no latent"));
+
     // Weights that are not weights are a usage error.
     std::fs::write(dir.join("bad.json"), b"{\"format\": 1}").unwrap();
     let out = vlamotor(&[

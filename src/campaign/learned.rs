@@ -431,6 +431,48 @@ impl Policy for LearnedPolicy {
     }
 }
 
+/// File names of a training dataset written by [`write_dataset`]: the latents of every
+/// training sample under the trained network, and the (scaled) actions taken there.
+pub const DATASET_LATENTS: &str = "latents.npy";
+/// See [`DATASET_LATENTS`].
+pub const DATASET_ACTIONS: &str = "actions.npy";
+
+/// Write the training set as test selection reads it (`vlamotor select RUNS --train DS`):
+/// `latents.npy` [N, HIDDEN] and `actions.npy` [N, OUTPUTS], f32, each atomically.
+pub fn write_dataset(
+    dir: &std::path::Path,
+    weights: &Weights,
+    data: &[Sample],
+) -> Result<(), crate::fsio::FileError> {
+    let mut latents = Vec::with_capacity(data.len() * HIDDEN);
+    let mut actions = Vec::with_capacity(data.len() * OUTPUTS);
+    for (x, y) in data {
+        latents.extend_from_slice(&weights.predict(x).0);
+        actions.extend_from_slice(y);
+    }
+    std::fs::create_dir_all(dir).map_err(|source| crate::fsio::FileError::Io {
+        action: "create the folder",
+        path: dir.to_path_buf(),
+        source,
+    })?;
+    for (name, shape, values) in [
+        (DATASET_LATENTS, [data.len(), HIDDEN], &latents),
+        (DATASET_ACTIONS, [data.len(), OUTPUTS], &actions),
+    ] {
+        let path = dir.join(name);
+        crate::fsio::write_atomic_with(&path, |out| {
+            crate::select::npy::write(out, &shape, values).map_err(|source| {
+                crate::fsio::FileError::Io {
+                    action: "write",
+                    path: path.clone(),
+                    source,
+                }
+            })
+        })?;
+    }
+    Ok(())
+}
+
 /// The expert, watched: the features of every observation it acted on.
 struct Watched {
     expert: super::expert::ScriptedExpert,

@@ -25,21 +25,29 @@ use vlamotor::select::{
 use super::Format;
 use super::output::{Outcome, outln, print_json};
 
-/// Arguments of `vlamotor select` on feature files.
+/// Arguments of `vlamotor select`, on run records or on feature files.
 #[derive(Debug, Args)]
 pub struct SelectArgs {
+    /// Run records of `vlamotor test` (a folder of `*.run.json` with latents): the candidates
+    /// are their first latents and first actions. Needs `--train`.
+    #[arg(value_name = "RUNS", requires = "train", conflicts_with_all = ["train_features", "train_actions", "candidates", "predictions"])]
+    pub runs: Option<PathBuf>,
+    /// The training set of the policy under test: a folder with `latents.npy` and
+    /// `actions.npy` (`vlamotor train-policy --dataset DIR`).
+    #[arg(long, value_name = "DS", requires = "runs")]
+    pub train: Option<PathBuf>,
     /// Latents of the training samples, [N, dim] (.npy f32/f16/f64, or safetensors).
-    #[arg(long, value_name = "FILE")]
-    pub train_features: PathBuf,
+    #[arg(long, value_name = "FILE", required_unless_present = "runs")]
+    pub train_features: Option<PathBuf>,
     /// Actions of the training samples: classes [N] with --discrete, else [N, action_dim].
-    #[arg(long, value_name = "FILE")]
-    pub train_actions: PathBuf,
+    #[arg(long, value_name = "FILE", required_unless_present = "runs")]
+    pub train_actions: Option<PathBuf>,
     /// Latents of the candidate tests, [M, dim].
-    #[arg(long, value_name = "FILE")]
-    pub candidates: PathBuf,
+    #[arg(long, value_name = "FILE", required_unless_present = "runs")]
+    pub candidates: Option<PathBuf>,
     /// The policy's predicted action for each candidate, shaped like the training actions.
-    #[arg(long, value_name = "FILE")]
-    pub predictions: PathBuf,
+    #[arg(long, value_name = "FILE", required_unless_present = "runs")]
+    pub predictions: Option<PathBuf>,
     /// Actions are integer classes (discrete uncertainty p_c'/p_ĉ), not vectors.
     #[arg(long)]
     pub discrete: bool,
@@ -168,12 +176,25 @@ fn tensor_for<'a>(tensors: &'a [String], role: &str) -> Option<&'a str> {
 
 /// Run `vlamotor select`.
 pub fn run(args: SelectArgs) -> Result<Outcome> {
+    if let (Some(runs), Some(train)) = (&args.runs, &args.train) {
+        return run_on_records(&args, runs, train);
+    }
     let started = Instant::now();
+    let path = |p: &Option<PathBuf>, flag: &str| {
+        p.clone()
+            .ok_or_else(|| miette::miette!("--{flag} is needed without RUNS"))
+    };
+    let paths = [
+        path(&args.train_features, "train-features")?,
+        path(&args.train_actions, "train-actions")?,
+        path(&args.candidates, "candidates")?,
+        path(&args.predictions, "predictions")?,
+    ];
     let open = |path: &Path, role: &str| ArrayFile::open(path, tensor_for(&args.tensor, role));
-    let train_file = open(&args.train_features, "train-features")?;
-    let train_actions_file = open(&args.train_actions, "train-actions")?;
-    let candidates_file = open(&args.candidates, "candidates")?;
-    let predictions_file = open(&args.predictions, "predictions")?;
+    let train_file = open(&paths[0], "train-features")?;
+    let train_actions_file = open(&paths[1], "train-actions")?;
+    let candidates_file = open(&paths[2], "candidates")?;
+    let predictions_file = open(&paths[3], "predictions")?;
 
     let actions = |file: &ArrayFile| -> std::result::Result<OwnedActions, SelectError> {
         if args.discrete {
@@ -203,18 +224,132 @@ pub fn run(args: SelectArgs) -> Result<Outcome> {
         threads: args.threads,
     };
     let selection = select::select(&train, &candidates, &request)?;
-    let report = Report::new(&selection, &args, load, started.elapsed());
+    let [train_features, train_actions, candidates, predictions] =
+        paths.map(|p| p.display().to_string());
+    let inputs = Inputs {
+        train_features,
+        train_actions,
+        candidates,
+        predictions,
+    };
+    let report = Report::new(&selection, &args, inputs, None, load, started.elapsed());
+    finish(&args, &report)
+}
 
+/// Write and print the report.
+fn finish(args: &SelectArgs, report: &Report) -> Result<Outcome> {
     if let Some(path) = &args.output {
-        let mut text = serde_json::to_string_pretty(&report).into_diagnostic()?;
+        let mut text = serde_json::to_string_pretty(report).into_diagnostic()?;
         text.push('\n');
         fsio::write_atomic(path, text.as_bytes())?;
     }
     match args.format {
-        Format::Json => print_json(&report)?,
-        Format::Human => print_human(&report, args.output.as_deref()),
+        Format::Json => print_json(report)?,
+        Format::Human => print_human(report, args.output.as_deref()),
     }
     Ok(Outcome::Ok)
+}
+
+/// Largest run record read.
+const MAX_RECORD_BYTES: u64 = 64 << 20;
+
+/// `vlamotor select RUNS --train DS`: candidates from run records, training set from DS.
+fn run_on_records(args: &SelectArgs, runs: &Path, train: &Path) -> Result<Outcome> {
+    use vlamotor::campaign::learned::{DATASET_ACTIONS, DATASET_LATENTS, target};
+    use vlamotor::campaign::record::RunRecord;
+    let started = Instant::now();
+    if args.discrete {
+        return Err(miette::miette!(
+            "--discrete is for feature files: run records hold 7-D actions"
+        ));
+    }
+    let mut records = Vec::new();
+    let entries = std::fs::read_dir(runs)
+        .map_err(|e| miette::miette!("cannot read the runs folder {}: {e}", runs.display()))?;
+    for entry in entries.flatten() {
+        let path = entry.path();
+        if !path.to_string_lossy().ends_with(".run.json") {
+            continue;
+        }
+        let text = fsio::read_text(&path, MAX_RECORD_BYTES)?;
+        let record = RunRecord::from_json_str(&text)
+            .map_err(|e| miette::miette!("{}: not a run record: {e}", path.display()))?;
+        records.push(record);
+    }
+    // Selection order must not depend on the file system's listing order.
+    records.sort_by(|a, b| a.id.cmp(&b.id));
+    if records.is_empty() {
+        return Err(miette::miette!(
+            help = "make them with `vlamotor test POOL --policy learned -o RUNS`",
+            "{} holds no run records",
+            runs.display()
+        ));
+    }
+    let mut latents = Vec::new();
+    let mut predictions = Vec::new();
+    let mut dim = None;
+    for r in &records {
+        let (Some(latent), Some(action)) = (&r.first_latent, &r.first_action) else {
+            return Err(miette::miette!(
+                help = "test with a policy that exposes latents (`--policy learned`)",
+                "run record `{}` has no latent or no first action",
+                r.id
+            ));
+        };
+        if *dim.get_or_insert(latent.len()) != latent.len() {
+            return Err(miette::miette!(
+                "run record `{}` has a {}-D latent, the others {}-D",
+                r.id,
+                latent.len(),
+                dim.unwrap_or(0)
+            ));
+        }
+        latents.extend_from_slice(latent);
+        predictions.extend_from_slice(&target(action));
+    }
+    let latents_path = train.join(DATASET_LATENTS);
+    let actions_path = train.join(DATASET_ACTIONS);
+    let train_file = ArrayFile::open(&latents_path, None)?;
+    let train_actions_file = ArrayFile::open(&actions_path, None)?;
+    let (train_actions, action_dim) = train_actions_file.vectors()?;
+    let runs_name = runs.display().to_string();
+    let candidates = select::Samples {
+        features: select::FeatureMatrix::new(
+            &runs_name,
+            dim.unwrap_or(0),
+            select::FeatureData::F32(&latents),
+        )?,
+        actions: Actions::vectors(&runs_name, &predictions, predictions.len() / records.len())?,
+    };
+    let train_samples = select::Samples {
+        features: train_file.features()?,
+        actions: Actions::vectors(train_actions_file.name(), &train_actions, action_dim)?,
+    };
+    let load = started.elapsed();
+    let request = Request {
+        strategy: args.strategy.into(),
+        budget: args.budget,
+        params: args.params.params(),
+        seed: args.seed,
+        threads: args.threads,
+    };
+    let selection = select::select(&train_samples, &candidates, &request)?;
+    let inputs = Inputs {
+        train_features: latents_path.display().to_string(),
+        train_actions: actions_path.display().to_string(),
+        candidates: runs_name.clone(),
+        predictions: runs_name,
+    };
+    let ids: Vec<String> = records.iter().map(|r| r.id.clone()).collect();
+    let report = Report::new(
+        &selection,
+        args,
+        inputs,
+        Some(&ids),
+        load,
+        started.elapsed(),
+    );
+    finish(args, &report)
 }
 
 /// Actions read from a file, owned (they are small next to the features).
@@ -290,11 +425,29 @@ fn ms(d: Duration) -> f64 {
 }
 
 impl Report {
-    fn new(selection: &Selection, args: &SelectArgs, load: Duration, total: Duration) -> Self {
+    /// `ids` name the candidates (run records); without them a pick's id is its row.
+    fn new(
+        selection: &Selection,
+        args: &SelectArgs,
+        inputs: Inputs,
+        ids: Option<&[String]>,
+        load: Duration,
+        total: Duration,
+    ) -> Self {
         let p = &selection.params;
         let t = &selection.timings;
         Report {
-            selected: selection.picks.iter().map(Selected::from).collect(),
+            selected: selection
+                .picks
+                .iter()
+                .map(|pick| {
+                    let mut s = Selected::from(pick);
+                    if let Some(id) = ids.and_then(|ids| ids.get(pick.index)) {
+                        s.id = id.clone();
+                    }
+                    s
+                })
+                .collect(),
             strategy: selection.strategy,
             budget: selection.budget,
             pool: selection.pool,
@@ -314,12 +467,7 @@ impl Report {
                 seed: args.seed,
             },
             effective: selection.effective,
-            inputs: Inputs {
-                train_features: args.train_features.display().to_string(),
-                train_actions: args.train_actions.display().to_string(),
-                candidates: args.candidates.display().to_string(),
-                predictions: args.predictions.display().to_string(),
-            },
+            inputs,
             timings_ms: TimingsMs {
                 load: ms(load),
                 check: ms(t.check),
@@ -375,9 +523,9 @@ fn print_human(report: &Report, output: Option<&Path>) {
     );
     outln!();
     outln!(
-        "{:>5}  {:>8}  {:>12}  {:>11}  stage",
+        "{:>5}  {:>14}  {:>12}  {:>11}  stage",
         "rank",
-        "index",
+        "id",
         "uncertainty",
         "redundancy"
     );
@@ -386,9 +534,9 @@ fn print_human(report: &Report, output: Option<&Path>) {
             .redundancy
             .map_or_else(|| "-".to_string(), |r| format!("{r:.4}"));
         outln!(
-            "{:>5}  {:>8}  {:>12.4}  {:>11}  {}",
+            "{:>5}  {:>14}  {:>12.4}  {:>11}  {}",
             rank + 1,
-            s.index,
+            s.id,
             s.uncertainty,
             r,
             s.stage.name()

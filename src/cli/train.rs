@@ -9,7 +9,7 @@ use miette::{IntoDiagnostic, Result, miette};
 use serde_json::json;
 
 use vlamotor::campaign::episode::EpisodeOptions;
-use vlamotor::campaign::learned::{TrainOptions, demonstrate, train};
+use vlamotor::campaign::learned::{TrainOptions, demonstrate, train, write_dataset};
 use vlamotor::fsio;
 use vlamotor::scene::Scene;
 
@@ -29,6 +29,10 @@ pub struct TrainArgs {
     /// Passes over the demonstrations.
     #[arg(long, default_value_t = 40, value_parser = clap::value_parser!(u32).range(1..=10_000))]
     pub epochs: u32,
+    /// Also write the training set as test selection reads it: DIR/latents.npy and
+    /// DIR/actions.npy (for `vlamotor select RUNS --train DIR`).
+    #[arg(long, value_name = "DIR")]
+    pub dataset: Option<PathBuf>,
     /// Seed of the initialisation and the shuffling.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
@@ -87,6 +91,9 @@ pub fn run(args: TrainArgs) -> Result<Outcome> {
     })?;
     let text = serde_json::to_string(&weights).into_diagnostic()?;
     fsio::write_atomic(&args.output, format!("{text}\n").as_bytes())?;
+    if let Some(dir) = &args.dataset {
+        write_dataset(dir, &weights, &data)?;
+    }
     let summary = json!({
         "cases": index.cases.len(),
         "demonstrations": used,
