@@ -112,15 +112,15 @@ pub struct Weights {
     pub mean: Vec<f32>,
     /// Input standard deviations (at least 1e-3).
     pub std: Vec<f32>,
-    /// First layer, [HIDDEN][FEATURES] row-major, and its bias.
+    /// First layer, `[HIDDEN][FEATURES]` row-major.
     pub w1: Vec<f32>,
     /// Bias of the first layer.
     pub b1: Vec<f32>,
-    /// Second layer, [HIDDEN][HIDDEN].
+    /// Second layer, `[HIDDEN][HIDDEN]`.
     pub w2: Vec<f32>,
     /// Bias of the second layer.
     pub b2: Vec<f32>,
-    /// Output layer, [OUTPUTS][HIDDEN].
+    /// Output layer, `[OUTPUTS][HIDDEN]`.
     pub w3: Vec<f32>,
     /// Bias of the output layer.
     pub b3: Vec<f32>,
