@@ -18,6 +18,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Generate(args) => cli::generate::run(args),
         Command::Test(args) => cli::test::run(args),
+        Command::SelectEval(args) => cli::select::eval(args),
         Command::TrainPolicy(args) => cli::train::run(args),
         Command::Check(args) => cli::check::run(args),
         Command::VlmCheck(args) => cli::vlm::run(args),

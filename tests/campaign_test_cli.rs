@@ -383,6 +383,56 @@ fn the_learned_policy_is_trained_from_the_expert_and_records_latents() {
         picked.iter().all(|p| ids.iter().any(|i| i == p)),
         "{picked:?}"
     );
+    // Every strategy compared on the same records: rates and coverage are shares, the
+    // deterministic strategies agree with themselves over repeats.
+    let out = vlamotor(&[
+        "select-eval",
+        &runs,
+        "--train",
+        &dataset,
+        "--budget",
+        "2",
+        "--repeats",
+        "3",
+        "--k-train",
+        "5",
+        "--k-redundancy",
+        "1",
+        "--format",
+        "json",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let eval: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(eval["pool"], 3);
+    assert_eq!(eval["budget"], 2);
+    let rows = eval["strategies"].as_array().unwrap();
+    assert_eq!(rows.len(), 5);
+    for row in rows {
+        for metric in ["failure_rate", "coverage"] {
+            let m = row[metric]["mean"].as_f64().unwrap();
+            assert!((0.0..=1.0).contains(&m), "{row}");
+        }
+        assert!(row["coverage"]["mean"].as_f64().unwrap() > 0.0, "{row}");
+        if row["strategy"] != "random" {
+            assert_eq!(row["failure_rate"]["std"], 0.0, "{row}");
+        }
+    }
+    let out = vlamotor(&[
+        "select-eval",
+        &runs,
+        "--train",
+        &dataset,
+        "--budget",
+        "2",
+        "--strategies",
+        "nope",
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+
     // Records without latents (the expert's) cannot be selected from.
     let expert_runs = dir.join("expert").display().to_string();
     let s = summary(&vlamotor(&[

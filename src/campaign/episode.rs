@@ -157,6 +157,8 @@ pub struct Episode {
     pub actions: Vec<Action>,
     /// The latent at the first observation, when the policy gives one.
     pub first_latent: Option<Vec<f32>>,
+    /// The TCP position after every control step, metres (what trajectory coverage counts).
+    pub tcp_path: Vec<[f32; 3]>,
     /// The world at the end (for `--from-state` repairs).
     #[serde(skip)]
     pub final_state: SimState,
@@ -247,6 +249,7 @@ pub fn run_episode(
         .unwrap_or_else(|| default_horizon(task.kind));
     let substeps = (1.0 / (CONTROL_RATE * world.dt())).round().max(1.0) as usize;
     let mut actions = Vec::with_capacity(horizon);
+    let mut tcp_path = Vec::with_capacity(horizon);
     let mut first_latent = None;
     let mut ik_failures = 0;
     let mut gripper = 1.0;
@@ -283,6 +286,8 @@ pub fn run_episode(
         }
         checker.update(&world.task_snapshot());
         actions.push(action);
+        let t = world.ee_pose().translation.vector;
+        tcp_path.push([t.x as f32, t.y as f32, t.z as f32]);
     }
     Ok(Episode {
         policy: policy.name().to_string(),
@@ -293,6 +298,7 @@ pub fn run_episode(
         ik_failures,
         actions,
         first_latent,
+        tcp_path,
         final_state: world.snapshot(),
     })
 }

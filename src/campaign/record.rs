@@ -51,6 +51,32 @@ pub struct RunRecord {
     /// The policy's latent on the initial observation, when it exposes one.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub first_latent: Option<Vec<f32>>,
+    /// The TCP position after every control step, metres, rounded to 0.1 mm.
+    #[serde(default)]
+    pub tcp_path: Vec<[f32; 3]>,
+}
+
+/// Version of the trajectory-coverage definition ([`coverage_cells`]).
+pub const COVERAGE_VERSION: u32 = 1;
+
+/// Edge of a coverage cell, metres.
+pub const COVERAGE_CELL: f32 = 0.05;
+
+/// Trajectory coverage, version [`COVERAGE_VERSION`]: the workspace is cut into cubes of
+/// [`COVERAGE_CELL`]; a record covers the cells its TCP path passes through, and a set of
+/// records covers the union of theirs. The coverage of a selection is the share of the cells
+/// the whole pool covers that the selection covers too. (VLATest's formula is not public;
+/// this one is ours and versioned.)
+pub fn coverage_cells(record: &RunRecord) -> std::collections::BTreeSet<(i32, i32, i32)> {
+    record
+        .tcp_path
+        .iter()
+        .filter(|p| p.iter().all(|v| v.is_finite()))
+        .map(|p| {
+            let cell = |v: f32| (v / COVERAGE_CELL).floor().clamp(-1e6, 1e6) as i32;
+            (cell(p[0]), cell(p[1]), cell(p[2]))
+        })
+        .collect()
 }
 
 impl RunRecord {
@@ -89,6 +115,11 @@ impl RunRecord {
             ik_failures: episode.ik_failures,
             first_action: episode.actions.first().copied(),
             first_latent: episode.first_latent.clone(),
+            tcp_path: episode
+                .tcp_path
+                .iter()
+                .map(|p| p.map(|v| (v * 1e4).round() / 1e4))
+                .collect(),
         }
     }
 

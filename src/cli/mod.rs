@@ -64,6 +64,8 @@ pub enum Command {
     Render(render::RenderArgs),
     /// Choose the test budget from a candidate pool by distance-aware uncertainty.
     Select(select::SelectArgs),
+    /// Compare selection strategies on a pool where every candidate has been run.
+    SelectEval(select::SelectEvalArgs),
     /// Benchmarks: IK, motion planning, rendering, test selection, whole runs.
     #[command(subcommand)]
     Bench(bench::BenchCommand),

@@ -253,78 +253,117 @@ fn finish(args: &SelectArgs, report: &Report) -> Result<Outcome> {
 /// Largest run record read.
 const MAX_RECORD_BYTES: u64 = 64 << 20;
 
+/// What selection on run records reads: the records (sorted by id), their first latents and
+/// actions, and the training set of the policy.
+struct RunInputs {
+    records: Vec<vlamotor::campaign::record::RunRecord>,
+    latents: Vec<f32>,
+    dim: usize,
+    predictions: Vec<f32>,
+    train_file: ArrayFile,
+    train_actions: Vec<f32>,
+    action_dim: usize,
+    runs_name: String,
+    latents_path: PathBuf,
+    actions_path: PathBuf,
+}
+
+impl RunInputs {
+    fn load(runs: &Path, train: &Path) -> Result<RunInputs> {
+        use vlamotor::campaign::learned::{DATASET_ACTIONS, DATASET_LATENTS, target};
+        use vlamotor::campaign::record::RunRecord;
+        let mut records = Vec::new();
+        let entries = std::fs::read_dir(runs)
+            .map_err(|e| miette::miette!("cannot read the runs folder {}: {e}", runs.display()))?;
+        for entry in entries.flatten() {
+            let path = entry.path();
+            if !path.to_string_lossy().ends_with(".run.json") {
+                continue;
+            }
+            let text = fsio::read_text(&path, MAX_RECORD_BYTES)?;
+            let record = RunRecord::from_json_str(&text)
+                .map_err(|e| miette::miette!("{}: not a run record: {e}", path.display()))?;
+            records.push(record);
+        }
+        // Selection order must not depend on the file system's listing order.
+        records.sort_by(|a, b| a.id.cmp(&b.id));
+        if records.is_empty() {
+            return Err(miette::miette!(
+                help = "make them with `vlamotor test POOL --policy learned -o RUNS`",
+                "{} holds no run records",
+                runs.display()
+            ));
+        }
+        let mut latents = Vec::new();
+        let mut predictions = Vec::new();
+        let mut dim = None;
+        for r in &records {
+            let (Some(latent), Some(action)) = (&r.first_latent, &r.first_action) else {
+                return Err(miette::miette!(
+                    help = "test with a policy that exposes latents (`--policy learned`)",
+                    "run record `{}` has no latent or no first action",
+                    r.id
+                ));
+            };
+            if *dim.get_or_insert(latent.len()) != latent.len() {
+                return Err(miette::miette!(
+                    "run record `{}` has a {}-D latent, the others {}-D",
+                    r.id,
+                    latent.len(),
+                    dim.unwrap_or(0)
+                ));
+            }
+            latents.extend_from_slice(latent);
+            predictions.extend_from_slice(&target(action));
+        }
+        let latents_path = train.join(DATASET_LATENTS);
+        let actions_path = train.join(DATASET_ACTIONS);
+        let train_file = ArrayFile::open(&latents_path, None)?;
+        let (train_actions, action_dim) = ArrayFile::open(&actions_path, None)?.vectors()?;
+        Ok(RunInputs {
+            records,
+            latents,
+            dim: dim.unwrap_or(0),
+            predictions,
+            train_file,
+            train_actions,
+            action_dim,
+            runs_name: runs.display().to_string(),
+            latents_path,
+            actions_path,
+        })
+    }
+
+    /// The training samples and the candidates, as `select` takes them.
+    fn samples(&self) -> Result<(select::Samples<'_>, select::Samples<'_>)> {
+        let actions_name = self.actions_path.to_str().unwrap_or("actions.npy");
+        let train = select::Samples {
+            features: self.train_file.features()?,
+            actions: Actions::vectors(actions_name, &self.train_actions, self.action_dim)?,
+        };
+        let per = self.predictions.len() / self.records.len().max(1);
+        let candidates = select::Samples {
+            features: select::FeatureMatrix::new(
+                &self.runs_name,
+                self.dim,
+                select::FeatureData::F32(&self.latents),
+            )?,
+            actions: Actions::vectors(&self.runs_name, &self.predictions, per)?,
+        };
+        Ok((train, candidates))
+    }
+}
+
 /// `vlamotor select RUNS --train DS`: candidates from run records, training set from DS.
 fn run_on_records(args: &SelectArgs, runs: &Path, train: &Path) -> Result<Outcome> {
-    use vlamotor::campaign::learned::{DATASET_ACTIONS, DATASET_LATENTS, target};
-    use vlamotor::campaign::record::RunRecord;
     let started = Instant::now();
     if args.discrete {
         return Err(miette::miette!(
             "--discrete is for feature files: run records hold 7-D actions"
         ));
     }
-    let mut records = Vec::new();
-    let entries = std::fs::read_dir(runs)
-        .map_err(|e| miette::miette!("cannot read the runs folder {}: {e}", runs.display()))?;
-    for entry in entries.flatten() {
-        let path = entry.path();
-        if !path.to_string_lossy().ends_with(".run.json") {
-            continue;
-        }
-        let text = fsio::read_text(&path, MAX_RECORD_BYTES)?;
-        let record = RunRecord::from_json_str(&text)
-            .map_err(|e| miette::miette!("{}: not a run record: {e}", path.display()))?;
-        records.push(record);
-    }
-    // Selection order must not depend on the file system's listing order.
-    records.sort_by(|a, b| a.id.cmp(&b.id));
-    if records.is_empty() {
-        return Err(miette::miette!(
-            help = "make them with `vlamotor test POOL --policy learned -o RUNS`",
-            "{} holds no run records",
-            runs.display()
-        ));
-    }
-    let mut latents = Vec::new();
-    let mut predictions = Vec::new();
-    let mut dim = None;
-    for r in &records {
-        let (Some(latent), Some(action)) = (&r.first_latent, &r.first_action) else {
-            return Err(miette::miette!(
-                help = "test with a policy that exposes latents (`--policy learned`)",
-                "run record `{}` has no latent or no first action",
-                r.id
-            ));
-        };
-        if *dim.get_or_insert(latent.len()) != latent.len() {
-            return Err(miette::miette!(
-                "run record `{}` has a {}-D latent, the others {}-D",
-                r.id,
-                latent.len(),
-                dim.unwrap_or(0)
-            ));
-        }
-        latents.extend_from_slice(latent);
-        predictions.extend_from_slice(&target(action));
-    }
-    let latents_path = train.join(DATASET_LATENTS);
-    let actions_path = train.join(DATASET_ACTIONS);
-    let train_file = ArrayFile::open(&latents_path, None)?;
-    let train_actions_file = ArrayFile::open(&actions_path, None)?;
-    let (train_actions, action_dim) = train_actions_file.vectors()?;
-    let runs_name = runs.display().to_string();
-    let candidates = select::Samples {
-        features: select::FeatureMatrix::new(
-            &runs_name,
-            dim.unwrap_or(0),
-            select::FeatureData::F32(&latents),
-        )?,
-        actions: Actions::vectors(&runs_name, &predictions, predictions.len() / records.len())?,
-    };
-    let train_samples = select::Samples {
-        features: train_file.features()?,
-        actions: Actions::vectors(train_actions_file.name(), &train_actions, action_dim)?,
-    };
+    let inputs = RunInputs::load(runs, train)?;
+    let (train_samples, candidates) = inputs.samples()?;
     let load = started.elapsed();
     let request = Request {
         strategy: args.strategy.into(),
@@ -334,22 +373,191 @@ fn run_on_records(args: &SelectArgs, runs: &Path, train: &Path) -> Result<Outcom
         threads: args.threads,
     };
     let selection = select::select(&train_samples, &candidates, &request)?;
-    let inputs = Inputs {
-        train_features: latents_path.display().to_string(),
-        train_actions: actions_path.display().to_string(),
-        candidates: runs_name.clone(),
-        predictions: runs_name,
+    let files = Inputs {
+        train_features: inputs.latents_path.display().to_string(),
+        train_actions: inputs.actions_path.display().to_string(),
+        candidates: inputs.runs_name.clone(),
+        predictions: inputs.runs_name.clone(),
     };
-    let ids: Vec<String> = records.iter().map(|r| r.id.clone()).collect();
-    let report = Report::new(
-        &selection,
-        args,
-        inputs,
-        Some(&ids),
-        load,
-        started.elapsed(),
-    );
+    let ids: Vec<String> = inputs.records.iter().map(|r| r.id.clone()).collect();
+    let report = Report::new(&selection, args, files, Some(&ids), load, started.elapsed());
     finish(args, &report)
+}
+
+/// Arguments of `vlamotor select-eval`.
+#[derive(Debug, Args)]
+pub struct SelectEvalArgs {
+    /// Run records of a pool where every candidate has been run (`vlamotor test`).
+    #[arg(value_name = "RUNS")]
+    pub runs: PathBuf,
+    /// The policy's training set (`vlamotor train-policy --dataset DIR`).
+    #[arg(long, value_name = "DS")]
+    pub train: PathBuf,
+    /// How many tests each strategy selects: a count or a percentage of the pool.
+    #[arg(long, value_parser = parse_budget)]
+    pub budget: Budget,
+    /// The strategies to compare, comma-separated, or `all`.
+    #[arg(long, default_value = "all", value_parser = parse_strategies)]
+    pub strategies: StrategyList,
+    /// Repeats per strategy (seeds 0..R; only `random` differs between them).
+    #[arg(long, default_value_t = 5, value_parser = clap::value_parser!(u32).range(1..=1000))]
+    pub repeats: u32,
+    /// Worker threads (default: every core).
+    #[arg(long)]
+    pub threads: Option<NonZeroUsize>,
+    /// Hyper-parameters of the selection.
+    #[command(flatten)]
+    pub params: ParamArgs,
+    /// What to print on stdout: a table, or the comparison as JSON.
+    #[arg(long, value_enum, default_value_t = Format::Human)]
+    pub format: Format,
+}
+
+/// Strategies named on the command line.
+#[derive(Debug, Clone)]
+pub struct StrategyList(pub Vec<Strategy>);
+
+fn parse_strategies(text: &str) -> std::result::Result<StrategyList, String> {
+    let all = [
+        Strategy::Vlamotor,
+        Strategy::Uncertainty,
+        Strategy::Datis,
+        Strategy::Diversity,
+        Strategy::Random,
+    ];
+    if text.trim() == "all" {
+        return Ok(StrategyList(all.to_vec()));
+    }
+    let mut out = Vec::new();
+    for name in text.split(',') {
+        let name = name.trim();
+        let s = StrategyArg::from_str(name, true).map_err(|_| {
+            format!(
+                "`{name}` is not a strategy: vlamotor, uncertainty, datis, diversity, random or all"
+            )
+        })?;
+        out.push(Strategy::from(s));
+    }
+    Ok(StrategyList(out))
+}
+
+/// One strategy's figures over the repeats.
+#[derive(Debug, Serialize)]
+struct EvalRow {
+    strategy: Strategy,
+    failure_rate: Stat,
+    coverage: Stat,
+    failure_kinds: Stat,
+}
+
+/// Mean and standard deviation over repeats.
+#[derive(Debug, Serialize)]
+struct Stat {
+    mean: f64,
+    std: f64,
+}
+
+impl Stat {
+    fn of(values: &[f64]) -> Stat {
+        let n = values.len().max(1) as f64;
+        let mean = values.iter().sum::<f64>() / n;
+        let var = values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n;
+        Stat {
+            mean,
+            std: var.sqrt(),
+        }
+    }
+}
+
+/// Run `vlamotor select-eval`: every strategy at the budget, scored by the pool's outcomes.
+pub fn eval(args: SelectEvalArgs) -> Result<Outcome> {
+    use vlamotor::campaign::record::{COVERAGE_VERSION, coverage_cells};
+    let inputs = RunInputs::load(&args.runs, &args.train)?;
+    let (train, candidates) = inputs.samples()?;
+    let records = &inputs.records;
+    let cells: Vec<_> = records.iter().map(coverage_cells).collect();
+    let all_cells: std::collections::BTreeSet<_> = cells.iter().flatten().copied().collect();
+    let pool_failures = records.iter().filter(|r| !r.success_final).count();
+    let mut rows = Vec::new();
+    let mut budget = 0;
+    for &strategy in &args.strategies.0 {
+        let (mut rates, mut covers, mut kinds) = (Vec::new(), Vec::new(), Vec::new());
+        for seed in 0..u64::from(args.repeats) {
+            let request = Request {
+                strategy,
+                budget: args.budget,
+                params: args.params.params(),
+                seed,
+                threads: args.threads,
+            };
+            let selection = select::select(&train, &candidates, &request)?;
+            budget = selection.budget;
+            let picked: Vec<usize> = selection.picks.iter().map(|p| p.index).collect();
+            let failed = picked
+                .iter()
+                .filter(|&&i| !records[i].success_final)
+                .count();
+            rates.push(failed as f64 / picked.len().max(1) as f64);
+            let covered: std::collections::BTreeSet<_> = picked
+                .iter()
+                .flat_map(|&i| cells[i].iter().copied())
+                .collect();
+            covers.push(covered.len() as f64 / all_cells.len().max(1) as f64);
+            let distinct: std::collections::BTreeSet<_> = picked
+                .iter()
+                .filter_map(|&i| {
+                    let r = &records[i];
+                    r.failure.as_ref().map(|f| (r.task, f.clone()))
+                })
+                .collect();
+            kinds.push(distinct.len() as f64);
+        }
+        rows.push(EvalRow {
+            strategy,
+            failure_rate: Stat::of(&rates),
+            coverage: Stat::of(&covers),
+            failure_kinds: Stat::of(&kinds),
+        });
+    }
+    let report = serde_json::json!({
+        "pool": records.len(),
+        "pool_failure_rate": pool_failures as f64 / records.len() as f64,
+        "budget": budget,
+        "repeats": args.repeats,
+        "coverage_version": COVERAGE_VERSION,
+        "strategies": rows,
+    });
+    match args.format {
+        Format::Json => print_json(&report)?,
+        Format::Human => {
+            outln!(
+                "{} candidates ({:.1} % fail), budget {budget}, {} repeats; coverage v{COVERAGE_VERSION}",
+                records.len(),
+                100.0 * pool_failures as f64 / records.len() as f64,
+                args.repeats
+            );
+            outln!(
+                "{:<12} {:>14} {:>14} {:>14}",
+                "strategy",
+                "failure rate",
+                "coverage",
+                "failure kinds"
+            );
+            for r in &rows {
+                outln!(
+                    "{:<12} {:>8.3} ±{:.3} {:>8.3} ±{:.3} {:>8.1} ±{:.1}",
+                    r.strategy.to_string(),
+                    r.failure_rate.mean,
+                    r.failure_rate.std,
+                    r.coverage.mean,
+                    r.coverage.std,
+                    r.failure_kinds.mean,
+                    r.failure_kinds.std
+                );
+            }
+        }
+    }
+    Ok(Outcome::Ok)
 }
 
 /// Actions read from a file, owned (they are small next to the features).
