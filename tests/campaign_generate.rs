@@ -1,31 +1,20 @@
 //! `vlamotor generate` run as a user runs it: real directories, the index, reruns, exit codes,
 //! and the generated scenes loaded and rendered by the rest of the tool.
 
+mod cli_support;
+
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Output;
+
+use cli_support::{stderr, vlamotor};
 
 use vlamotor::campaign::{GENERATOR_VERSION, PoolIndex, Profile, generate_case};
 use vlamotor::render::{PinholeCamera, RenderOptions, SEG_FIRST_OBJECT, World};
 use vlamotor::scene::Scene;
 use vlamotor::task::TaskKind;
 
-fn vlamotor(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_vlamotor"))
-        .args(args)
-        .env("NO_COLOR", "1")
-        .output()
-        .expect("run vlamotor")
-}
-
 fn temp_dir(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("vlamotor-generate-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
+    cli_support::temp_dir("generate", name)
 }
 
 /// Whether the error text says `phrase`, however miette wrapped its lines.

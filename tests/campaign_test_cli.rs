@@ -1,24 +1,17 @@
 //! `vlamotor test` as a user runs it: a generated pool, the scripted expert, one record per
 //! case, resumable, sharded.
 
+mod cli_support;
+
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Output;
+
+use cli_support::{json_ok, vlamotor};
 
 use vlamotor::campaign::record::RunRecord;
 
-fn vlamotor(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_vlamotor"))
-        .args(args)
-        .env("NO_COLOR", "1")
-        .output()
-        .expect("run vlamotor")
-}
-
 fn temp_dir(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("vlamotor-test-cli-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
+    cli_support::temp_dir("test-cli", name)
 }
 
 fn records(dir: &Path) -> Vec<RunRecord> {
@@ -282,7 +275,7 @@ fn the_learned_policy_is_trained_from_the_expert_and_records_latents() {
     // Training: the expert's successful episodes on the pool, a few epochs.
     let weights = dir.join("w.json").display().to_string();
     let dataset = dir.join("ds").display().to_string();
-    let out = vlamotor(&[
+    let trained = json_ok(&[
         "train-policy",
         &pool,
         "-o",
@@ -294,12 +287,6 @@ fn the_learned_policy_is_trained_from_the_expert_and_records_latents() {
         "--format",
         "json",
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let trained: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert!(
         trained["demonstrations"].as_u64().unwrap() >= 1,
         "{trained}"
@@ -347,7 +334,7 @@ fn the_learned_policy_is_trained_from_the_expert_and_records_latents() {
     // Selection on the records, against the training set the policy was trained on: the
     // picks are record ids, as many as the budget, each once.
     let runs = dir.join("trained").display().to_string();
-    let out = vlamotor(&[
+    let selection = json_ok(&[
         "select",
         &runs,
         "--train",
@@ -361,12 +348,6 @@ fn the_learned_policy_is_trained_from_the_expert_and_records_latents() {
         "--format",
         "json",
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let selection: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     let picked: Vec<&str> = selection["selected"]
         .as_array()
         .unwrap()
@@ -385,7 +366,7 @@ fn the_learned_policy_is_trained_from_the_expert_and_records_latents() {
     );
     // Every strategy compared on the same records: rates and coverage are shares, the
     // deterministic strategies agree with themselves over repeats.
-    let out = vlamotor(&[
+    let eval = json_ok(&[
         "select-eval",
         &runs,
         "--train",
@@ -401,12 +382,6 @@ fn the_learned_policy_is_trained_from_the_expert_and_records_latents() {
         "--format",
         "json",
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let eval: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(eval["pool"], 3);
     assert_eq!(eval["budget"], 2);
     let rows = eval["strategies"].as_array().unwrap();

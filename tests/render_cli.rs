@@ -1,35 +1,16 @@
 //! `vlamotor render` and `vlamotor bench render` run as a user runs them.
 
+mod cli_support;
+
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Command;
+
+use cli_support::{json_ok, vlamotor};
 
 use vlamotor::render::RgbImage;
 
-fn vlamotor(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_vlamotor"))
-        .args(args)
-        .env("NO_COLOR", "1")
-        .output()
-        .expect("run vlamotor")
-}
-
-/// Run with `--format json` among `args`; it must succeed; its stdout parsed.
-fn json_ok(args: &[&str]) -> serde_json::Value {
-    let out = vlamotor(args);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    serde_json::from_slice(&out.stdout).unwrap()
-}
-
 fn temp_dir(name: &str) -> PathBuf {
-    let dir =
-        std::env::temp_dir().join(format!("vlamotor-render-cli-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
+    cli_support::temp_dir("render-cli", name)
 }
 
 fn example(name: &str) -> String {

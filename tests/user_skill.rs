@@ -2,42 +2,18 @@
 //! `examples/user_skill/skills/` is listed, checks, grounds and succeeds in physics through
 //! `--skills DIR`, and a broken copy of it is reported as `invalid-declaration`.
 
+mod cli_support;
+
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+
+use cli_support::{json, stderr, vlamotor};
 
 const SKILLS: &str = "examples/user_skill/skills";
 const PROGRAM: &str = "examples/user_skill/programs/can_on_plate.repair";
 const SCENE: &str = "examples/put_on/coke_can_on_plate.scene.json";
 
-fn vlamotor(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_vlamotor"))
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .args(args)
-        .env("NO_COLOR", "1")
-        .output()
-        .expect("run vlamotor")
-}
-
-fn json(o: &Output) -> serde_json::Value {
-    serde_json::from_slice(&o.stdout).unwrap_or_else(|e| {
-        panic!(
-            "stdout is not JSON ({e}): {}\nstderr: {}",
-            String::from_utf8_lossy(&o.stdout),
-            String::from_utf8_lossy(&o.stderr)
-        )
-    })
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
-
 fn temp_dir(name: &str) -> PathBuf {
-    let dir =
-        std::env::temp_dir().join(format!("vlamotor-user-skill-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
+    cli_support::temp_dir("user-skill", name)
 }
 
 #[test]
