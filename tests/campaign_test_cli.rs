@@ -408,6 +408,26 @@ fn the_learned_policy_is_trained_from_the_expert_and_records_latents() {
     ]);
     assert_eq!(out.status.code(), Some(2));
 
+    // Records of other weights than the dataset's are refused: their latents are another
+    // network's.
+    let embedded = dir.join("embedded").display().to_string();
+    let out = vlamotor(&["select", &embedded, "--train", &dataset, "--budget", "2"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("policy version"));
+    // Two records of one case are refused.
+    let copy = dir.join("trained").join("copy.run.json");
+    let first = std::fs::read_dir(dir.join("trained"))
+        .unwrap()
+        .flatten()
+        .find(|e| e.file_name().to_string_lossy().ends_with(".run.json"))
+        .unwrap()
+        .path();
+    std::fs::copy(&first, &copy).unwrap();
+    let out = vlamotor(&["select", &runs, "--train", &dataset, "--budget", "2"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("two records"));
+    std::fs::remove_file(&copy).unwrap();
+
     // Records without latents (the expert's) cannot be selected from.
     let expert_runs = dir.join("expert").display().to_string();
     let s = summary(&vlamotor(&[

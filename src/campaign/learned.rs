@@ -31,6 +31,8 @@ pub const FEATURES: usize = 24;
 pub const HIDDEN: usize = 64;
 /// Outputs: 6 deltas and the gripper.
 pub const OUTPUTS: usize = 7;
+/// Indices of the task one-hot among the features.
+const TASK_FEATURES: std::ops::Range<usize> = 20..24;
 /// Version of the weights file format.
 pub const WEIGHTS_FORMAT: u32 = 1;
 
@@ -274,6 +276,15 @@ pub fn train(data: &[Sample], options: &TrainOptions) -> Option<(Weights, f32)> 
         }
     }
     std.iter_mut().for_each(|s| *s = s.sqrt().max(1e-3));
+    // A task one-hot column that does not vary (a task missing from the training set, or
+    // the only one) stays as it is: scaled by 1/1e-3 it would saturate every unit on the
+    // task the policy never saw.
+    for i in TASK_FEATURES {
+        if std[i] <= 1e-3 {
+            mean[i] = 0.0;
+            std[i] = 1.0;
+        }
+    }
     let mut rng = SplitMix64::new(options.seed);
     let mut init = |fan_in: usize, len: usize| -> Vec<f32> {
         let scale = (1.0 / fan_in as f32).sqrt();
@@ -436,9 +447,22 @@ impl Policy for LearnedPolicy {
 pub const DATASET_LATENTS: &str = "latents.npy";
 /// See [`DATASET_LATENTS`].
 pub const DATASET_ACTIONS: &str = "actions.npy";
+/// Written last: which weights made the latents, and how many samples there are.
+pub const DATASET_META: &str = "meta.json";
+
+/// `meta.json` of a training dataset.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DatasetMeta {
+    /// [`Weights::fingerprint`] of the network whose latents these are.
+    pub policy_version: String,
+    /// Rows of both arrays.
+    pub samples: usize,
+}
 
 /// Write the training set as test selection reads it (`vlamotor select RUNS --train DS`):
-/// `latents.npy` [N, HIDDEN] and `actions.npy` [N, OUTPUTS], f32, each atomically.
+/// `latents.npy` [N, HIDDEN] and `actions.npy` [N, OUTPUTS], f32, each atomically, then
+/// `meta.json` ([`DatasetMeta`]) last, so a folder whose meta agrees with its arrays is whole.
 pub fn write_dataset(
     dir: &std::path::Path,
     weights: &Weights,
@@ -470,7 +494,12 @@ pub fn write_dataset(
             })
         })?;
     }
-    Ok(())
+    let meta = DatasetMeta {
+        policy_version: weights.fingerprint(),
+        samples: data.len(),
+    };
+    let text = serde_json::to_string_pretty(&meta).unwrap_or_default();
+    crate::fsio::write_atomic(&dir.join(DATASET_META), format!("{text}\n").as_bytes())
 }
 
 /// The expert, watched: the features of every observation it acted on.

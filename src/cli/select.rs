@@ -30,11 +30,11 @@ use super::output::{Outcome, outln, print_json};
 pub struct SelectArgs {
     /// Run records of `vlamotor test` (a folder of `*.run.json` with latents): the candidates
     /// are their first latents and first actions. Needs `--train`.
-    #[arg(value_name = "RUNS", requires = "train", conflicts_with_all = ["train_features", "train_actions", "candidates", "predictions"])]
+    #[arg(value_name = "RUNS", requires = "train", conflicts_with_all = ["train_features", "train_actions", "candidates", "predictions", "tensor"])]
     pub runs: Option<PathBuf>,
     /// The training set of the policy under test: a folder with `latents.npy` and
     /// `actions.npy` (`vlamotor train-policy --dataset DIR`).
-    #[arg(long, value_name = "DS", requires = "runs")]
+    #[arg(long, value_name = "DS", requires = "runs", conflicts_with_all = ["train_features", "train_actions", "candidates", "predictions"])]
     pub train: Option<PathBuf>,
     /// Latents of the training samples, [N, dim] (.npy f32/f16/f64, or safetensors).
     #[arg(long, value_name = "FILE", required_unless_present = "runs")]
@@ -270,7 +270,9 @@ struct RunInputs {
 
 impl RunInputs {
     fn load(runs: &Path, train: &Path) -> Result<RunInputs> {
-        use vlamotor::campaign::learned::{DATASET_ACTIONS, DATASET_LATENTS, target};
+        use vlamotor::campaign::learned::{
+            DATASET_ACTIONS, DATASET_LATENTS, DATASET_META, DatasetMeta, target,
+        };
         use vlamotor::campaign::record::RunRecord;
         let mut records = Vec::new();
         let entries = std::fs::read_dir(runs)
@@ -292,6 +294,13 @@ impl RunInputs {
                 help = "make them with `vlamotor test POOL --policy learned -o RUNS`",
                 "{} holds no run records",
                 runs.display()
+            ));
+        }
+        if let Some(pair) = records.windows(2).find(|w| w[0].id == w[1].id) {
+            return Err(miette::miette!(
+                "{} holds two records of case `{}`: one run per case",
+                runs.display(),
+                pair[0].id
             ));
         }
         let mut latents = Vec::new();
@@ -316,10 +325,41 @@ impl RunInputs {
             latents.extend_from_slice(latent);
             predictions.extend_from_slice(&target(action));
         }
+        let meta_path = train.join(DATASET_META);
+        let meta: DatasetMeta = serde_json::from_str(&fsio::read_text(&meta_path, 1 << 20)?)
+            .map_err(|e| {
+                miette::miette!(
+                    help = "write the dataset with `vlamotor train-policy POOL -o W --dataset DS`",
+                    "{}: not a dataset description: {e}",
+                    meta_path.display()
+                )
+            })?;
+        if let Some(r) = records
+            .iter()
+            .find(|r| r.policy_version != meta.policy_version)
+        {
+            return Err(miette::miette!(
+                help = "test with the weights the dataset was written with: `vlamotor test POOL --policy learned --weights W`",
+                "record `{}` is of policy version {}, but {} holds the latents of {}",
+                r.id,
+                r.policy_version,
+                train.display(),
+                meta.policy_version
+            ));
+        }
         let latents_path = train.join(DATASET_LATENTS);
         let actions_path = train.join(DATASET_ACTIONS);
         let train_file = ArrayFile::open(&latents_path, None)?;
         let (train_actions, action_dim) = ArrayFile::open(&actions_path, None)?.vectors()?;
+        let rows = train_file.shape().first().copied().unwrap_or(0);
+        if rows != meta.samples || train_actions.len() != meta.samples * action_dim {
+            return Err(miette::miette!(
+                help = "write the dataset again with `vlamotor train-policy … --dataset DS`",
+                "{} is incomplete: meta.json says {} samples, the arrays disagree",
+                train.display(),
+                meta.samples
+            ));
+        }
         Ok(RunInputs {
             records,
             latents,
@@ -475,6 +515,16 @@ pub fn eval(args: SelectEvalArgs) -> Result<Outcome> {
     let inputs = RunInputs::load(&args.runs, &args.train)?;
     let (train, candidates) = inputs.samples()?;
     let records = &inputs.records;
+    if let Some(r) = records
+        .iter()
+        .find(|r| r.steps > 0 && r.tcp_path.is_empty())
+    {
+        return Err(miette::miette!(
+            help = "run the pool again with `vlamotor test` (records now keep the TCP path)",
+            "record `{}` has no TCP path, so coverage cannot be scored",
+            r.id
+        ));
+    }
     let cells: Vec<_> = records.iter().map(coverage_cells).collect();
     let all_cells: std::collections::BTreeSet<_> = cells.iter().flatten().copied().collect();
     let pool_failures = records.iter().filter(|r| !r.success_final).count();

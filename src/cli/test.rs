@@ -293,6 +293,8 @@ fn finished(path: &Path, policy: &dyn Policy, digest: &str, horizon: usize) -> O
             && r.policy_version == policy.version()
             && r.scene_digest == digest
             && r.steps == horizon
+            // Records from before the TCP path was kept cannot be scored for coverage.
+            && (r.steps == 0 || !r.tcp_path.is_empty())
     })
 }
 
