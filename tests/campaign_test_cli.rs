@@ -35,6 +35,24 @@ fn summary(out: &Output) -> serde_json::Value {
     v
 }
 
+/// `vlamotor test POOL --policy expert -o RUNS --horizon H EXTRA… --format json`, summarised.
+fn test_expert(pool: &str, runs: &str, horizon: &str, extra: &[&str]) -> serde_json::Value {
+    let mut args = vec![
+        "test",
+        pool,
+        "--policy",
+        "expert",
+        "-o",
+        runs,
+        "--horizon",
+        horizon,
+        "--format",
+        "json",
+    ];
+    args.extend_from_slice(extra);
+    summary(&vlamotor(&args))
+}
+
 #[test]
 fn a_pool_is_tested_case_by_case_resumably_and_in_shards() {
     let dir = temp_dir("pool");
@@ -60,18 +78,7 @@ fn a_pool_is_tested_case_by_case_resumably_and_in_shards() {
 
     let runs = dir.join("runs");
     let runs_arg = runs.display().to_string();
-    let first = summary(&vlamotor(&[
-        "test",
-        &pool,
-        "--policy",
-        "expert",
-        "-o",
-        &runs_arg,
-        "--horizon",
-        "60",
-        "--format",
-        "json",
-    ]));
+    let first = test_expert(&pool, &runs_arg, "60", &[]);
     assert_eq!(first["cases"], 8);
     assert_eq!(first["resumed"], 0);
     let done = records(&runs);
@@ -89,70 +96,22 @@ fn a_pool_is_tested_case_by_case_resumably_and_in_shards() {
     assert!(successes > 0, "the expert solves some cases");
 
     // Run again: every case is resumed from its record, nothing reruns.
-    let again = summary(&vlamotor(&[
-        "test",
-        &pool,
-        "--policy",
-        "expert",
-        "-o",
-        &runs_arg,
-        "--horizon",
-        "60",
-        "--format",
-        "json",
-    ]));
+    let again = test_expert(&pool, &runs_arg, "60", &[]);
     assert_eq!(again["resumed"], 8);
     assert_eq!(again["success_final"], first["success_final"]);
 
     // Another horizon is another test: nothing is resumed.
-    let other = summary(&vlamotor(&[
-        "test",
-        &pool,
-        "--policy",
-        "expert",
-        "-o",
-        &runs_arg,
-        "--horizon",
-        "5",
-        "--shard",
-        "1/4",
-        "--format",
-        "json",
-    ]));
+    let other = test_expert(&pool, &runs_arg, "5", &["--shard", "1/4"]);
     assert_eq!(other["resumed"], 0);
     assert_eq!(other["cases"], 2);
-    let _ = summary(&vlamotor(&[
-        "test",
-        &pool,
-        "--policy",
-        "expert",
-        "-o",
-        &runs_arg,
-        "--horizon",
-        "60",
-        "--format",
-        "json",
-    ]));
+    let _ = test_expert(&pool, &runs_arg, "60", &[]);
 
     // Two shards cover the pool exactly once, with the same verdicts.
     let sharded = dir.join("sharded");
     let sharded_arg = sharded.display().to_string();
     let mut cases = 0;
     for shard in ["1/2", "2/2"] {
-        let s = summary(&vlamotor(&[
-            "test",
-            &pool,
-            "--policy",
-            "expert",
-            "-o",
-            &sharded_arg,
-            "--shard",
-            shard,
-            "--horizon",
-            "60",
-            "--format",
-            "json",
-        ]));
+        let s = test_expert(&pool, &sharded_arg, "60", &["--shard", shard]);
         assert_eq!(s["resumed"], 0, "{shard}");
         cases += s["cases"].as_u64().unwrap();
     }
@@ -430,18 +389,7 @@ fn the_learned_policy_is_trained_from_the_expert_and_records_latents() {
 
     // Records without latents (the expert's) cannot be selected from.
     let expert_runs = dir.join("expert").display().to_string();
-    let s = summary(&vlamotor(&[
-        "test",
-        &pool,
-        "--policy",
-        "expert",
-        "-o",
-        &expert_runs,
-        "--horizon",
-        "10",
-        "--format",
-        "json",
-    ]));
+    let s = test_expert(&pool, &expert_runs, "10", &[]);
     assert_eq!(s["cases"], 3);
     let out = vlamotor(&["select", &expert_runs, "--train", &dataset, "--budget", "2"]);
     assert_eq!(out.status.code(), Some(2));

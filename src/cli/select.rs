@@ -78,6 +78,19 @@ pub struct SelectArgs {
     pub params: ParamArgs,
 }
 
+impl SelectArgs {
+    /// The library's request these arguments make.
+    fn request(&self) -> Request {
+        Request {
+            strategy: self.strategy.into(),
+            budget: self.budget,
+            params: self.params.params(),
+            seed: self.seed,
+            threads: self.threads,
+        }
+    }
+}
+
 /// The hyper-parameters of Algorithm 1 on the command line.
 #[derive(Debug, Args)]
 pub struct ParamArgs {
@@ -216,13 +229,7 @@ pub fn run(args: SelectArgs) -> Result<Outcome> {
     };
     let load = started.elapsed();
 
-    let request = Request {
-        strategy: args.strategy.into(),
-        budget: args.budget,
-        params: args.params.params(),
-        seed: args.seed,
-        threads: args.threads,
-    };
+    let request = args.request();
     let selection = select::select(&train, &candidates, &request)?;
     let [train_features, train_actions, candidates, predictions] =
         paths.map(|p| p.display().to_string());
@@ -405,13 +412,7 @@ fn run_on_records(args: &SelectArgs, runs: &Path, train: &Path) -> Result<Outcom
     let inputs = RunInputs::load(runs, train)?;
     let (train_samples, candidates) = inputs.samples()?;
     let load = started.elapsed();
-    let request = Request {
-        strategy: args.strategy.into(),
-        budget: args.budget,
-        params: args.params.params(),
-        seed: args.seed,
-        threads: args.threads,
-    };
+    let request = args.request();
     let selection = select::select(&train_samples, &candidates, &request)?;
     let files = Inputs {
         train_features: inputs.latents_path.display().to_string(),
