@@ -9,6 +9,7 @@
 // in every `Result` would only add noise.
 #![allow(clippy::result_large_err)]
 
+pub mod agent;
 pub mod campaign;
 pub mod check;
 pub mod diag;

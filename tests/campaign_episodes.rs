@@ -34,7 +34,7 @@ fn the_expert_solves_every_example_task() {
             episode.report.predicates, episode.steps, episode.ik_failures
         );
         assert_eq!(episode.ik_failures, 0, "{path}");
-        assert_eq!(episode.actions.len(), episode.steps);
+        assert_eq!(episode.trace.actions.len(), episode.steps);
     }
 }
 
@@ -59,7 +59,15 @@ impl Policy for Idle {
 #[test]
 fn doing_nothing_fails_and_is_recorded() {
     let s = scene("examples/pick_up/cube.scene.json");
-    let episode = run_episode(&s, &mut Idle, &EpisodeOptions { horizon: Some(12) }).unwrap();
+    let episode = run_episode(
+        &s,
+        &mut Idle,
+        &EpisodeOptions {
+            horizon: Some(12),
+            ..EpisodeOptions::default()
+        },
+    )
+    .unwrap();
     assert!(!episode.report.success_final && !episode.report.success_any);
     assert_eq!(episode.steps, 12);
     assert!(

@@ -140,8 +140,8 @@ fn can_cube_and_sphere_are_lifted_10_cm_and_held_1_s_without_slipping() {
             "task pick_up(thing)\nmove_to_pregrasp(thing)\nretry_grasp(thing, lift: 10 cm)\nstabilize_grasp(thing, settle: 1 s)\n",
             &one_object(kind, yaw),
             &RunOptions {
-                from_state: None,
                 record_period: Some(1.0 / 60.0),
+                ..RunOptions::default()
             },
         );
         assert!(r.success, "{kind}: {:?}", r.feedback);
@@ -270,8 +270,8 @@ fn a_recording_reads_back_as_mcap() {
         &scene,
         &registry,
         &RunOptions {
-            from_state: None,
             record_period: Some(1.0 / 30.0),
+            ..RunOptions::default()
         },
     )
     .unwrap();

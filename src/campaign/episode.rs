@@ -13,6 +13,7 @@
 use nalgebra::{Translation3, UnitQuaternion, Vector3};
 use serde::Serialize;
 
+use super::trace::EpisodeTrace;
 use crate::robot::{Ik, IkOptions, JointConfig, Pose, Robot};
 use crate::scene::{Scene, TaskSpec};
 use crate::sim::tasks::{Checker, TaskReport};
@@ -136,6 +137,10 @@ pub enum EpisodeError {
 pub struct EpisodeOptions {
     /// Control steps (default: [`default_horizon`] of the task).
     pub horizon: Option<usize>,
+    /// Start from this saved world instead of the scene's settled start (a repair's
+    /// trajectory replays from the failure it repairs). The task checker then judges from
+    /// this state: "lifted" and "moved" are measured from where things are in it.
+    pub from_state: Option<SimState>,
 }
 
 /// A finished episode.
@@ -153,15 +158,14 @@ pub struct Episode {
     pub duration_s: f64,
     /// Control steps whose target pose had no IK solution (the arm held still).
     pub ik_failures: usize,
-    /// The actions as executed (after clipping), one per control step.
-    pub actions: Vec<Action>,
     /// The latent at the first observation, when the policy gives one.
     pub first_latent: Option<Vec<f32>>,
     /// The TCP position after every control step, metres (what trajectory coverage counts).
     pub tcp_path: Vec<[f32; 3]>,
-    /// The world at the end (for `--from-state` repairs).
+    /// The world at every control step, the start and the end (`trace.final_state` is what
+    /// a repair starts from).
     #[serde(skip)]
-    pub final_state: SimState,
+    pub trace: EpisodeTrace,
 }
 
 /// Proprioception of `world` (see [`Observation::state`]).
@@ -230,9 +234,16 @@ pub fn run_episode(
 ) -> Result<Episode, EpisodeError> {
     let task = scene.task.clone().ok_or(EpisodeError::NoTask)?;
     let robot = Robot::panda();
-    let mut world = World::new(scene, &robot, WorldOptions::default())?;
-    world.settle(SETTLE_TIME);
+    let mut world = match &options.from_state {
+        Some(state) => World::from_state(scene, &robot, WorldOptions::default(), state)?,
+        None => {
+            let mut world = World::new(scene, &robot, WorldOptions::default())?;
+            world.settle(SETTLE_TIME);
+            world
+        }
+    };
     let _ = world.take_events();
+    let mut trace = EpisodeTrace::start(scene, &world, CONTROL_RATE);
     let start = world.time();
     let mut checker = Checker::new(&task, &world.task_snapshot())
         .map_err(|e| EpisodeError::Task(e.to_string()))?;
@@ -248,7 +259,6 @@ pub fn run_episode(
         .horizon
         .unwrap_or_else(|| default_horizon(task.kind));
     let substeps = (1.0 / (CONTROL_RATE * world.dt())).round().max(1.0) as usize;
-    let mut actions = Vec::with_capacity(horizon);
     let mut tcp_path = Vec::with_capacity(horizon);
     let mut first_latent = None;
     let mut ik_failures = 0;
@@ -285,10 +295,11 @@ pub fn run_episode(
             world.step();
         }
         checker.update(&world.task_snapshot());
-        actions.push(action);
+        trace.push(action, &world);
         let t = world.ee_pose().translation.vector;
         tcp_path.push([t.x as f32, t.y as f32, t.z as f32]);
     }
+    trace.finish(&world);
     Ok(Episode {
         policy: policy.name().to_string(),
         policy_version: policy.version().to_string(),
@@ -296,10 +307,9 @@ pub fn run_episode(
         steps: horizon,
         duration_s: ((world.time() - start) * 1e4).round() / 1e4,
         ik_failures,
-        actions,
         first_latent,
         tcp_path,
-        final_state: world.snapshot(),
+        trace,
     })
 }
 

@@ -551,7 +551,7 @@ pub fn demonstrate(
         watched
             .seen
             .into_iter()
-            .zip(episode.actions.iter().map(target))
+            .zip(episode.trace.actions.iter().map(target))
             .collect(),
     ))
 }

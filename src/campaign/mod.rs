@@ -14,6 +14,7 @@ pub mod expert;
 pub mod generate;
 pub mod learned;
 pub mod record;
+pub mod trace;
 
 pub use generate::{
     GENERATOR_VERSION, GenerateError, GenerateRequest, GeneratedScene, IndexEntry, IndexParams,

@@ -54,6 +54,21 @@ pub struct RunRecord {
     /// The TCP position after every control step, metres, rounded to 0.1 mm.
     #[serde(default)]
     pub tcp_path: Vec<[f32; 3]>,
+    /// The episode's trace beside the record ([`episode_file`]): the world at every
+    /// control step and the final simulator state, which a repair starts from. `null` in
+    /// records written before traces were kept.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub episode: Option<String>,
+}
+
+/// The file name of case `id`'s episode trace, beside its record.
+pub fn episode_file(id: &str) -> String {
+    format!("{id}.episode.json")
+}
+
+/// The file name of case `id`'s run record.
+pub fn record_file(id: &str) -> String {
+    format!("{id}.run.json")
 }
 
 /// Version of the trajectory-coverage definition ([`coverage_cells`]).
@@ -113,13 +128,14 @@ impl RunRecord {
             steps: episode.steps,
             duration_s: episode.duration_s,
             ik_failures: episode.ik_failures,
-            first_action: episode.actions.first().copied(),
+            first_action: episode.trace.actions.first().copied(),
             first_latent: episode.first_latent.clone(),
             tcp_path: episode
                 .tcp_path
                 .iter()
                 .map(|p| p.map(|v| (v * 1e4).round() / 1e4))
                 .collect(),
+            episode: Some(episode_file(id)),
         }
     }
 
@@ -134,6 +150,95 @@ impl RunRecord {
         }
         Ok(record)
     }
+}
+
+/// What a runs folder holds: `RUNS/campaign.json`, written by `vlamotor test` before its
+/// first record, so a report knows how many cases the campaign has.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CampaignInfo {
+    /// Must be [`RECORD_FORMAT`].
+    pub format: u32,
+    /// The pool, as the command line named it.
+    pub pool: String,
+    /// Cases in the pool (all shards).
+    pub pool_cases: usize,
+    /// The policy under test.
+    pub policy: String,
+    /// Its version.
+    pub policy_version: String,
+}
+
+/// The file name of a runs folder's [`CampaignInfo`].
+pub const CAMPAIGN_FILE: &str = "campaign.json";
+
+/// Largest run record read.
+pub const MAX_RECORD_BYTES: u64 = 64 << 20;
+
+/// Why a folder of run records could not be read.
+#[derive(Debug, thiserror::Error, miette::Diagnostic)]
+pub enum RunFolderError {
+    /// The folder cannot be listed.
+    #[error("cannot read the runs folder {path}: {message}")]
+    #[diagnostic(code(campaign::runs_folder))]
+    Unreadable {
+        /// The folder.
+        path: String,
+        /// What the system said.
+        message: String,
+    },
+    /// A file is not a run record.
+    #[error("{path}: not a run record: {message}")]
+    #[diagnostic(
+        code(campaign::bad_record),
+        help("run the campaign again with `vlamotor test`, or remove the file")
+    )]
+    BadRecord {
+        /// The file.
+        path: String,
+        /// Why.
+        message: String,
+    },
+    /// Two records of one case.
+    #[error("{path} holds two records of case `{id}`: one run per case")]
+    #[diagnostic(code(campaign::duplicate_record))]
+    Duplicate {
+        /// The folder.
+        path: String,
+        /// The case.
+        id: String,
+    },
+}
+
+/// Every run record (`*.run.json`) in `dir`, sorted by id (so nothing depends on the file
+/// system's listing order); two records of one case are refused.
+pub fn read_run_folder(dir: &std::path::Path) -> Result<Vec<RunRecord>, RunFolderError> {
+    let entries = std::fs::read_dir(dir).map_err(|e| RunFolderError::Unreadable {
+        path: dir.display().to_string(),
+        message: e.to_string(),
+    })?;
+    let mut records = Vec::new();
+    for entry in entries.flatten() {
+        let path = entry.path();
+        if !path.to_string_lossy().ends_with(".run.json") {
+            continue;
+        }
+        let bad = |message: String| RunFolderError::BadRecord {
+            path: path.display().to_string(),
+            message,
+        };
+        let text =
+            crate::fsio::read_text(&path, MAX_RECORD_BYTES).map_err(|e| bad(e.to_string()))?;
+        records.push(RunRecord::from_json_str(&text).map_err(bad)?);
+    }
+    records.sort_by(|a, b| a.id.cmp(&b.id));
+    if let Some(pair) = records.windows(2).find(|w| w[0].id == w[1].id) {
+        return Err(RunFolderError::Duplicate {
+            path: dir.display().to_string(),
+            id: pair[0].id.clone(),
+        });
+    }
+    Ok(records)
 }
 
 /// A stable fingerprint of a scene file's text: 64-bit FNV-1a, in hex. Not cryptographic;

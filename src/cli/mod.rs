@@ -11,6 +11,7 @@ pub mod ground;
 pub mod output;
 pub mod plan;
 pub mod render;
+pub mod repair;
 pub mod robot;
 pub mod run;
 pub mod select;
@@ -62,6 +63,13 @@ pub enum Command {
     Plan(plan::PlanArgs),
     /// Render RGB, depth and segmentation images of a scene.
     Render(render::RenderArgs),
+    /// Repair the failures of a campaign: abstract, plan, check, simulate, retry; keep the
+    /// repaired trajectories in the policy's action space.
+    Repair(repair::RepairArgs),
+    /// The failure abstraction of one run record: causes, state changes, subgoals, state.
+    Abstract(repair::AbstractArgs),
+    /// Summarise a runs folder or a repairs folder.
+    Report(repair::ReportArgs),
     /// Choose the test budget from a candidate pool by distance-aware uncertainty.
     Select(select::SelectArgs),
     /// Compare selection strategies on a pool where every candidate has been run.

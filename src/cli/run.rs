@@ -32,6 +32,10 @@ pub struct RunArgs {
     /// Start from a saved simulator state (the end of a failed episode) instead of the scene.
     #[arg(long, value_name = "STATE")]
     pub from_state: Option<PathBuf>,
+    /// The object the hand holds in the `--from-state` world: the program is checked as
+    /// starting with it in the hand, and the run carries it from there.
+    #[arg(long, value_name = "OBJ", requires = "from_state")]
+    pub holding: Option<String>,
     /// Write the simulator state at the end, to continue from with `--from-state`.
     #[arg(long, value_name = "FILE")]
     pub save_state: Option<PathBuf>,
@@ -88,7 +92,7 @@ pub fn run(args: RunArgs) -> Result<Outcome> {
     let options = CheckOptions {
         scene: Some(&scene),
         task: None,
-        holding: None,
+        holding: args.holding.as_deref(),
     };
     let program = load_checked_program(&args.program, &registry, &options)?;
     if args.sheet.is_some() {
@@ -115,6 +119,7 @@ pub fn run(args: RunArgs) -> Result<Outcome> {
         &RunOptions {
             from_state,
             record_period: sample_rate.map(|r| 1.0 / r),
+            holding: args.holding.clone(),
         },
     )?;
     // The end state first, and the report whatever happens to the pictures: the run is not

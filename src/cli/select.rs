@@ -257,9 +257,6 @@ fn finish(args: &SelectArgs, report: &Report) -> Result<Outcome> {
     Ok(Outcome::Ok)
 }
 
-/// Largest run record read.
-const MAX_RECORD_BYTES: u64 = 64 << 20;
-
 /// What selection on run records reads: the records (sorted by id), their first latents and
 /// actions, and the training set of the policy.
 struct RunInputs {
@@ -280,34 +277,12 @@ impl RunInputs {
         use vlamotor::campaign::learned::{
             DATASET_ACTIONS, DATASET_LATENTS, DATASET_META, DatasetMeta, target,
         };
-        use vlamotor::campaign::record::RunRecord;
-        let mut records = Vec::new();
-        let entries = std::fs::read_dir(runs)
-            .map_err(|e| miette::miette!("cannot read the runs folder {}: {e}", runs.display()))?;
-        for entry in entries.flatten() {
-            let path = entry.path();
-            if !path.to_string_lossy().ends_with(".run.json") {
-                continue;
-            }
-            let text = fsio::read_text(&path, MAX_RECORD_BYTES)?;
-            let record = RunRecord::from_json_str(&text)
-                .map_err(|e| miette::miette!("{}: not a run record: {e}", path.display()))?;
-            records.push(record);
-        }
-        // Selection order must not depend on the file system's listing order.
-        records.sort_by(|a, b| a.id.cmp(&b.id));
+        let records = vlamotor::campaign::record::read_run_folder(runs)?;
         if records.is_empty() {
             return Err(miette::miette!(
                 help = "make them with `vlamotor test POOL --policy learned -o RUNS`",
                 "{} holds no run records",
                 runs.display()
-            ));
-        }
-        if let Some(pair) = records.windows(2).find(|w| w[0].id == w[1].id) {
-            return Err(miette::miette!(
-                "{} holds two records of case `{}`: one run per case",
-                runs.display(),
-                pair[0].id
             ));
         }
         let mut latents = Vec::new();

@@ -31,24 +31,7 @@ pub fn list(args: SkillsListArgs) -> Result<Outcome> {
         Format::Json => print_json(&registry_json(&registry))?,
         Format::Human => {
             for def in registry.iter() {
-                let params: Vec<String> = def
-                    .params
-                    .iter()
-                    .map(|p| {
-                        let mut s = format!("{}: {}", p.name, p.ty);
-                        if p.optional {
-                            s.push('?');
-                        }
-                        if let Some(d) = &p.default {
-                            s.push_str(&format!(" = {d}"));
-                        }
-                        if let Some(r) = p.range {
-                            s.push_str(&format!(" in {}", r.describe_human(p.ty.dimension())));
-                        }
-                        s
-                    })
-                    .collect();
-                outln!("{}({})", def.name, params.join(", "));
+                outln!("{}", def.signature());
                 outln!(
                     "    {} · covers {} · {}",
                     def.category.as_str(),

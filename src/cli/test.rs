@@ -15,7 +15,10 @@ use serde::Serialize;
 use vlamotor::campaign::episode::{EpisodeOptions, Policy, default_horizon, run_episode};
 use vlamotor::campaign::expert::ScriptedExpert;
 use vlamotor::campaign::learned::{LearnedPolicy, builtin_weights};
-use vlamotor::campaign::record::{RunRecord, scene_digest};
+use vlamotor::campaign::record::{
+    CAMPAIGN_FILE, CampaignInfo, MAX_RECORD_BYTES, RECORD_FORMAT, RunRecord, episode_file,
+    record_file, scene_digest,
+};
 use vlamotor::fsio;
 use vlamotor::scene::{MAX_SCENE_BYTES, Scene};
 use vlamotor::task::TaskKind;
@@ -23,9 +26,6 @@ use vlamotor::task::TaskKind;
 use super::Format;
 use super::generate::{INDEX_FILE, read_index};
 use super::output::{Outcome, outln, print_json};
-
-/// Largest run record read back when resuming.
-const MAX_RECORD_BYTES: u64 = 64 << 20;
 
 /// Largest weights file read.
 const MAX_WEIGHTS_BYTES: u64 = 64 << 20;
@@ -78,7 +78,8 @@ pub struct Shard {
     pub count: usize,
 }
 
-fn parse_shard(text: &str) -> Result<Shard, String> {
+/// Parse `K/N`.
+pub fn parse_shard(text: &str) -> Result<Shard, String> {
     let bad = || format!("`{text}` is not a shard: write K/N with 1 ≤ K ≤ N ≤ {MAX_SHARDS}");
     let (k, n) = text.split_once('/').ok_or_else(bad)?;
     let (index, count): (usize, usize) = (
@@ -154,6 +155,7 @@ pub fn run(args: TestArgs) -> Result<Outcome> {
     };
     let options = EpisodeOptions {
         horizon: args.horizon.map(|h| h as usize),
+        ..EpisodeOptions::default()
     };
     let bar = ProgressBar::new(cases.len() as u64);
     bar.set_style(
@@ -194,8 +196,20 @@ pub fn run(args: TestArgs) -> Result<Outcome> {
             case.file
         ));
     }
+    let info = CampaignInfo {
+        format: RECORD_FORMAT,
+        pool: args.pool.display().to_string(),
+        pool_cases: index.cases.len(),
+        policy: policy.name().to_string(),
+        policy_version: policy.version().to_string(),
+    };
+    let info_text = serde_json::to_string_pretty(&info).into_diagnostic()?;
+    fsio::write_atomic(
+        &args.output.join(CAMPAIGN_FILE),
+        format!("{info_text}\n").as_bytes(),
+    )?;
     for case in cases {
-        let path = args.output.join(format!("{}.run.json", case.id));
+        let path = args.output.join(record_file(&case.id));
         let scene_path = args.pool.join(&case.file);
         let text = fsio::read_text(&scene_path, MAX_SCENE_BYTES)?;
         let digest = scene_digest(&text);
@@ -220,7 +234,7 @@ pub fn run(args: TestArgs) -> Result<Outcome> {
         let horizon = options
             .horizon
             .unwrap_or_else(|| default_horizon(task.kind));
-        if let Some(done) = finished(&path, policy.as_ref(), &digest, horizon) {
+        if let Some(done) = finished(&args.output, &path, policy.as_ref(), &digest, horizon) {
             resumed += 1;
             records.push(done);
             bar.inc(1);
@@ -229,6 +243,11 @@ pub fn run(args: TestArgs) -> Result<Outcome> {
         let episode = run_episode(&scene, policy.as_mut(), &options)
             .map_err(|e| miette!("case {} ({}): {e}", case.id, scene_path.display()))?;
         let record = RunRecord::new(&case.id, &case.file, &digest, &instruction, &episode);
+        // The trace first: a record on disk always has its trace beside it.
+        fsio::write_atomic(
+            &args.output.join(episode_file(&case.id)),
+            episode.trace.to_json_string().as_bytes(),
+        )?;
         let text = serde_json::to_string_pretty(&record).into_diagnostic()?;
         fsio::write_atomic(&path, format!("{text}\n").as_bytes())?;
         bar.set_message(format!(
@@ -275,7 +294,7 @@ pub fn run(args: TestArgs) -> Result<Outcome> {
 }
 
 /// A single file name of letters, digits, `_`, `-` and `.`, not starting with a dot.
-fn is_plain_name(name: &str) -> bool {
+pub fn is_plain_name(name: &str) -> bool {
     !name.is_empty()
         && !name.starts_with('.')
         && name.len() <= 255
@@ -285,10 +304,19 @@ fn is_plain_name(name: &str) -> bool {
 }
 
 /// The record at `path`, if it is a finished run of this policy, for this many steps, on
-/// the scene with this digest.
-fn finished(path: &Path, policy: &dyn Policy, digest: &str, horizon: usize) -> Option<RunRecord> {
+/// the scene with this digest, with its episode trace in `runs`.
+fn finished(
+    runs: &Path,
+    path: &Path,
+    policy: &dyn Policy,
+    digest: &str,
+    horizon: usize,
+) -> Option<RunRecord> {
     let text = fsio::read_text(path, MAX_RECORD_BYTES).ok()?;
     RunRecord::from_json_str(&text).ok().filter(|r| {
+        // Records from before traces were kept cannot be repaired: run them again.
+        r.episode.as_ref().is_some_and(|e| *e == episode_file(&r.id) && runs.join(e).is_file())
+            &&
         r.policy == policy.name()
             && r.policy_version == policy.version()
             && r.scene_digest == digest

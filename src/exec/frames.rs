@@ -278,6 +278,7 @@ mod tests {
             time,
             joints: crate::scene::READY_JOINTS.to_vec(),
             gripper: 0.08,
+            gripper_command: 0.08,
             ee_position: [0.0; 3],
             ee_quaternion: [0.0, 0.0, 0.0, 1.0],
             objects: Vec::new(),

@@ -36,6 +36,8 @@ pub struct Sample {
     pub joints: Vec<f64>,
     /// Gripper opening.
     pub gripper: f64,
+    /// The opening the gripper is commanded to (0 while closing on an object).
+    pub gripper_command: f64,
     /// End-effector pose.
     pub ee_position: [f64; 3],
     /// End-effector orientation [x, y, z, w].
@@ -129,6 +131,20 @@ impl PhysicsBackend {
         &self.world
     }
 
+    /// Take object `id` as held from now on, as if the hand had just grasped it (a run
+    /// that continues an episode which ended with the object in the hand). `false`, and
+    /// nothing changes, when the pads do not hold it.
+    pub fn assume_held(&mut self, id: &str) -> bool {
+        let tcp = self.world.ee_pose();
+        match self.object_pose(id) {
+            Some(pose) if self.world.grasped(id) => {
+                self.held = Some((id.to_string(), tcp.inv_mul(&pose)));
+                true
+            }
+            _ => false,
+        }
+    }
+
     /// The checker's verdict so far.
     pub fn report(&self) -> Option<&TaskReport> {
         self.checker.as_ref().map(Checker::report)
@@ -166,6 +182,7 @@ impl PhysicsBackend {
                 time: t,
                 joints: self.world.arm_joints().to_vec(),
                 gripper: self.world.gripper_width(),
+                gripper_command: self.world.gripper().target,
                 ee_position: [ee.translation.x, ee.translation.y, ee.translation.z],
                 ee_quaternion: [q.x, q.y, q.z, q.w],
                 objects: self

@@ -26,6 +26,10 @@ pub struct RunOptions {
     pub from_state: Option<SimState>,
     /// Keep a sample of the world every so many seconds (for recordings).
     pub record_period: Option<f64>,
+    /// The object the hand holds at the start (a run from a saved state that ended with it
+    /// in the hand): the interpreter and the grasp watch take it as held. Ignored when the
+    /// pads do not hold it in the starting world.
+    pub holding: Option<String>,
 }
 
 /// How far the world is from the goal, in numbers a model can act on.
@@ -217,7 +221,11 @@ pub fn run_program_timed(
     let checker = task
         .as_ref()
         .and_then(|t| Checker::new(t, &world.task_snapshot()).ok());
-    let backend = PhysicsBackend::new(world, checker, options.record_period);
+    let mut backend = PhysicsBackend::new(world, checker, options.record_period);
+    let held = options
+        .holding
+        .as_deref()
+        .filter(|id| backend.assume_held(id));
     // The belief starts from what perception would report after settling.
     let mut belief_scene = scene.clone();
     for o in &mut belief_scene.objects {
@@ -233,6 +241,12 @@ pub fn run_program_timed(
     let interpreting = Instant::now();
     let mut interpreter = Interpreter::new(registry, scene, robot, backend);
     interpreter.belief = Belief::from_scene(&belief_scene);
+    if let Some(id) = held
+        && let Some(o) = interpreter.belief.objects.get(id)
+    {
+        let tcp = interpreter.backend.inner.world().ee_pose();
+        interpreter.belief.held = Some((id.to_string(), o.pose().inv_mul(&tcp)));
+    }
     let trace = interpreter.run(program);
     let mut timed = interpreter.backend;
     timings.ground = interpreting.elapsed().saturating_sub(timed.spent);

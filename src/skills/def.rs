@@ -224,4 +224,27 @@ impl SkillDef {
     pub fn summary(&self) -> &str {
         self.doc.lines().next().unwrap_or("")
     }
+
+    /// The signature as people and models read it:
+    /// `name(param: type? = default in lo..hi, …)`.
+    pub fn signature(&self) -> String {
+        let params: Vec<String> = self
+            .params
+            .iter()
+            .map(|p| {
+                let mut s = format!("{}: {}", p.name, p.ty);
+                if p.optional {
+                    s.push('?');
+                }
+                if let Some(d) = &p.default {
+                    s.push_str(&format!(" = {d}"));
+                }
+                if let Some(r) = p.range {
+                    s.push_str(&format!(" in {}", r.describe_human(p.ty.dimension())));
+                }
+                s
+            })
+            .collect();
+        format!("{}({})", self.name, params.join(", "))
+    }
 }

@@ -1,0 +1,213 @@
+//! Episode traces: the world at every control step of an episode, compactly, so that later
+//! stages (failure abstraction, repair from the final state, training data) can read what
+//! happened without running it again.
+//!
+//! A trace is the sidecar `RUNS/<id>.episode.json` of a run record, and the form repaired
+//! trajectories and expert demonstrations take too: one kind of episode for `test`, `repair`
+//! and training. Numbers are rounded to 0.01 mm / 1e-5 rad so files stay small and stable.
+
+use serde::{Deserialize, Serialize};
+
+use super::episode::Action;
+use crate::scene::Scene;
+use crate::sim::{SimState, World};
+
+/// Version of the [`EpisodeTrace`] format.
+pub const TRACE_FORMAT: u32 = 1;
+
+/// The world at one control step (before the step's action, or after the last one).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TraceFrame {
+    /// Simulated time, seconds.
+    pub time: f64,
+    /// Arm joints, radians, base first.
+    pub joints: Vec<f64>,
+    /// Gripper opening, metres.
+    pub gripper: f64,
+    /// TCP position (x, y, z, metres) and orientation ([x, y, z, w]).
+    pub tcp: [f64; 7],
+    /// Every object's position and orientation, in the order of [`EpisodeTrace::objects`].
+    pub objects: Vec<[f64; 7]>,
+    /// Indices of the objects some finger pad touches.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub pad_contacts: Vec<usize>,
+    /// Indices of the objects both pads touch (held).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub grasped: Vec<usize>,
+    /// Indices of the objects a robot link other than the pads touches.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub arm_contacts: Vec<usize>,
+}
+
+/// An episode at the control rate: `frames[k]` is the world before action `k`, and the last
+/// frame the world after the last action (`frames.len() == actions.len() + 1`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EpisodeTrace {
+    /// Must be [`TRACE_FORMAT`].
+    pub format: u32,
+    /// Control steps per second.
+    pub rate_hz: f64,
+    /// The scene the episode ran in (so a trace is read, repaired and rendered on its own).
+    pub scene: Scene,
+    /// Object ids, scene order.
+    pub objects: Vec<String>,
+    /// One frame per control step, and one after the last.
+    pub frames: Vec<TraceFrame>,
+    /// The actions as executed (after clipping).
+    pub actions: Vec<Action>,
+    /// The world at the start, to replay the episode from.
+    pub start_state: SimState,
+    /// The world at the end, to continue from (a repair starts here).
+    pub final_state: SimState,
+}
+
+fn round5(v: f64) -> f64 {
+    let r = (v * 1e5).round() / 1e5;
+    if r == 0.0 { 0.0 } else { r }
+}
+
+/// The frame of `world` now.
+pub fn frame(world: &World) -> TraceFrame {
+    let tcp = world.ee_pose();
+    let t = tcp.translation.vector;
+    let q = tcp.rotation.into_inner().coords;
+    let ids: Vec<&str> = world.object_ids().collect();
+    let mut pad_contacts = Vec::new();
+    let mut grasped = Vec::new();
+    for (i, id) in ids.iter().enumerate() {
+        match world.fingers_touching(id) {
+            (true, true) => {
+                pad_contacts.push(i);
+                grasped.push(i);
+            }
+            (false, false) => {}
+            _ => pad_contacts.push(i),
+        }
+    }
+    let mut arm_contacts: Vec<usize> = world
+        .arm_contacts()
+        .iter()
+        .filter(|c| !c.finger)
+        .filter_map(|c| ids.iter().position(|id| *id == c.other))
+        .collect();
+    arm_contacts.sort_unstable();
+    arm_contacts.dedup();
+    TraceFrame {
+        time: round5(world.time()),
+        joints: world.arm_joints().iter().map(|v| round5(*v)).collect(),
+        gripper: round5(world.gripper_width()),
+        tcp: [t.x, t.y, t.z, q.x, q.y, q.z, q.w].map(round5),
+        objects: world
+            .objects()
+            .iter()
+            .map(|o| {
+                let [x, y, z] = o.position;
+                let [qx, qy, qz, qw] = o.rotation;
+                [x, y, z, qx, qy, qz, qw].map(round5)
+            })
+            .collect(),
+        pad_contacts,
+        grasped,
+        arm_contacts,
+    }
+}
+
+impl EpisodeTrace {
+    /// An empty trace of `world`, a simulation of `scene`, as it is now (its first frame
+    /// and start state).
+    pub fn start(scene: &Scene, world: &World, rate_hz: f64) -> EpisodeTrace {
+        let state = world.snapshot();
+        EpisodeTrace {
+            format: TRACE_FORMAT,
+            rate_hz,
+            scene: scene.clone(),
+            objects: world.object_ids().map(str::to_string).collect(),
+            frames: vec![frame(world)],
+            actions: Vec::new(),
+            start_state: state.clone(),
+            final_state: state,
+        }
+    }
+
+    /// Record that `action` ran and left `world` as it is now.
+    pub fn push(&mut self, action: Action, world: &World) {
+        self.actions.push(action);
+        self.frames.push(frame(world));
+    }
+
+    /// Record the world at the end (once, after the last [`EpisodeTrace::push`]).
+    pub fn finish(&mut self, world: &World) {
+        self.final_state = world.snapshot();
+    }
+
+    /// The index of object `id`.
+    pub fn object_index(&self, id: &str) -> Option<usize> {
+        self.objects.iter().position(|o| o == id)
+    }
+
+    /// Parse a trace, refusing other format versions and inconsistent shapes.
+    pub fn from_json_str(text: &str) -> Result<EpisodeTrace, String> {
+        let trace: EpisodeTrace = serde_json::from_str(text).map_err(|e| e.to_string())?;
+        if trace.format != TRACE_FORMAT {
+            return Err(format!(
+                "episode format {} is not {TRACE_FORMAT}, the one this vlamotor reads",
+                trace.format
+            ));
+        }
+        if trace.frames.len() != trace.actions.len() + 1 {
+            return Err(format!(
+                "an episode of {} actions must have {} frames, not {}",
+                trace.actions.len(),
+                trace.actions.len() + 1,
+                trace.frames.len()
+            ));
+        }
+        let n = trace.objects.len();
+        if let Some(k) = trace.frames.iter().position(|f| {
+            f.objects.len() != n
+                || f.pad_contacts
+                    .iter()
+                    .chain(&f.grasped)
+                    .chain(&f.arm_contacts)
+                    .any(|i| *i >= n)
+        }) {
+            return Err(format!(
+                "frame {k} does not match the episode's {n} objects"
+            ));
+        }
+        let finite = |v: &f64| v.is_finite();
+        if let Some(k) = trace.frames.iter().position(|f| {
+            !(f.time.is_finite()
+                && f.gripper.is_finite()
+                && f.joints.iter().all(finite)
+                && f.tcp.iter().all(finite)
+                && f.objects.iter().flatten().all(finite))
+        }) {
+            return Err(format!("frame {k} has a number that is not finite"));
+        }
+        if let Some(p) = trace.scene.problems().into_iter().next() {
+            return Err(format!("its scene is invalid: {p}"));
+        }
+        if trace
+            .scene
+            .object_ids()
+            .ne(trace.objects.iter().map(String::as_str))
+        {
+            return Err("its objects are not its scene's".to_string());
+        }
+        for state in [&trace.start_state, &trace.final_state] {
+            if let Some(p) = state.problems().into_iter().next() {
+                return Err(p);
+            }
+        }
+        Ok(trace)
+    }
+
+    /// Compact JSON (a trace is read by tools, not people).
+    pub fn to_json_string(&self) -> String {
+        // Plain data with finite numbers: serialising cannot fail.
+        serde_json::to_string(self).unwrap_or_default()
+    }
+}
