@@ -21,7 +21,7 @@ use serde::{Deserialize, Serialize};
 use crate::campaign::trace::{EpisodeTrace, TraceFrame};
 use crate::scene::{Scene, Shape, TaskSpec};
 use crate::sim::checks::PANDA_REACH;
-use crate::sim::shapes::rotated_half_extents;
+use crate::sim::shapes::shape_half_extents;
 use crate::task::TaskKind;
 
 /// Version of the [`Abstraction`] format.
@@ -285,19 +285,7 @@ struct Body<'a> {
 
 impl Body<'_> {
     fn half(&self, f: &TraceFrame) -> [f64; 3] {
-        let rotation = rotation(f, self.index);
-        let mut half = rotated_half_extents(self.shape.half_extents(), &rotation);
-        // The box around a tilted cylinder reaches below it: its true lowest point is where
-        // it rests, so support and "on the table" are judged from that.
-        half[2] = match *self.shape {
-            Shape::Sphere { radius } => radius,
-            Shape::Cylinder { radius, height } => {
-                let axis_z = (rotation * Vector3::z()).z.abs().min(1.0);
-                0.5 * height * axis_z + radius * (1.0 - axis_z * axis_z).sqrt()
-            }
-            _ => half[2],
-        };
-        half
+        shape_half_extents(self.shape, &rotation(f, self.index))
     }
 
     fn upright(&self, f: &TraceFrame) -> bool {

@@ -9,8 +9,9 @@
 //! is skipped. What changes between attempts follows the feedback:
 //!
 //! - a missed or slipped grasp: a narrower opening (the object's width plus 1 cm), a
-//!   longer settle, and for round objects a grasp from the side facing the robot;
-//! - an unreachable or blocked approach: a grasp from the front, higher clearances;
+//!   longer settle, and for round objects (balls, cans, bottles) a grasp from the side, the
+//!   hand moving outward from the base (when the object is far enough from it);
+//! - an unreachable or blocked approach: the other way in (side or top), higher clearances;
 //! - a collision: higher pre-grasp and pre-place clearances and lift;
 //! - a misplaced object: the place offset corrected by the offset the deviation reports;
 //! - boxes turned on the table: `align_with_object_axis` before the grasp.
@@ -32,6 +33,8 @@ use crate::task::TaskKind;
 #[derive(Debug, Clone, Default)]
 pub struct BuiltinPlanner {
     last: Option<Knobs>,
+    /// The 1-based step of the last program's first lift, if it had one.
+    lift_step: Option<usize>,
 }
 
 /// The TCP is lifted clear before a new approach when it starts lower than this above the
@@ -81,6 +84,8 @@ struct Knobs {
     lift: Option<f64>,
     settle: Option<f64>,
     offset: [f64; 3],
+    /// Lift the hand clear before anything else when it starts low.
+    lift_first: bool,
 }
 
 fn horizontal_width(shape: &Shape) -> f64 {
@@ -90,8 +95,37 @@ fn horizontal_width(shape: &Shape) -> f64 {
     }
 }
 
+/// Round objects slide out of a top grasp (a ball held above its equator, a tall bottle by
+/// its top): they are taken from the side after a grasp fails.
 fn round(shape: &Shape) -> bool {
-    matches!(shape, Shape::Sphere { .. })
+    matches!(shape, Shape::Sphere { .. } | Shape::Cylinder { .. })
+}
+
+/// Objects nearer the base axis than this leave no room for a hand coming from the side,
+/// metres.
+const SIDE_REACH: f64 = 0.4;
+
+/// A side grasp holds an object at its centre: lower than this above the table, the hand
+/// and wrist would reach into the table, metres.
+const SIDE_HEIGHT: f64 = 0.055;
+
+/// The side approach that moves the hand outward from the base towards `position` (the
+/// arm stretches instead of folding), or `None` when the object is too near the base.
+fn radial_side(position: [f64; 3]) -> Option<&'static str> {
+    let radial = Vector2::new(position[0], position[1]);
+    let r = radial.norm();
+    if r < SIDE_REACH {
+        return None;
+    }
+    // The approach words and the directions the hand moves in (exec::belief::Approach).
+    [
+        ("front", Vector2::new(1.0, 0.0)),
+        ("left", Vector2::new(0.0, -1.0)),
+        ("right", Vector2::new(0.0, 1.0)),
+    ]
+    .into_iter()
+    .max_by(|a, b| a.1.dot(&radial).total_cmp(&b.1.dot(&radial)))
+    .map(|(w, _)| w)
 }
 
 /// The knobs for this attempt: the last attempt's (or the defaults), changed by what the
@@ -99,7 +133,10 @@ fn round(shape: &Shape) -> bool {
 fn knobs(
     last: Option<&Knobs>,
     previous: Option<&AttemptFeedback>,
+    lift_step: Option<usize>,
     shape: &Shape,
+    // A's centre, its height counted from the table top.
+    position: [f64; 3],
     kind: TaskKind,
 ) -> Knobs {
     let mut k = match (last, previous) {
@@ -112,23 +149,38 @@ fn knobs(
             lift: None,
             settle: None,
             offset: [0.0, 0.0, if kind == TaskKind::PutInto { 0.04 } else { 0.0 }],
+            lift_first: true,
         },
     };
     let Some(signal) = previous.and_then(|p| p.error_signal.as_ref()) else {
         return k;
     };
     let deviation = previous.and_then(|p| p.state_deviation.as_ref());
+    if lift_step == Some(signal.step) {
+        // The way up was blocked (out of the workspace, a singularity): start without it.
+        k.lift_first = false;
+        return k;
+    }
+    let side = if round(shape) && position[2] >= SIDE_HEIGHT {
+        radial_side(position)
+    } else {
+        None
+    };
     let narrow = (horizontal_width(shape) + 0.01).min(MAX_OPENING);
     match signal.kind {
         ErrorKind::GraspMissed | ErrorKind::GraspSlipped | ErrorKind::ObjectDropped => {
             k.width = Some(narrow);
             k.settle = Some(1.0);
-            if round(shape) {
-                k.side = Some("front");
+            if side.is_some() {
+                k.side = side;
             }
         }
         ErrorKind::IkUnreachable | ErrorKind::NoPath => {
-            k.side = Some("front");
+            // Another way in: from the side if the last one came from the top, else the top.
+            k.side = match k.side {
+                Some(_) => None,
+                None => side,
+            };
             k.pregrasp_clearance = Some(0.12);
             k.preplace_clearance = Some(0.15);
         }
@@ -192,6 +244,12 @@ fn near_spot(scene: &Scene, state: &[ObjectAbstraction], a: &str, b: &str) -> Op
     best.map(|(_, s)| s - centre)
 }
 
+/// Whether a program line is a step (not the task line, a comment or blank).
+fn is_step(line: &str) -> bool {
+    let l = line.trim();
+    !l.is_empty() && !l.starts_with('#') && !l.starts_with("task ")
+}
+
 impl BuiltinPlanner {
     /// The program for this attempt.
     pub fn compose(&mut self, context: &PlanContext<'_>) -> Result<String, PlannerError> {
@@ -209,7 +267,13 @@ impl BuiltinPlanner {
         let k = knobs(
             self.last.as_ref(),
             context.previous,
+            self.lift_step,
             &object.shape,
+            [
+                a_state.position[0],
+                a_state.position[1],
+                a_state.position[2] - context.scene.table.top_z,
+            ],
             task.kind,
         );
         self.last = Some(k.clone());
@@ -239,11 +303,15 @@ impl BuiltinPlanner {
         }
         let holding = context.holding == Some(a);
         let tcp_height = context.abstraction.facts.final_tcp[2] - context.scene.table.top_z;
+        // Clear of the table (and of what the hand may press on) first: a straight line up
+        // starts from contact, where a planned motion would refuse to start.
+        self.lift_step = None;
+        if tcp_height < LOW_TCP && k.lift_first {
+            let lift = (LOW_TCP - tcp_height + 0.05).min(0.2);
+            self.lift_step = Some(p.lines().filter(|l| is_step(l)).count() + 1);
+            let _ = writeln!(p, "adjust_end_effector_pose(dz: {})", cm(lift));
+        }
         if !holding {
-            if tcp_height < LOW_TCP {
-                let lift = (LOW_TCP - tcp_height + 0.05).min(0.2);
-                let _ = writeln!(p, "adjust_end_effector_pose(dz: {})", cm(lift));
-            }
             let _ = writeln!(p, "recenter_grasp_point({a})");
             if let Some(side) = k.side {
                 let _ = writeln!(p, "change_approach_direction({a}, {side})");

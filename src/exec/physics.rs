@@ -132,16 +132,17 @@ impl PhysicsBackend {
     }
 
     /// Take object `id` as held from now on, as if the hand had just grasped it (a run
-    /// that continues an episode which ended with the object in the hand). `false`, and
-    /// nothing changes, when the pads do not hold it.
+    /// that continues an episode which ended with the object between the pads). The caller
+    /// vouches for the grip: a world restored from a state has no contacts until it steps.
+    /// `false`, and nothing changes, when there is no such object.
     pub fn assume_held(&mut self, id: &str) -> bool {
         let tcp = self.world.ee_pose();
         match self.object_pose(id) {
-            Some(pose) if self.world.grasped(id) => {
+            Some(pose) => {
                 self.held = Some((id.to_string(), tcp.inv_mul(&pose)));
                 true
             }
-            _ => false,
+            None => false,
         }
     }
 

@@ -27,8 +27,7 @@ pub struct RunOptions {
     /// Keep a sample of the world every so many seconds (for recordings).
     pub record_period: Option<f64>,
     /// The object the hand holds at the start (a run from a saved state that ended with it
-    /// in the hand): the interpreter and the grasp watch take it as held. Ignored when the
-    /// pads do not hold it in the starting world.
+    /// between the pads): the interpreter and the grasp watch take it as held.
     pub holding: Option<String>,
 }
 

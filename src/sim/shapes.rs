@@ -150,9 +150,44 @@ pub fn rotated_half_extents(half: [f64; 3], rotation: &UnitQuaternion<f64>) -> [
     out
 }
 
+/// Half extents of the world-frame axis-aligned box around `shape` turned by `rotation`:
+/// exact for every shape. A ball's box does not grow when it rolls, and a tilted cylinder's
+/// reaches `h/2·|aᵢ| + r·√(1 − aᵢ²)` along world axis i (a = its axis): the box of its
+/// bounding box would put a rolled ball's bottom a centimetre below the plate it lies on.
+pub fn shape_half_extents(shape: &Shape, rotation: &UnitQuaternion<f64>) -> [f64; 3] {
+    match *shape {
+        Shape::Sphere { radius } => [radius; 3],
+        Shape::Cylinder { radius, height } => {
+            let axis = rotation * Vector3::z();
+            [axis.x, axis.y, axis.z].map(|a| {
+                let a = a.abs().min(1.0);
+                0.5 * height * a + radius * (1.0 - a * a).sqrt()
+            })
+        }
+        _ => rotated_half_extents(shape.half_extents(), rotation),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn round_shapes_have_exact_boxes_when_turned() {
+        let tilt = UnitQuaternion::from_euler_angles(0.7, 0.3, 1.1);
+        let ball = shape_half_extents(&Shape::Sphere { radius: 0.03 }, &tilt);
+        assert_eq!(ball, [0.03; 3]);
+        let lying = UnitQuaternion::from_euler_angles(std::f64::consts::FRAC_PI_2, 0.0, 0.0);
+        let can = shape_half_extents(
+            &Shape::Cylinder {
+                radius: 0.03,
+                height: 0.12,
+            },
+            &lying,
+        );
+        assert!((can[0] - 0.03).abs() < 1e-9 && (can[1] - 0.06).abs() < 1e-9);
+        assert!((can[2] - 0.03).abs() < 1e-9, "{can:?}");
+    }
 
     #[test]
     fn container_parts_tile_the_walls_without_overlap() {

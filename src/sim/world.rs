@@ -25,7 +25,7 @@ use super::SimError;
 use super::arm::Arm;
 use super::contacts::{Contacts, Role, Touched};
 use super::gripper::{DEFAULT_FORCE, DEFAULT_MAX_SQUEEZE, DEFAULT_SPEED, Gripper, GripperLimits};
-use super::shapes::{object_pose, opening, rotated_half_extents, shape_to_parry};
+use super::shapes::{object_pose, opening, shape_half_extents, shape_to_parry};
 use super::state::{ObjectState, STATE_FORMAT, SimState};
 use super::tasks::{ObjectSnapshot, OpeningSnapshot, TaskSnapshot};
 use crate::motion::convert::{pose_from_parry, pose_to_parry, vec_from_glam, vec_to_glam};
@@ -635,7 +635,7 @@ impl World {
             .map(|i| {
                 let o = &self.objects[i];
                 let pose = self.pose(i);
-                let half = rotated_half_extents(o.shape.half_extents(), &pose.rotation);
+                let half = shape_half_extents(&o.shape, &pose.rotation);
                 let p = pose.translation.vector;
                 ObjectSnapshot {
                     id: o.id.clone(),
