@@ -26,6 +26,9 @@ use crate::skills::{Registry, SkillDef, Type};
 /// Safety margin for planning, metres.
 pub const PLANNING_MARGIN: f64 = 0.005;
 
+/// How far a planned motion that starts in contact first lifts straight up, metres.
+pub const ESCAPE_LIFT: f64 = 0.04;
+
 /// Deepest skill-in-skill expansion (declarations are acyclic; this bounds user files).
 const MAX_EXPANSION_DEPTH: usize = 16;
 
@@ -484,6 +487,41 @@ impl<'a, B: Backend> Interpreter<'a, B> {
         Ok(world)
     }
 
+    /// A planned motion cannot start in contact (the hand resting on what it let go, a held
+    /// object on the table): lift straight up by [`ESCAPE_LIFT`] first, ignoring what the
+    /// start touches, as a controller backs out of contact before it plans. The joints to
+    /// plan from: the lifted ones, or `start` when it touches nothing or the lift fails (the
+    /// planner then reports the contact).
+    fn escape_contact(
+        &mut self,
+        start: crate::robot::JointConfig,
+        op: &mut OpTrace,
+    ) -> Result<crate::robot::JointConfig, Failure> {
+        let world = self.collision_world(&[])?;
+        let touching: Vec<String> = world
+            .contacts(&start)
+            .into_iter()
+            .map(|c| c.other)
+            .collect();
+        if touching.is_empty() {
+            return Ok(start);
+        }
+        let free = self.collision_world(&touching)?;
+        let mut up = self.robot.fk(&start);
+        up.translation.vector.z += ESCAPE_LIFT;
+        let Ok(path) = Planner::new(&free, self.options.clone()).move_linear(&start, &up) else {
+            return Ok(start);
+        };
+        self.backend.follow(&path.trajectory)?;
+        self.refresh_held();
+        op.note = Some(format!(
+            "lifted {:.0} cm out of contact with {} first",
+            ESCAPE_LIFT * 100.0,
+            touching.join(", ")
+        ));
+        Ok(self.backend.joints())
+    }
+
     /// Objects a motion's target expression refers to: the ones it may touch at the end.
     fn involved(call: &CallExpr, env: &BTreeMap<String, Val>, out: &mut Vec<String>) {
         for arg in &call.args {
@@ -579,6 +617,10 @@ impl<'a, B: Backend> Interpreter<'a, B> {
                     }
                     let world = self.collision_world(&[])?;
                     ignore.extend(world.contacts(&start).into_iter().map(|c| c.other));
+                }
+                let mut start = start;
+                if !linear {
+                    start = self.escape_contact(start, &mut op)?;
                 }
                 let world = self.collision_world(&ignore)?;
                 let planner = Planner::new(&world, self.options.clone());
