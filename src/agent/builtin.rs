@@ -86,6 +86,8 @@ struct Knobs {
     offset: [f64; 3],
     /// Lift the hand clear before anything else when it starts low.
     lift_first: bool,
+    /// Let go of an object the hand starts with and grasp it afresh (its grip slipped).
+    regrasp: bool,
 }
 
 fn horizontal_width(shape: &Shape) -> f64 {
@@ -150,6 +152,7 @@ fn knobs(
             settle: None,
             offset: [0.0, 0.0, if kind == TaskKind::PutInto { 0.04 } else { 0.0 }],
             lift_first: true,
+            regrasp: false,
         },
     };
     let Some(signal) = previous.and_then(|p| p.error_signal.as_ref()) else {
@@ -169,6 +172,7 @@ fn knobs(
     let narrow = (horizontal_width(shape) + 0.01).min(MAX_OPENING);
     match signal.kind {
         ErrorKind::GraspMissed | ErrorKind::GraspSlipped | ErrorKind::ObjectDropped => {
+            k.regrasp = true;
             k.width = Some(narrow);
             k.settle = Some(1.0);
             if side.is_some() {
@@ -301,12 +305,16 @@ impl BuiltinPlanner {
                 let _ = writeln!(p, "relocalize_target({b})");
             }
         }
-        let holding = context.holding == Some(a);
+        let mut holding = context.holding == Some(a);
         let tcp_height = context.abstraction.facts.final_tcp[2] - context.scene.table.top_z;
-        // Clear of the table (and of what the hand may press on) first: a straight line up
-        // starts from contact, where a planned motion would refuse to start.
         self.lift_step = None;
-        if tcp_height < LOW_TCP && k.lift_first {
+        if holding && k.regrasp {
+            // The grip the episode left slipped: let go (the hand backs up) and grasp anew.
+            let _ = writeln!(p, "release_object()");
+            holding = false;
+        } else if tcp_height < LOW_TCP && k.lift_first {
+            // Clear of the table (and of what the hand may press on) first: a straight line
+            // up starts from contact, where a planned motion would refuse to start.
             let lift = (LOW_TCP - tcp_height + 0.05).min(0.2);
             self.lift_step = Some(p.lines().filter(|l| is_step(l)).count() + 1);
             let _ = writeln!(p, "adjust_end_effector_pose(dz: {})", cm(lift));

@@ -624,6 +624,21 @@ pub fn repair_case(
                     let replayed = replay(case.scene, &actions, Some(&trace.final_state));
                     let ok = replayed.as_ref().is_ok_and(|e| e.report.success_final);
                     record.replay_success = Some(ok);
+                    if !ok {
+                        record.reason = Some(match &replayed {
+                            Ok(e) => format!(
+                                "the replay in the policy's action space does not meet the task: {} do not hold",
+                                e.report
+                                    .predicates
+                                    .iter()
+                                    .filter(|p| !p.holds)
+                                    .map(|p| p.name.as_str())
+                                    .collect::<Vec<_>>()
+                                    .join(", ")
+                            ),
+                            Err(e) => format!("the replay could not run: {e}"),
+                        });
+                    }
                     if let (true, Ok(episode), true) = (ok, replayed, options.demos.keeps_failure())
                     {
                         record.demos.push(Demo {
