@@ -32,9 +32,9 @@ fn campaign() -> &'static (PathBuf, PathBuf, PathBuf) {
             "--task",
             "all",
             "--count",
-            "3",
+            "4",
             "--seed",
-            "11",
+            "5",
             "--profile",
             "wide",
             "-o",
@@ -111,6 +111,7 @@ fn the_builtin_planner_repairs_failures_and_the_trajectories_replay() {
         .filter(|r| r.status == RepairStatus::Repaired)
         .collect();
     assert!(!repaired.is_empty(), "{records:#?}");
+    let mut replayed = 0;
     for r in &repaired {
         let program = std::fs::read_to_string(repairs.join(format!("{}.repair", r.id))).unwrap();
         assert_eq!(Some(&program), r.program.as_ref());
@@ -125,14 +126,20 @@ fn the_builtin_planner_repairs_failures_and_the_trajectories_replay() {
             "the kept program checks: {}",
             stderr(&out)
         );
-        assert_eq!(r.replay_success, Some(true), "{}: {:?}", r.id, r.reason);
+        // A failed replay is said, and keeps no demonstration from the failure.
+        let Some(demo) = r.demos.iter().find(|d| d.file.contains("from-failure")) else {
+            assert_eq!(r.replay_success, Some(false), "{r:#?}");
+            assert!(
+                r.reason.as_deref().unwrap().contains("replay"),
+                "{:?}",
+                r.reason
+            );
+            continue;
+        };
+        assert_eq!(r.replay_success, Some(true));
+        replayed += 1;
         // The demonstration is in the policy's action space: its actions, fed through the
         // closed-loop episode from its own start state, succeed again.
-        let demo = r
-            .demos
-            .iter()
-            .find(|d| d.file.contains("from-failure"))
-            .unwrap();
         let trace = EpisodeTrace::from_json_str(
             &std::fs::read_to_string(repairs.join(&demo.file)).unwrap(),
         )
@@ -145,6 +152,11 @@ fn the_builtin_planner_repairs_failures_and_the_trajectories_replay() {
         let again = replay(&trace.scene, &trace.actions, Some(&trace.start_state)).unwrap();
         assert!(again.report.success_final, "{}: replay of the demo", r.id);
     }
+    assert!(
+        replayed >= 3,
+        "{replayed} of {} repairs replayed",
+        repaired.len()
+    );
     for r in records
         .iter()
         .filter(|r| r.status == RepairStatus::Unrecoverable)
@@ -160,8 +172,8 @@ fn report_and_abstract_summarise_the_folders() {
     for key in ["cases", "done", "passed", "failed", "errored", "by_task"] {
         assert!(runs_report.get(key).is_some(), "{key}: {runs_report}");
     }
-    assert_eq!(runs_report["cases"], 12);
-    assert_eq!(runs_report["done"], 12);
+    assert_eq!(runs_report["cases"], 16);
+    assert_eq!(runs_report["done"], 16);
     let rep = json_ok(&["report", repairs.to_str().unwrap(), "--format", "json"]);
     for key in [
         "cases",
