@@ -115,12 +115,17 @@ fn the_builtin_planner_repairs_failures_and_the_trajectories_replay() {
     for r in &repaired {
         let program = std::fs::read_to_string(repairs.join(format!("{}.repair", r.id))).unwrap();
         assert_eq!(Some(&program), r.program.as_ref());
-        let out = vlamotor(&[
+        let path = repairs.join(format!("{}.repair", r.id));
+        let mut args = vec![
             "check",
-            repairs.join(format!("{}.repair", r.id)).to_str().unwrap(),
+            path.to_str().unwrap(),
             "--task",
             r.task.kind.as_str(),
-        ]);
+        ];
+        if let Some(held) = &r.holding {
+            args.extend(["--holding", held.as_str()]);
+        }
+        let out = vlamotor(&args);
         assert!(
             out.status.success(),
             "the kept program checks: {}",
@@ -190,7 +195,7 @@ fn report_and_abstract_summarise_the_folders() {
     assert_eq!(rep["cases"], runs_report["failed"]);
     let r = first_time_repair();
     let record = runs.join(format!("{}.run.json", r.id));
-    let a = json_ok(&["abstract", record.to_str().unwrap(), "--format", "json"]);
+    let a = json_ok_or_findings(&["abstract", record.to_str().unwrap(), "--format", "json"]);
     assert_eq!(a["failure"], serde_json::json!(r.abstraction.failure));
     let human = vlamotor(&["abstract", record.to_str().unwrap()]);
     assert_eq!(human.status.code(), Some(1), "a failure is a finding");

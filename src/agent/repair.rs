@@ -235,6 +235,8 @@ pub struct RepairRecord {
     pub policy: String,
     /// The policy's version.
     pub policy_version: String,
+    /// The object in the hand when the repair starts (its program is checked so).
+    pub holding: Option<String>,
     /// How it ended.
     pub status: RepairStatus,
     /// Why (unrecoverable, errored, failed).
@@ -407,6 +409,7 @@ pub fn repair_case(
         planner: planner.name(),
         policy: case.record.policy.clone(),
         policy_version: case.record.policy_version.clone(),
+        holding: None,
         status: RepairStatus::Failed,
         reason: None,
         abstraction: abstraction.clone(),
@@ -431,6 +434,7 @@ pub fn repair_case(
         .object_index(&task.object)
         .filter(|i| last.is_some_and(|f| f.grasped.contains(i)))
         .map(|_| task.object.clone());
+    record.holding = holding.clone();
     let check = VlmOptions {
         check: CheckOptions {
             scene: Some(case.scene),

@@ -8,7 +8,10 @@
 //! earlier: the repaired motion is re-timed to the policy's speed, never clipped. A step
 //! also ends where the gripper command changes, so each action's gripper command (1 open,
 //! 0 closed: closed while the interpreter closes the fingers or holds, open otherwise) is the
-//! one in force for its whole step. Each action is the TCP delta between two samples in the
+//! one in force for its whole step. An "open" command opens the hand fully
+//! ([`OPEN_WIDTH`]), wider than the pre-grasp opening the interpreter used, so the fingers
+//! need longer to close: each close command is held still for the extra closing time
+//! before the motion goes on. Each action is the TCP delta between two samples in the
 //! convention of [`target_pose`](crate::campaign::episode::target_pose): the translation in
 //! the base frame and the roll/pitch/yaw of `R_next · R_nowᵀ`.
 //!
@@ -20,11 +23,12 @@ use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 
 use crate::campaign::episode::{
     Action, CONTROL_RATE, Episode, EpisodeError, EpisodeOptions, MAX_STEP_ROTATION,
-    MAX_STEP_TRANSLATION, Observation, Policy, PolicyOutput, run_episode,
+    MAX_STEP_TRANSLATION, OPEN_WIDTH, Observation, Policy, PolicyOutput, run_episode,
 };
 use crate::exec::physics::Sample;
 use crate::scene::{Scene, TaskSpec};
 use crate::sim::SimState;
+use crate::sim::gripper::DEFAULT_SPEED;
 
 /// Share of the per-step limits a converted action may use.
 const HEADROOM: f64 = 0.9;
@@ -99,6 +103,15 @@ pub fn to_policy_actions(samples: &[Sample]) -> Result<Vec<Action>, ConvertError
             j += 1;
         }
         let gripper = if command { 1.0 } else { 0.0 };
+        let was_open = actions.last().is_none_or(|a: &Action| a.gripper >= 0.5);
+        if was_open && !command {
+            // The policy's hand is open wider than the interpreter's was: close in place
+            // for the difference first, plus a step of margin.
+            let extra = (OPEN_WIDTH - start.gripper).max(0.0) / DEFAULT_SPEED;
+            for _ in 0..(extra * CONTROL_RATE).ceil() as usize + 1 {
+                actions.push(Action::hold(0.0));
+            }
+        }
         // Sooner still where the TCP would move further than a step may.
         if !within_limits(&delta(start, &samples[j], gripper)) {
             let (mut lo, mut hi) = (i + 1, j);
@@ -249,7 +262,18 @@ mod tests {
             .collect();
         let actions = to_policy_actions(&samples).unwrap();
         let grippers: Vec<f64> = actions.iter().map(|a| a.gripper).collect();
-        assert_eq!(grippers, vec![1.0, 1.0, 0.0], "{actions:?}");
+        // Open, open up to the change, one held close (the hand was fully open), closed.
+        assert_eq!(grippers, vec![1.0, 1.0, 0.0, 0.0], "{actions:?}");
+        // From a 5 cm pre-grasp opening the policy's fully open hand needs 0.3 s more.
+        let narrow: Vec<Sample> = samples
+            .iter()
+            .map(|s| Sample {
+                gripper: s.gripper.min(0.05),
+                ..s.clone()
+            })
+            .collect();
+        let holds = to_policy_actions(&narrow).unwrap().len() - 3;
+        assert_eq!(holds, 4);
         assert!(matches!(
             to_policy_actions(&samples[..1]),
             Err(ConvertError::TooShort(1))

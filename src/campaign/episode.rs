@@ -30,7 +30,7 @@ pub const MAX_STEP_TRANSLATION: f64 = 0.05;
 pub const MAX_STEP_ROTATION: f64 = 0.25;
 
 /// Gripper opening for an "open" command.
-const OPEN_WIDTH: f64 = 0.08;
+pub const OPEN_WIDTH: f64 = 0.08;
 
 /// Seconds the scene settles before the first observation.
 const SETTLE_TIME: f64 = 1.0;
