@@ -524,3 +524,67 @@ fn garbage_answers_fail_the_attempts_after_the_fixes() {
     let summary = json(&run.out);
     assert_eq!(summary["summary"]["by_error_signal"]["check-failed"], 1);
 }
+
+#[test]
+fn a_model_writes_the_abstraction_when_asked_and_programs_come_as_dsl() {
+    let r = first_time_repair();
+    let (_, runs, _) = campaign();
+    let record = runs.join(format!("{}.run.json", r.id));
+    let truth = json_ok_or_findings(&["abstract", record.to_str().unwrap(), "--format", "json"]);
+    let parts = serde_json::json!({
+        "causal_relations": truth["causal_relations"],
+        "state_changes": truth["state_changes"],
+        "subgoals": truth["subgoals"],
+        "state": truth["state"],
+    });
+    let program = r.program.clone().unwrap();
+    let run = vlm_repair(
+        "vlm-abstraction",
+        &r.id,
+        vec![
+            Scripted::answer(&parts.to_string()),
+            Scripted::answer(&format!("```\n{program}```")),
+        ],
+        &["--abstraction", "vlm", "--answer", "dsl"],
+    );
+    assert!(run.out.status.success(), "{}", stderr(&run.out));
+    let rec = only_record(&run.dir);
+    assert_eq!(
+        rec.abstraction_source, "model",
+        "{:?}",
+        rec.abstraction_note
+    );
+    assert_eq!(rec.status, RepairStatus::Repaired);
+    let requests = run.server.requests();
+    let first = requests[0].json();
+    assert_eq!(
+        first["response_format"]["json_schema"]["name"],
+        "failure_abstraction"
+    );
+    assert!(
+        first["messages"][1]["content"][0]["text"]
+            .as_str()
+            .unwrap()
+            .contains("What the simulator measured")
+    );
+    assert!(
+        requests[1].json().get("response_format").is_none(),
+        "DSL answers are free text"
+    );
+
+    // An abstraction that does not validate: the ground truth is used, and said so.
+    let run = vlm_repair(
+        "vlm-abstraction-bad",
+        &r.id,
+        vec![
+            Scripted::answer("{\"causal_relations\": [{\"kind\": \"gremlins\"}]}"),
+            Scripted::answer(&program),
+        ],
+        &["--abstraction", "vlm", "--answer", "dsl"],
+    );
+    assert!(run.out.status.success(), "{}", stderr(&run.out));
+    let rec = only_record(&run.dir);
+    assert_eq!(rec.abstraction_source, "ground-truth");
+    assert!(rec.abstraction_note.unwrap().contains("does not validate"));
+    assert_eq!(rec.status, RepairStatus::Repaired);
+}
