@@ -41,8 +41,9 @@ pub struct BuiltinPlanner {
 /// table, metres.
 const LOW_TCP: f64 = 0.15;
 
-/// Gap between A and B when A is set down near B, beyond their half diagonals, metres.
-const NEAR_GAP: f64 = 0.015;
+/// Gap between the footprints of A and B when A is set down near B, metres (the checker
+/// allows 5 cm beyond their half diagonals).
+const NEAR_GAP: f64 = 0.025;
 
 /// How high above the table A is let go next to B, metres.
 const NEAR_DROP: f64 = 0.01;
@@ -220,14 +221,29 @@ fn near_spot(scene: &Scene, state: &[ObjectAbstraction], a: &str, b: &str) -> Op
             Vector2::new(h[0], h[1]).norm()
         })
     };
+    // How far an object reaches from its centre along horizontal direction `d` (its
+    // footprint turned by its yaw), which keeps "near" as near as the footprints allow.
+    let reach = |id: &str, d: Vector2<f64>| {
+        let o = scene.object(id)?;
+        let yaw = state.iter().find(|s| s.id == id)?.yaw_deg.to_radians();
+        let h = o.shape.half_extents();
+        let (c, s) = (yaw.cos(), yaw.sin());
+        let along_x = (d.x * c + d.y * s).abs();
+        let along_y = (-d.x * s + d.y * c).abs();
+        Some(match o.shape {
+            Shape::Cylinder { radius, .. } | Shape::Sphere { radius } => radius,
+            _ => h[0] * along_x + h[1] * along_y,
+        })
+    };
     let bpos = state.iter().find(|s| s.id == b)?.position;
     let centre = Vector2::new(bpos[0], bpos[1]);
-    let distance = half_diag(a)? + half_diag(b)? + NEAR_GAP;
     let table = &scene.table;
     let mut best: Option<(f64, Vector2<f64>)> = None;
     for k in 0..8 {
         let angle = std::f64::consts::PI * (1.0 + k as f64 / 4.0);
-        let spot = centre + Vector2::new(angle.cos(), angle.sin()) * distance;
+        let d = Vector2::new(angle.cos(), angle.sin());
+        let distance = reach(a, d)? + reach(b, d)? + NEAR_GAP;
+        let spot = centre + d * distance;
         let on_table = (spot.x - table.center[0]).abs() < table.size[0] / 2.0 - 0.05
             && (spot.y - table.center[1]).abs() < table.size[1] / 2.0 - 0.05;
         if !on_table || spot.norm() > PANDA_REACH - 0.1 || spot.norm() < 0.25 {
@@ -372,12 +388,17 @@ impl BuiltinPlanner {
                     .unwrap_or(top - support + NEAR_CLEARANCE)
                     .clamp(0.02, 0.3);
                 let _ = writeln!(p, "move_to_preplace({b}, clearance: {})", cm(clearance));
-                let _ = writeln!(
-                    p,
-                    "adjust_end_effector_pose(dx: {}, dy: {})",
-                    cm(shift.x + k.offset[0]),
-                    cm(shift.y + k.offset[1])
-                );
+                // In steps of at most 20 cm, the skill's range.
+                let shift = shift + Vector2::new(k.offset[0], k.offset[1]);
+                let pieces = (shift.abs().max() / 0.2).ceil().max(1.0);
+                for _ in 0..pieces as usize {
+                    let _ = writeln!(
+                        p,
+                        "adjust_end_effector_pose(dx: {}, dy: {})",
+                        cm(shift.x / pieces),
+                        cm(shift.y / pieces)
+                    );
+                }
                 let down = (clearance + support - table + PLACE_GAP - NEAR_DROP).clamp(0.0, 0.2);
                 let _ = writeln!(p, "adjust_end_effector_pose(dz: -{})", cm(down));
                 let _ = writeln!(p, "release_object()");
