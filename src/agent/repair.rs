@@ -231,6 +231,8 @@ pub struct RepairRecord {
     pub task: TaskSpec,
     /// The planner (`builtin`, `openai:MODEL`).
     pub planner: String,
+    /// The simulator's behaviour version ([`crate::sim::SIM_VERSION`]).
+    pub sim_version: u32,
     /// The policy whose failure this repairs, and its version.
     pub policy: String,
     /// The policy's version.
@@ -407,6 +409,7 @@ pub fn repair_case(
         scene_digest: case.record.scene_digest.clone(),
         task: task.clone(),
         planner: planner.name(),
+        sim_version: crate::sim::SIM_VERSION,
         policy: case.record.policy.clone(),
         policy_version: case.record.policy_version.clone(),
         holding: None,

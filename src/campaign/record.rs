@@ -24,6 +24,10 @@ pub struct RunRecord {
     /// [`scene_digest`] of the scene file's text, so a record is never taken for the run of
     /// a different scene that reuses the name.
     pub scene_digest: String,
+    /// The simulator's behaviour version ([`crate::sim::SIM_VERSION`]; 1 for records from
+    /// before it was kept).
+    #[serde(default = "first_sim_version")]
+    pub sim_version: u32,
     /// The policy that ran.
     pub policy: String,
     /// Its version ([`super::episode::Policy::version`]).
@@ -59,6 +63,10 @@ pub struct RunRecord {
     /// records written before traces were kept.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub episode: Option<String>,
+}
+
+fn first_sim_version() -> u32 {
+    1
 }
 
 /// The file name of case `id`'s episode trace, beside its record.
@@ -117,6 +125,7 @@ impl RunRecord {
             id: id.to_string(),
             scene: scene.to_string(),
             scene_digest: scene_digest.to_string(),
+            sim_version: crate::sim::SIM_VERSION,
             policy: episode.policy.clone(),
             policy_version: episode.policy_version.clone(),
             task: episode.report.kind,

@@ -244,6 +244,7 @@ fn finished(dir: &Path, record: &RunRecord, planner: &str) -> Option<RepairRecor
     RepairRecord::from_json_str(&text).ok().filter(|r| {
         r.status != RepairStatus::Errored
             && r.planner == planner
+            && r.sim_version == vlamotor::sim::SIM_VERSION
             && r.scene_digest == record.scene_digest
             && r.policy_version == record.policy_version
     })

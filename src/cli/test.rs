@@ -204,10 +204,8 @@ pub fn run(args: TestArgs) -> Result<Outcome> {
         policy_version: policy.version().to_string(),
     };
     let info_text = serde_json::to_string_pretty(&info).into_diagnostic()?;
-    fsio::write_atomic(
-        &args.output.join(CAMPAIGN_FILE),
-        format!("{info_text}\n").as_bytes(),
-    )?;
+    // Written with the first record, so a pool refused halfway leaves the folder untouched.
+    let mut info_written = false;
     for case in cases {
         let path = args.output.join(record_file(&case.id));
         let scene_path = args.pool.join(&case.file);
@@ -243,6 +241,13 @@ pub fn run(args: TestArgs) -> Result<Outcome> {
         let episode = run_episode(&scene, policy.as_mut(), &options)
             .map_err(|e| miette!("case {} ({}): {e}", case.id, scene_path.display()))?;
         let record = RunRecord::new(&case.id, &case.file, &digest, &instruction, &episode);
+        if !info_written {
+            fsio::write_atomic(
+                &args.output.join(CAMPAIGN_FILE),
+                format!("{info_text}\n").as_bytes(),
+            )?;
+            info_written = true;
+        }
         // The trace first: a record on disk always has its trace beside it.
         fsio::write_atomic(
             &args.output.join(episode_file(&case.id)),
@@ -318,6 +323,7 @@ fn finished(
         r.episode.as_ref().is_some_and(|e| *e == episode_file(&r.id) && runs.join(e).is_file())
             &&
         r.policy == policy.name()
+            && r.sim_version == vlamotor::sim::SIM_VERSION
             && r.policy_version == policy.version()
             && r.scene_digest == digest
             && r.steps == horizon
