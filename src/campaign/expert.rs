@@ -148,7 +148,7 @@ impl Policy for ScriptedExpert {
 
     fn version(&self) -> &str {
         // Bump when the expert's behaviour changes, so old records are run again.
-        "2"
+        "3"
     }
 
     fn reset(&mut self, _scene: &Scene, task: &TaskSpec) {

@@ -17,6 +17,10 @@ pub const MAX_OPENING: f64 = 0.08;
 /// hand body ends 2.3 cm above the TCP, so deeper would press the object into the table.
 const TOP_GRASP_DEPTH: f64 = 0.02;
 
+/// How far below its top the TCP may go at most in a top grasp of a round object: the hand
+/// body ends 2.3 cm above the TCP, less a 1.5 mm margin so it never presses on the object.
+const HAND_CLEARANCE: f64 = 0.0215;
+
 /// Margin added to an object's width for the default pre-grasp opening.
 const OPENING_MARGIN: f64 = 0.02;
 
@@ -82,7 +86,14 @@ pub fn grasp_pose(object: &ObjectBelief, belief: &Belief) -> Pose {
     match plan.approach {
         Approach::Top => {
             let half_h = object.half_extents().z;
-            let z = object.top() - TOP_GRASP_DEPTH.min(half_h);
+            let depth = match object.shape {
+                // A sphere is gripped at its equator, where the pads' squeeze is horizontal,
+                // or as near it as the hand allows: above it the squeeze pushes the ball out
+                // and down (the pads are 18.5 mm tall, centred on the TCP).
+                Shape::Sphere { radius } => radius.min(HAND_CLEARANCE),
+                _ => TOP_GRASP_DEPTH.min(half_h),
+            };
+            let z = object.top() - depth;
             Pose::from_parts(
                 Vector3::new(centre.x, centre.y, z).into(),
                 top_down(grasp_yaw(object)),
@@ -206,6 +217,24 @@ mod tests {
             assert!((p.translation.z - 0.03).abs() < 1e-12);
         }
         assert_eq!(opening(&cube(0.0), &belief_with(&cube(0.0))), 0.06);
+    }
+
+    #[test]
+    fn a_ball_is_gripped_as_near_its_equator_as_the_hand_allows() {
+        for (radius, above_centre) in [(0.03, 0.0085), (0.037, 0.0155), (0.015, 0.0)] {
+            let ball = ObjectBelief {
+                id: "b".into(),
+                shape: Shape::Sphere { radius },
+                position: Vector3::new(0.5, 0.1, radius),
+                yaw: 0.0,
+            };
+            let p = grasp_pose(&ball, &belief_with(&ball));
+            let z = p.translation.z - radius;
+            assert!((z - above_centre).abs() < 1e-12, "r {radius}: {z}");
+            // The pads (18.5 mm tall, centred on the TCP) reach below the equator where the
+            // hand leaves room, and the hand (2.3 cm above the TCP) clears the top.
+            assert!(ball.top() - p.translation.z < 0.023);
+        }
     }
 
     #[test]
