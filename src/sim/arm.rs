@@ -4,18 +4,45 @@
 //! *Why kinematic and not a rapier multibody:* the interpreter already has a timed joint
 //! trajectory; a kinematic arm follows it exactly (no tracking error to tune), pushes
 //! objects with infinite mass like a stiff position-controlled Panda, and rapier derives
-//! each link's velocity from consecutive poses, so friction on the finger pads carries a
-//! grasped object. The fingers are kinematic too; [`super::gripper`] decides their opening.
+//! each link's velocity from consecutive poses.
+//!
+//! The two fingers are the exception: each is a dynamic body of [`FINGER_MASS`] on a
+//! prismatic joint to a kinematic anchor posed at its parent frame (the hand), driven along
+//! the joint by a position motor whose force is capped at the grip force; the joint carries
+//! the finger, and through the pads' friction a grasped object, with the hand.
+//! [`super::gripper`] moves the motors' setpoints. *Why dynamic:* the grip force of a
+//! kinematic pad is whatever its penetration makes it (see [`super::gripper`]); a capped
+//! motor pushing a body that the solver stops at the object's surface gives the set force.
+//! Fingers and the other links never collide with each other (collision groups): the
+//! hand's capsule overlaps the finger bodies by design, as on the robot.
 
-use nalgebra::Translation3;
+use nalgebra::{Translation3, UnitQuaternion, Vector3};
 use rapier3d::prelude::{
-    ActiveCollisionTypes, CoefficientCombineRule, ColliderBuilder, ColliderHandle, PhysicsWorld,
-    RigidBodyBuilder, RigidBodyHandle,
+    ActiveCollisionTypes, CoefficientCombineRule, ColliderBuilder, ColliderHandle, Group,
+    ImpulseJointHandle, InteractionGroups, InteractionTestMode, JointAxis, MotorModel,
+    PhysicsWorld, PrismaticJointBuilder, RigidBodyBuilder, RigidBodyHandle, RigidBodyVelocity,
 };
 
 use super::contacts::Role;
-use crate::motion::convert::{point_to_glam, pose_to_parry, z_cylinder_rotation};
+use super::gripper::{FINGER_MASS, motor_damping, motor_stiffness};
+use crate::motion::convert::{
+    point_to_glam, pose_from_parry, pose_to_parry, vec_to_glam, z_cylinder_rotation,
+};
 use crate::robot::{LinkShape, Pose, Robot};
+
+/// Arm links other than the fingers: they touch everything but the fingers.
+const LINKS: InteractionGroups = InteractionGroups::new(
+    Group::GROUP_1,
+    Group::ALL.difference(Group::GROUP_2),
+    InteractionTestMode::And,
+);
+
+/// The fingers: they touch neither the other links nor each other.
+const FINGERS: InteractionGroups = InteractionGroups::new(
+    Group::GROUP_2,
+    Group::ALL.difference(Group::GROUP_1.union(Group::GROUP_2)),
+    InteractionTestMode::And,
+);
 
 /// Friction of the rubber finger pads (Franka Hand).
 pub const PAD_FRICTION: f64 = 1.1;
@@ -30,10 +57,27 @@ pub(crate) struct ArmLink {
     pub name: String,
     /// Index into the chain's links (for its pose).
     pub link: usize,
-    /// The kinematic body.
+    /// The body: kinematic, or dynamic for a finger of the gripper.
     pub body: RigidBodyHandle,
     /// Which finger (0 left, 1 right) this link is, if it is one.
     pub finger: Option<usize>,
+}
+
+/// A finger of the gripper: a dynamic body on a motorised prismatic joint.
+#[derive(Debug, Clone)]
+struct Finger {
+    /// Index into [`Arm::links`].
+    link: usize,
+    /// The side frame the finger slides in.
+    side: usize,
+    /// The kinematic body posed at the side frame's parent.
+    anchor: RigidBodyHandle,
+    /// The joint from the anchor to the finger.
+    joint: ImpulseJointHandle,
+    /// The joint frame (x along the slide) in the anchor's frame, at position 0.
+    frame1: Pose,
+    /// The joint frame in the finger body's frame.
+    frame2: Pose,
 }
 
 /// The arm's bodies and the scratch space to pose them.
@@ -46,17 +90,27 @@ pub(crate) struct Arm {
     /// Links that only turn on the base (the base link and the first link, placed in
     /// frames 0 and 1): they stand on the table, so touching it is no collision.
     pub base_links: Vec<usize>,
+    /// The two fingers, when the robot has a gripper (two sliding links with pads).
+    fingers: Option<[Finger; 2]>,
     frames: Vec<Pose>,
 }
 
+/// Rotation taking x to `axis`.
+fn x_to(axis: &Vector3<f64>) -> UnitQuaternion<f64> {
+    UnitQuaternion::rotation_between(&Vector3::x(), axis).unwrap_or_else(|| {
+        // `axis` is −x: half a turn about z.
+        UnitQuaternion::from_axis_angle(&Vector3::z_axis(), std::f64::consts::PI)
+    })
+}
+
 impl Arm {
-    /// Insert the robot's links into `phys`, posed at `q` with opening `width`, with the base
-    /// at `base` in the scene frame.
+    /// Insert the robot's links into `phys`, posed at `q` with the fingers at `fingers`
+    /// (metres along their joints), with the base at `base` in the scene frame.
     pub fn build(
         robot: &Robot,
         base: &Pose,
         q: &[f64],
-        width: f64,
+        fingers: [f64; 2],
         phys: &mut PhysicsWorld,
     ) -> Arm {
         let chain = robot.chain();
@@ -69,12 +123,25 @@ impl Arm {
                     .get(frame - dof - 1)
                     .is_some_and(|s| s.slide.is_some())
         };
+        let finger_links = chain
+            .links
+            .iter()
+            .enumerate()
+            .filter(|(li, p)| sliding(p.frame) && robot.geometry().iter().any(|g| g.link == *li))
+            .count();
+        // Only a two-finger gripper gets dynamic fingers; other sliding links stay closed.
+        let gripper = finger_links == 2;
         let mut max_width: f64 = 0.0;
         for s in &chain.side_frames {
             if let Some((_, _, hi)) = s.slide {
                 max_width = max_width.max(2.0 * hi);
             }
         }
+        let width = if gripper {
+            fingers[0] + fingers[1]
+        } else {
+            0.0
+        };
         let mut frames = Vec::new();
         robot.frames_into(q, width, &mut frames);
         let mut links = Vec::new();
@@ -96,12 +163,15 @@ impl Arm {
             } else {
                 None
             };
+            let dynamic = gripper && finger.is_some();
             let pose = base * frames[placement.frame] * placement.offset;
-            let body = phys.insert_body(
+            let builder = if dynamic {
+                // The joint holds it; it must never fall asleep in a grasp.
+                RigidBodyBuilder::dynamic().can_sleep(false)
+            } else {
                 RigidBodyBuilder::kinematic_position_based()
-                    .pose(pose_to_parry(&pose))
-                    .build(),
-            );
+            };
+            let body = phys.insert_body(builder.pose(pose_to_parry(&pose)).build());
             let index = links.len();
             // The distal box of a finger is its pad: the one farthest along the finger.
             for shape in &shapes {
@@ -112,7 +182,7 @@ impl Arm {
                 } else {
                     LINK_FRICTION
                 };
-                let collider = builder
+                let mut builder = builder
                     .friction(friction as f32)
                     .friction_combine_rule(CoefficientCombineRule::Multiply)
                     .restitution(0.0)
@@ -121,9 +191,12 @@ impl Arm {
                     .active_collision_types(
                         ActiveCollisionTypes::default() | ActiveCollisionTypes::KINEMATIC_FIXED,
                     )
-                    .user_data(Role::Link(index).encode())
-                    .build();
-                let handle = phys.insert_collider(collider, Some(body));
+                    .collision_groups(if dynamic { FINGERS } else { LINKS })
+                    .user_data(Role::Link(index).encode());
+                if dynamic {
+                    builder = builder.mass((FINGER_MASS / shapes.len() as f64) as f32);
+                }
+                let handle = phys.insert_collider(builder.build(), Some(body));
                 if let Some(f) = finger
                     && is_box
                 {
@@ -137,7 +210,7 @@ impl Arm {
                 finger,
             });
         }
-        let pads = if finger_count == 2 {
+        let pads = if gripper {
             let pick = |f: usize| {
                 pad_candidates
                     .iter()
@@ -159,45 +232,176 @@ impl Arm {
         } else {
             None
         };
+        let finger_bodies = if gripper {
+            let mut made = Vec::new();
+            for (index, link) in links.iter().enumerate() {
+                if link.finger.is_none() {
+                    continue;
+                }
+                let placement = &chain.links[link.link];
+                let side_index = placement.frame - dof - 1;
+                let side = &chain.side_frames[side_index];
+                let Some((axis, lo, hi)) = side.slide else {
+                    continue;
+                };
+                let anchor_pose = base * frames[side.parent];
+                let anchor = phys.insert_body(
+                    RigidBodyBuilder::kinematic_position_based()
+                        .pose(pose_to_parry(&anchor_pose))
+                        .build(),
+                );
+                let turn = Pose::from_parts(Translation3::identity(), x_to(&axis));
+                let frame1 = side.origin * turn;
+                let frame2 = placement.offset.inverse() * turn;
+                let stiffness = motor_stiffness(0.0);
+                let joint = PrismaticJointBuilder::new(vec_to_glam(&Vector3::x()))
+                    .contacts_enabled(false)
+                    .limits([lo as f32, hi as f32])
+                    .motor_model(MotorModel::ForceBased)
+                    .motor_position(0.0, stiffness as f32, motor_damping(stiffness) as f32)
+                    .build();
+                let mut data = joint.data;
+                data.set_local_frame1(pose_to_parry(&frame1));
+                data.set_local_frame2(pose_to_parry(&frame2));
+                let joint = phys.insert_impulse_joint(anchor, link.body, data);
+                made.push(Finger {
+                    link: index,
+                    side: side_index,
+                    anchor,
+                    joint,
+                    frame1,
+                    frame2,
+                });
+            }
+            made.try_into().ok()
+        } else {
+            None
+        };
         let base_links = links
             .iter()
             .enumerate()
             .filter(|(_, l)| chain.links[l.link].frame <= 1)
             .map(|(i, _)| i)
             .collect();
-        Arm {
+        let fingers = if pads.is_some() { finger_bodies } else { None };
+        let mut arm = Arm {
             links,
-            max_width: if pads.is_some() { max_width } else { 0.0 },
+            max_width: if fingers.is_some() { max_width } else { 0.0 },
             base_links,
+            fingers,
             frames,
-        }
+        };
+        arm.pose(robot, base, q, [0.0; 2], phys, true);
+        arm
     }
 
-    /// Pose every link for `q` and `width`: as the kinematic target of the next step, or
-    /// immediately (`teleport`, for construction and restored states).
+    /// Pose every kinematic link (and the fingers' anchors) for `q` as the kinematic target
+    /// of the next step, or immediately (`teleport`, for construction and restored states,
+    /// which also puts the fingers at `fingers` along their joints, at rest).
     pub fn pose(
         &mut self,
         robot: &Robot,
         base: &Pose,
         q: &[f64],
-        width: f64,
+        fingers: [f64; 2],
         phys: &mut PhysicsWorld,
         teleport: bool,
     ) {
+        let width = if self.fingers.is_some() {
+            fingers[0] + fingers[1]
+        } else {
+            0.0
+        };
         robot.frames_into(q, width, &mut self.frames);
         let chain = robot.chain();
-        for link in &self.links {
-            let placement = &chain.links[link.link];
-            let pose = pose_to_parry(&(base * self.frames[placement.frame] * placement.offset));
-            if let Some(body) = phys.bodies.get_mut(link.body) {
+        let place = |phys: &mut PhysicsWorld, handle: RigidBodyHandle, pose: &Pose| {
+            let pose = pose_to_parry(pose);
+            if let Some(body) = phys.bodies.get_mut(handle) {
                 if teleport {
                     body.set_position(pose, true);
-                    body.set_next_kinematic_position(pose);
-                } else {
-                    body.set_next_kinematic_position(pose);
+                }
+                body.set_next_kinematic_position(pose);
+            }
+        };
+        for (index, link) in self.links.iter().enumerate() {
+            let dynamic = self
+                .fingers
+                .as_ref()
+                .is_some_and(|f| f.iter().any(|f| f.link == index));
+            if dynamic {
+                continue;
+            }
+            let placement = &chain.links[link.link];
+            place(
+                phys,
+                link.body,
+                &(base * self.frames[placement.frame] * placement.offset),
+            );
+        }
+        let Some(list) = &self.fingers else {
+            return;
+        };
+        for (f, finger) in list.iter().enumerate() {
+            let parent = base * self.frames[chain.side_frames[finger.side].parent];
+            place(phys, finger.anchor, &parent);
+            if teleport {
+                let along = Pose::translation(fingers[f], 0.0, 0.0);
+                let pose = parent * finger.frame1 * along * finger.frame2.inverse();
+                if let Some(body) = phys.bodies.get_mut(self.links[finger.link].body) {
+                    body.set_position(pose_to_parry(&pose), true);
+                    body.set_vels(RigidBodyVelocity::zero(), true);
                 }
             }
         }
+    }
+
+    /// Drive the finger motors toward `setpoints` (metres along the joints) moving at
+    /// `velocities`, pushing with at most `force` newtons each.
+    pub fn drive(
+        &self,
+        phys: &mut PhysicsWorld,
+        setpoints: [f64; 2],
+        velocities: [f64; 2],
+        force: f64,
+    ) {
+        let Some(list) = &self.fingers else {
+            return;
+        };
+        let stiffness = motor_stiffness(force);
+        let damping = motor_damping(stiffness);
+        for (f, finger) in list.iter().enumerate() {
+            if let Some(joint) = phys.impulse_joints.get_mut(finger.joint, true) {
+                joint
+                    .data
+                    .set_motor(
+                        JointAxis::LinX,
+                        setpoints[f] as f32,
+                        velocities[f] as f32,
+                        stiffness as f32,
+                        damping as f32,
+                    )
+                    .set_motor_max_force(JointAxis::LinX, force as f32);
+            }
+        }
+    }
+
+    /// Each finger's position along its joint now, metres (zeros without a gripper).
+    pub fn finger_positions(&self, phys: &PhysicsWorld) -> [f64; 2] {
+        let Some(list) = &self.fingers else {
+            return [0.0; 2];
+        };
+        let at = |finger: &Finger| {
+            let (Some(anchor), Some(body)) = (
+                phys.bodies.get(finger.anchor),
+                phys.bodies.get(self.links[finger.link].body),
+            ) else {
+                return 0.0;
+            };
+            let f1 = pose_from_parry(anchor.position()) * finger.frame1;
+            let f2 = pose_from_parry(body.position()) * finger.frame2;
+            f1.inv_mul(&f2).translation.vector.x
+        };
+        [at(&list[0]), at(&list[1])]
     }
 }
 

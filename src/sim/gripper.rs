@@ -1,87 +1,99 @@
-//! The gripper's opening, decided each physics step like a force-controlled parallel gripper.
+//! The gripper's command side: where each finger's motor is told to go, decided each
+//! physics step like the Franka Hand's force-limited grasp.
 //!
-//! The fingers move symmetrically (the Franka Hand's mimic joint) toward the commanded
-//! width at a bounded speed. When closing and both pads touch something, the width at that
-//! moment is remembered and from then on the opening is servoed on the measured grip force
-//! (the contact solver's normal impulse on the pads over the step): it closes while the
-//! force is below the target and eases open above it, never past `max_squeeze` beyond first
-//! contact (1–3 mm per pad) nor wider than first contact. So the pads grip with a real
-//! force (20 N by default, the Franka Hand's usual setting), and friction — μ of pad times
-//! μ of object — decides whether the object holds, as it does on the robot. If the pads lose
-//! contact, the fingers close on gently to the deepest squeeze and, once they have stayed
-//! there for [`LOSS_TIME`] with nothing between them (the object slipped out), on toward the
-//! command. This is pure state, tested without physics.
+//! The fingers are dynamic bodies on prismatic joints to the (kinematic) hand, each driven
+//! by a position motor whose force is capped at the grip force ([`super::arm`] builds them,
+//! [`super::world`] steps them). This module only moves the motors' setpoints: toward the
+//! commanded opening at the gripper's speed (half of it per finger), but never more than
+//! [`LEAD`] ahead of where the finger actually is. With the motor's stiffness set so that
+//! half of the lead already asks for the full force ([`motor_stiffness`]), a finger that is
+//! blocked by an object is pushed at exactly the force cap, whatever the object's size or
+//! stiffness, and a finger that is free follows its setpoint at the commanded speed.
 //!
-//! *Why the servo averages two steps and squeezes slowly:* the pads are kinematic, so the
-//! force they measure depends on how fast they move into the object as much as on how deep
-//! they are. On a heavy object a 50 µm step inward reads 35 N more, the next step outward
-//! 35 N less; a servo acting on each step alone beat 6 N / 38 N forever, and the object crept
-//! out during the weak steps. The mean of two steps cancels that beat, and a squeeze speed of
-//! a few millimetres per second keeps the kicks small. *Why contact is not forgotten at
-//! once:* a cylinder nudged by the first touch leaves one pad for a step or two; closing on at
-//! full speed then drove the pads a millimetre into it and remembered that as the surface.
-//! *Why contact is not forgotten at the deepest squeeze either, for a while:* a soft object
-//! squeezed as deep as allowed can leave a pad for a single step; forgetting it then let the
-//! fingers close on and record a new, deeper "first contact" on the next touch, 4 mm more
-//! squeeze per dropout. The first contact of a close command stays the reference until the
-//! pads have been at the deepest squeeze with nothing between them for [`LOSS_TIME`].
+//! *Why force-capped motors and not kinematic pads servoed on the measured force:* a
+//! kinematic pad's contact force depends on how far it presses into the object, and rapier
+//! reads that penetration through soft contacts whose force beats with the pad's own
+//! motion; on a sphere, touched on one point per pad, the servo held about 4 N instead of
+//! 20 N, and the ball was squeezed out. A motor with a force cap is what a real parallel
+//! gripper is: the solver balances the pad's contact force against the motor's capped push,
+//! so the grip force is the set force on a cube, a can or a ball alike, and friction — μ of
+//! pad times μ of object — decides whether the object holds.
+//!
+//! *Why the setpoint stays within [`LEAD`] of the finger:* with the setpoint at the command
+//! (say fully closed) while an object holds the finger 3 cm away, a finger whose object
+//! slips out would be flung shut by the full force; led by a few millimetres it closes on at
+//! the gripper's speed, as the Franka Hand does.
+//!
+//! This is pure state, tested without physics.
 
 use serde::{Deserialize, Serialize};
 
 /// Default finger closing and opening speed (opening per second), the Franka Hand's 0.1 m/s.
 pub const DEFAULT_SPEED: f64 = 0.1;
 
-/// Default grip force, newtons.
+/// Default grip force per finger, newtons (the Franka Hand's usual grasp setting; its
+/// continuous force is 70 N).
 pub const DEFAULT_FORCE: f64 = 20.0;
 
-/// Default deepest squeeze past first contact, metres of opening (2 mm per pad).
-pub const DEFAULT_MAX_SQUEEZE: f64 = 0.004;
+/// Farthest a finger's motor setpoint runs ahead of the finger, metres along its joint.
+pub const LEAD: f64 = 0.002;
 
-/// Opening change per newton of force error per step, m/N (capped at [`SQUEEZE_SPEED`]):
-/// slow enough to stay stable on the stiffest contacts (a few 10⁴ N/m of opening), fast
-/// enough to reach 20 N in a few tenths of a second.
-const COMPLIANCE: f64 = 4.0e-6;
+/// Mass of one finger body, kilograms: the finger and its share of the drive's reflected
+/// inertia. *Why not the bare finger's 15 g:* rapier makes a contact between two moving
+/// bodies a spring scaled by their mass, and a 15 g finger pressing 20 N sank centimetres
+/// into what it gripped; half a kilogram keeps the pads within a fraction of a millimetre of
+/// the surface (with the world's stiffer contacts), and the joint carries it with the hand.
+pub const FINGER_MASS: f64 = 0.5;
 
-/// Fastest the fingers squeeze or ease off while in contact, opening per second.
-const SQUEEZE_SPEED: f64 = 0.005;
+/// Stiffness of a finger's position motor for a grip force `force`, N/m: half of [`LEAD`]
+/// asks for the whole force, so a blocked finger, led by the full lead, saturates at the cap.
+/// A floor keeps free motion stiff for small forces.
+pub fn motor_stiffness(force: f64) -> f64 {
+    (2.0 * force / LEAD).max(5_000.0)
+}
 
-/// Relative force error the servo accepts without moving the fingers.
-const FORCE_TOLERANCE: f64 = 0.15;
-
-/// Seconds the pads must stay at the deepest squeeze with nothing between them before the
-/// object counts as gone and the fingers close on toward the command (12 steps at 240 Hz:
-/// far longer than a contact's one- or two-step dropout, short next to a slip's fall).
-pub const LOSS_TIME: f64 = 0.05;
+/// Damping of a finger's position motor for stiffness `stiffness`, N·s/m: light (the
+/// stiffness times 0.1 ms). *Why light:* rapier's force-based motor reduces its error by
+/// k/(h·k + c) per substep h (1/1920 s here); a critically damped c (200 N·s/m) outweighs
+/// h·k (10 N·s/m) and left the motor pushing 3 N where it was asked for 20 N. The contact's
+/// own damping and the solver keep the finger from ringing.
+pub fn motor_damping(stiffness: f64) -> f64 {
+    stiffness * 1.0e-4
+}
 
 /// The gripper's state.
+///
+/// Fields added after the first state files default when missing, so those files load: the
+/// fingers then sit symmetrically at half the width each and the setpoints follow from the
+/// command (see [`Gripper::setpoints`]).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Gripper {
-    /// Current opening between the pads, metres.
+    /// Current opening between the pads, metres (the sum of both fingers' positions).
     pub width: f64,
     /// Commanded opening, metres.
     pub target: f64,
     /// Opening at which both pads first touched during the current close, if they have.
     pub contact_width: Option<f64>,
-    /// Grip force measured in the previous step, newtons (the servo acts on the mean of two).
+    /// Grip force measured in the last step, newtons (the smaller of the two pads').
     #[serde(default)]
     pub force: f64,
-    /// Seconds the pads have been at the deepest squeeze of the current contact with nothing
-    /// between them (see [`LOSS_TIME`]). Defaults to 0 so that states saved before it load.
+    /// Each finger's position along its joint (left, right), metres; `None`: half the width.
     #[serde(default)]
-    pub lost_for: f64,
+    pub fingers: Option<[f64; 2]>,
+    /// Each finger motor's position setpoint, metres; `None`: derived from the command.
+    #[serde(default)]
+    pub setpoints: Option<[f64; 2]>,
 }
 
-/// Limits and gains of the gripper.
+/// Limits of the gripper.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct GripperLimits {
     /// Largest opening, metres.
     pub max_width: f64,
     /// Finger speed, opening per second.
     pub speed: f64,
-    /// Grip force to hold once both pads touch, newtons.
+    /// Most force each finger's motor pushes with, newtons.
     pub force: f64,
-    /// Deepest squeeze past first contact, metres of opening.
-    pub max_squeeze: f64,
 }
 
 impl Gripper {
@@ -92,63 +104,65 @@ impl Gripper {
             target: width,
             contact_width: None,
             force: 0.0,
-            lost_for: 0.0,
+            fingers: Some([width / 2.0; 2]),
+            setpoints: Some([width / 2.0; 2]),
         }
     }
 
-    /// Advance by `dt` seconds given whether both pads touch something now and the grip
-    /// force they feel (newtons, the smaller of the two); returns the new opening.
-    pub fn update(
-        &mut self,
-        dt: f64,
-        both_touching: bool,
-        force: f64,
-        limits: &GripperLimits,
-    ) -> f64 {
-        let step = limits.speed * dt;
-        let squeeze = SQUEEZE_SPEED * dt;
-        let valid = |f: f64| if f.is_finite() { f.max(0.0) } else { 0.0 };
-        let force = valid(force);
-        let mean = 0.5 * (force + valid(self.force));
-        self.force = if both_touching { force } else { 0.0 };
-        if both_touching {
-            self.lost_for = 0.0;
-        }
+    /// Each finger's position, metres (half the width each when the state did not say).
+    pub fn fingers(&self) -> [f64; 2] {
+        self.fingers.unwrap_or([self.width / 2.0; 2])
+    }
+
+    /// Each finger motor's setpoint, metres. When the state did not say, half the width
+    /// moved toward the command by at most [`LEAD`]: a restored grasp grips at once.
+    pub fn setpoints(&self) -> [f64; 2] {
+        self.setpoints.unwrap_or_else(|| {
+            let half = self.width / 2.0;
+            [(self.target / 2.0).clamp(half - LEAD, half + LEAD); 2]
+        })
+    }
+
+    /// Put the fingers at `fingers` (measured after a physics step), recording the width, the
+    /// grip force and whether both pads touch something.
+    pub fn measured(&mut self, fingers: [f64; 2], both_touching: bool, force: f64) {
+        self.fingers = Some(fingers);
+        self.width = fingers[0] + fingers[1];
+        self.force = if both_touching && force.is_finite() {
+            force.max(0.0)
+        } else {
+            0.0
+        };
         if self.target >= self.width {
             self.contact_width = None;
-            self.lost_for = 0.0;
-            self.width = (self.width + step).min(self.target);
-        } else if let Some(first) = self.contact_width.or(both_touching.then_some(self.width)) {
-            self.contact_width = Some(first);
-            let deepest = self.target.max(first - limits.max_squeeze).min(first);
-            if both_touching {
-                let error = limits.force - mean;
-                let close = if error.abs() <= FORCE_TOLERANCE * limits.force {
-                    0.0
-                } else {
-                    (error * COMPLIANCE).clamp(-squeeze, squeeze)
-                };
-                self.width = (self.width - close).clamp(deepest, first);
-            } else if self.width > deepest {
-                // Contact lost for a moment, or the object is leaving: close on gently.
-                self.width = (self.width - squeeze).max(deepest);
-            } else {
-                // As deep as allowed with nothing between the pads: a dropout of a step or two
-                // keeps the first contact as the reference (forgetting it here let every
-                // dropout add a full squeeze); nothing there for LOSS_TIME means it is gone.
-                self.lost_for += dt;
-                if self.lost_for + 1e-9 >= LOSS_TIME {
-                    self.contact_width = None;
-                    self.lost_for = 0.0;
-                    self.width = (self.width - step).max(self.target);
-                }
-                // Otherwise hold still: a dropout is no reason to move.
-            }
-        } else {
-            self.width = (self.width - step).max(self.target);
+        } else if both_touching && self.contact_width.is_none() {
+            self.contact_width = Some(self.width);
         }
-        self.width = self.width.clamp(0.0, limits.max_width);
-        self.width
+    }
+
+    /// Advance the motor setpoints by `dt` seconds; returns each motor's target velocity
+    /// (metres per second along its joint) for the step.
+    ///
+    /// Both fingers get the same setpoint, half the opening's: the Franka Hand's fingers are
+    /// coupled (one drive, a mimic joint), and so are these, within a millimetre. Two
+    /// independent force-limited fingers pushing the same force would let the object and
+    /// both fingers drift together along the closing axis whenever the hand accelerates
+    /// sideways (a sponge moved 1 cm in the grasp); with a common setpoint a finger pushed
+    /// a millimetre past its share pushes less, and the grasp is centred again.
+    pub fn update(&mut self, dt: f64, limits: &GripperLimits) -> [f64; 2] {
+        let step = limits.speed * dt;
+        let goal = self.target.clamp(0.0, limits.max_width);
+        let old = self.setpoints();
+        let set = old[0] + old[1];
+        let w = self.width;
+        let set = if goal < set {
+            (set - step).max(goal).max(w - 2.0 * LEAD).min(set)
+        } else {
+            (set + step).min(goal).min(w + 2.0 * LEAD).max(set)
+        };
+        let half = (0.5 * set).clamp(0.0, 0.5 * limits.max_width);
+        self.setpoints = Some([half; 2]);
+        old.map(|o| if dt > 0.0 { (half - o) / dt } else { 0.0 })
     }
 }
 
@@ -160,155 +174,62 @@ mod tests {
         max_width: 0.08,
         speed: 0.1,
         force: 20.0,
-        max_squeeze: 0.004,
     };
 
+    const DT: f64 = 1.0 / 240.0;
+
     #[test]
-    fn closes_at_bounded_speed_and_stops_past_contact() {
+    fn free_fingers_follow_the_command_at_the_gripper_speed() {
         let mut g = Gripper::at(0.08);
         g.target = 0.0;
-        let dt = 1.0 / 240.0;
-        let mut w = g.width;
-        // Free closing: 0.1 m/s.
         for _ in 0..24 {
-            w = g.update(dt, false, 0.0, &L);
+            let v = g.update(DT, &L);
+            assert!(v.iter().all(|v| (v + 0.05).abs() < 1e-9), "{v:?}");
+            // The fingers follow exactly.
+            let s = g.setpoints();
+            g.measured(s, false, 0.0);
         }
-        assert!((w - 0.07).abs() < 1e-9, "{w}");
-        // Both pads touch at 0.07 on a contact of 20 kN/m per metre of opening: the
-        // fingers servo to 20 N (1 mm of squeeze) within the servo's tolerance, and hold.
-        for _ in 0..200 {
-            let force = (0.07 - w) * 20_000.0;
-            w = g.update(dt, true, force, &L);
+        assert!((g.width - 0.07).abs() < 1e-9, "{}", g.width);
+        for _ in 0..1000 {
+            g.update(DT, &L);
+            let s = g.setpoints();
+            g.measured(s, false, 0.0);
         }
-        assert!((w - 0.069).abs() <= FORCE_TOLERANCE * 0.001 + 1e-9, "{w}");
-        let held = w;
-        for _ in 0..50 {
-            let force = (0.07 - w) * 20_000.0;
-            w = g.update(dt, true, force, &L);
-        }
-        assert_eq!(w, held, "within the tolerance the fingers stay still");
-        assert!(g.contact_width.is_some_and(|c| (c - 0.07).abs() < 1e-9));
-        // A soft object never reaches 20 N: the squeeze stops at 4 mm.
-        for _ in 0..200 {
-            w = g.update(dt, true, 0.0, &L);
-        }
-        assert!((w - 0.066).abs() < 1e-9, "{w}");
-        // Too much force eases the fingers open, but never wider than first contact.
-        for _ in 0..200 {
-            w = g.update(dt, true, 1e6, &L);
-        }
-        assert!((w - 0.07).abs() < 1e-9, "{w}");
-        // Contact lost: the fingers close on gently, in case it was a moment's bounce…
-        let before = w;
-        w = g.update(dt, false, 0.0, &L);
-        assert!((before - w - 0.005 * dt).abs() < 1e-12 && g.contact_width.is_some());
-        // … down to the deepest squeeze, where they wait LOSS_TIME for it to come back…
-        let mut gentle = 1;
-        while w > 0.066 + 1e-12 {
-            w = g.update(dt, false, 0.0, &L);
-            gentle += 1;
-            assert!(gentle < 250, "{w}");
-        }
-        let mut held = 0;
-        while g.contact_width.is_some() {
-            w = g.update(dt, false, 0.0, &L);
-            if (w - 0.066).abs() < 1e-9 {
-                held += 1;
-            }
-            assert!(held < 30, "{w}");
-        }
-        // The last gentle step may land a rounding error above the limit, hence the range.
-        let waiting = (LOSS_TIME / dt).round() as usize;
-        assert!((waiting - 1..=waiting).contains(&held), "{held} steps");
-        // … and then, with nothing between them, on at full speed again.
-        assert!((w - (0.066 - 0.1 * dt)).abs() < 1e-9, "{w}");
-    }
-
-    /// A soft object `width` wide between the pads: the force grows with the penetration
-    /// past its surface, too softly to reach 20 N within the squeeze limit.
-    fn soft_contact(w: f64, width: f64) -> (bool, f64) {
-        let depth = width - w;
-        (depth >= 0.0, depth.max(0.0) * 2_000.0)
-    }
-
-    #[test]
-    fn single_step_dropouts_never_squeeze_past_the_limit_from_first_contact() {
-        // One step without contact per second, at the deepest squeeze: each used to forget
-        // the contact and record a new, deeper "first contact" on the next touch (4 mm more
-        // squeeze per dropout, 17 mm after a few seconds).
-        let dt = 1.0 / 240.0;
-        let object = 0.05;
-        let mut g = Gripper::at(0.08);
-        g.target = 0.0;
-        let mut first = None;
-        let mut deepest = f64::INFINITY;
-        for k in 0..(240 * 10) {
-            let (touching, force) = soft_contact(g.width, object);
-            let dropout = k % 240 == 239;
-            let (touching, force) = if dropout {
-                (false, 0.0)
-            } else {
-                (touching, force)
-            };
-            let w = g.update(dt, touching, force, &L);
-            if first.is_none() {
-                first = g.contact_width;
-            }
-            if first.is_some() {
-                deepest = deepest.min(w);
-                assert_eq!(g.contact_width, first, "step {k}: the reference moved");
-            }
-        }
-        let first = first.expect("the pads touched");
-        assert!(first <= object + 1e-12 && first > object - 0.1 * dt - 1e-12);
-        assert!(
-            deepest >= first - L.max_squeeze - 1e-12,
-            "squeezed {:.1} mm past first contact",
-            (first - deepest) * 1e3
-        );
-        // The soft object never reaches 20 N: the squeeze sits at the limit.
-        assert!(
-            (deepest - (first - L.max_squeeze)).abs() < 1e-9,
-            "{deepest}"
+        assert_eq!(g.width, 0.0);
+        assert_eq!(
+            g.update(DT, &L),
+            [0.0, 0.0],
+            "at the command the setpoints rest"
         );
     }
 
     #[test]
-    fn an_object_that_leaves_the_hand_lets_the_fingers_close() {
-        let dt = 1.0 / 240.0;
+    fn a_blocked_finger_is_led_by_the_lead_and_no_more() {
         let mut g = Gripper::at(0.08);
         g.target = 0.0;
-        for _ in 0..480 {
-            let (touching, force) = soft_contact(g.width, 0.05);
-            g.update(dt, touching, force, &L);
+        // An object 5 cm wide: the fingers stop at 2.5 cm each.
+        for _ in 0..2000 {
+            g.update(DT, &L);
+            let s = g.setpoints().map(|s| s.max(0.025));
+            g.measured(s, s[0] <= 0.025, 20.0);
         }
-        let squeezed = g.width;
-        assert!(g.contact_width.is_some() && squeezed < 0.05);
-        // It slips out: nothing between the pads from now on. After LOSS_TIME at the limit
-        // the fingers close on to the command at full speed.
-        let mut t = 0.0;
-        while g.width > 0.0 {
-            g.update(dt, false, 0.0, &L);
-            t += dt;
-            assert!(t < LOSS_TIME + squeezed / L.speed + 2.0 * dt, "{}", g.width);
-        }
-        assert_eq!(g.contact_width, None);
-    }
-
-    #[test]
-    fn a_force_that_beats_from_step_to_step_does_not_drive_the_servo() {
-        // A stiff contact that reads high on every squeeze and low on every release: the
-        // two-step mean sees the steady 20 N and the fingers hold still.
-        let mut g = Gripper::at(0.07);
-        g.target = 0.0;
-        g.contact_width = Some(0.07);
-        g.width = 0.0695;
-        let dt = 1.0 / 240.0;
-        for k in 0..100 {
-            let force = if k % 2 == 0 { 35.0 } else { 5.0 };
-            g.update(dt, true, force, &L);
-        }
-        assert!((g.width - 0.0695).abs() < 1e-4, "{}", g.width);
+        let s = g.setpoints();
+        assert!(
+            s.iter().all(|s| (s - (0.025 - LEAD)).abs() < 1e-12),
+            "{s:?}"
+        );
+        // The motor asks for at least the force cap there.
+        assert!(motor_stiffness(L.force) * LEAD >= L.force);
+        assert_eq!(g.contact_width, Some(0.05));
+        assert_eq!(g.force, 20.0);
+        // The object slips out, the fingers catch up with their setpoints, which then close
+        // on at the gripper's speed: the lead never grows.
+        let before = g.setpoints();
+        g.measured(before, false, 0.0);
+        assert_eq!(g.force, 0.0);
+        let v = g.update(DT, &L);
+        assert!(v.iter().all(|v| (v + 0.05).abs() < 1e-9), "{v:?}");
+        assert!((before[0] - g.setpoints()[0] - 0.05 * DT).abs() < 1e-12);
     }
 
     #[test]
@@ -318,23 +239,33 @@ mod tests {
             target: 0.2,
             contact_width: Some(0.052),
             force: 0.0,
-            lost_for: 0.01,
+            fingers: Some([0.02, 0.03]),
+            setpoints: None,
         };
         for _ in 0..1000 {
-            g.update(1.0 / 240.0, true, 0.0, &L);
+            g.update(DT, &L);
+            let s = g.setpoints();
+            g.measured(s, true, 0.0);
         }
         assert_eq!(g.width, 0.08);
         assert_eq!(g.contact_width, None);
-        assert_eq!(g.lost_for, 0.0);
+        assert_eq!(g.fingers(), [0.04, 0.04]);
     }
 
     #[test]
-    fn a_command_wider_than_the_contact_stops_at_the_command() {
-        let mut g = Gripper::at(0.08);
-        g.target = 0.069;
-        for _ in 0..200 {
-            g.update(1.0 / 240.0, g.width <= 0.07, 0.0, &L);
-        }
-        assert!((g.width - 0.069).abs() < 1e-12);
+    fn a_state_without_setpoints_grips_at_once() {
+        // A state saved by the kinematic gripper: width and command only.
+        let g = Gripper {
+            width: 0.05,
+            target: 0.0,
+            contact_width: Some(0.052),
+            force: 19.0,
+            fingers: None,
+            setpoints: None,
+        };
+        assert_eq!(g.fingers(), [0.025, 0.025]);
+        assert_eq!(g.setpoints(), [0.025 - LEAD; 2]);
+        let open = Gripper { target: 0.08, ..g };
+        assert_eq!(open.setpoints(), [0.025 + LEAD; 2]);
     }
 }

@@ -78,9 +78,12 @@ impl SimState {
             out.push("arm_joints must be finite numbers".to_string());
         }
         let g = &self.gripper;
+        let pair = |v: Option<[f64; 2]>| v.is_some_and(|v| v.iter().any(|x| !x.is_finite()));
         if !g.width.is_finite()
             || !g.target.is_finite()
             || g.contact_width.is_some_and(|w| !w.is_finite())
+            || pair(g.fingers)
+            || pair(g.setpoints)
         {
             out.push("gripper widths must be finite numbers".to_string());
         }
@@ -88,12 +91,6 @@ impl SimState {
             out.push(format!(
                 "gripper force {} must be a non-negative number",
                 g.force
-            ));
-        }
-        if !g.lost_for.is_finite() || g.lost_for < 0.0 {
-            out.push(format!(
-                "gripper lost_for {} must be a non-negative number of seconds",
-                g.lost_for
             ));
         }
         for o in &self.objects {
@@ -134,7 +131,7 @@ mod tests {
             arm_joints: vec![0.0, f64::INFINITY],
             gripper: Gripper {
                 force: f64::NAN,
-                lost_for: -1.0,
+                setpoints: Some([0.0, f64::INFINITY]),
                 ..Gripper::at(f64::NAN)
             },
             objects: vec![ObjectState {
@@ -147,18 +144,24 @@ mod tests {
             }],
         };
         let p = s.problems();
-        assert_eq!(p.len(), 7, "{p:?}");
+        assert_eq!(p.len(), 6, "{p:?}");
     }
 
     #[test]
-    fn a_state_saved_before_the_gripper_kept_its_loss_time_still_loads() {
-        let text = r#"{
-            "format": 1, "time": 1.5, "steps": 360, "arm_joints": [0.0],
-            "gripper": { "width": 0.05, "target": 0.0, "contact_width": 0.052, "force": 19.0 },
-            "objects": []
-        }"#;
-        let s = SimState::from_json_str(text).expect("old state parses");
-        assert_eq!(s.gripper.lost_for, 0.0);
-        assert!(s.problems().is_empty(), "{:?}", s.problems());
+    fn states_saved_by_the_kinematic_gripper_still_load() {
+        // Before the loss time, and with it (a field the force-limited fingers dropped).
+        for extra in ["", r#", "lost_for": 0.01"#] {
+            let text = format!(
+                r#"{{
+                "format": 1, "time": 1.5, "steps": 360, "arm_joints": [0.0],
+                "gripper": {{ "width": 0.05, "target": 0.0, "contact_width": 0.052, "force": 19.0{extra} }},
+                "objects": []
+            }}"#
+            );
+            let s = SimState::from_json_str(&text).expect("old state parses");
+            assert_eq!((s.gripper.fingers, s.gripper.setpoints), (None, None));
+            assert_eq!(s.gripper.fingers(), [0.025, 0.025]);
+            assert!(s.problems().is_empty(), "{:?}", s.problems());
+        }
     }
 }

@@ -9,9 +9,11 @@
 //! (1.1) grip a μ 0.8 cube with μ 0.88, and a μ 0.02 object slips out of any grasp — which
 //! the maximum rule would hide, since the pads' 1.1 would always win.
 //!
-//! One call of [`World::step`] is one physics step (1/240 s by default): the gripper
-//! decides its opening, every link is posed from forward kinematics as its next kinematic
-//! position, rapier steps, and the contacts are classified. Rapier runs single-threaded
+//! One call of [`World::step`] is one physics step (1/240 s by default): the gripper moves
+//! its finger motors' setpoints, every kinematic link is posed from forward kinematics as
+//! its next kinematic position, rapier steps (the dynamic fingers slide on their motorised
+//! joints and stop on what they grip), the fingers' positions are read back and the
+//! contacts are classified. Rapier runs single-threaded
 //! here, and nothing is random, so the same scene and commands give bit-identical states.
 
 use nalgebra::{Translation3, Vector3};
@@ -24,7 +26,7 @@ use serde::Serialize;
 use super::SimError;
 use super::arm::Arm;
 use super::contacts::{Contacts, Role, Touched};
-use super::gripper::{DEFAULT_FORCE, DEFAULT_MAX_SQUEEZE, DEFAULT_SPEED, Gripper, GripperLimits};
+use super::gripper::{DEFAULT_FORCE, DEFAULT_SPEED, Gripper, GripperLimits};
 use super::shapes::{object_pose, opening, rotated_half_extents, shape_to_parry};
 use super::state::{ObjectState, STATE_FORMAT, SimState};
 use super::tasks::{ObjectSnapshot, OpeningSnapshot, TaskSnapshot};
@@ -45,6 +47,10 @@ const REST_SPIN: f64 = 0.02;
 /// … for this long (s) are at rest.
 const REST_TIME: f64 = 0.1;
 
+/// Natural frequency of contacts between two dynamic bodies (a finger and what it grips, an
+/// object on another), hertz; rapier's default is 30.
+const DYNAMIC_CONTACT_HZ: f32 = 120.0;
+
 /// Rolling resistance stand-in: without it a ball nudged once rolls forever.
 const ANGULAR_DAMPING: f32 = 0.1;
 
@@ -57,10 +63,9 @@ pub struct WorldOptions {
     pub solver_iterations: usize,
     /// Finger speed, opening per second.
     pub gripper_speed: f64,
-    /// Grip force held once both pads touch, newtons.
+    /// Most force each finger's motor pushes with, newtons: the grip force on whatever the
+    /// fingers close on.
     pub grip_force: f64,
-    /// Deepest squeeze past first contact, metres of opening.
-    pub gripper_max_squeeze: f64,
 }
 
 impl Default for WorldOptions {
@@ -70,7 +75,6 @@ impl Default for WorldOptions {
             solver_iterations: 8,
             gripper_speed: DEFAULT_SPEED,
             grip_force: DEFAULT_FORCE,
-            gripper_max_squeeze: DEFAULT_MAX_SQUEEZE,
         }
     }
 }
@@ -173,14 +177,14 @@ impl World {
             )));
         }
         let speed_ok = options.gripper_speed.is_finite() && options.gripper_speed > 0.0;
-        let force_ok =
-            options.grip_force.is_finite() && (0.0..=500.0).contains(&options.grip_force);
-        let squeeze_ok = options.gripper_max_squeeze.is_finite()
-            && (0.0..=0.01).contains(&options.gripper_max_squeeze);
-        if !speed_ok || !force_ok || !squeeze_ok {
+        // A force-limited finger with no force does not move at all.
+        let force_ok = options.grip_force.is_finite()
+            && options.grip_force > 0.0
+            && options.grip_force <= 500.0;
+        if !speed_ok || !force_ok {
             return Err(SimError::Options(format!(
-                "gripper speed {} m/s must be positive, force {} N in [0, 500] and squeeze {} m in [0, 0.01]",
-                options.gripper_speed, options.grip_force, options.gripper_max_squeeze
+                "gripper speed {} m/s must be positive and force {} N in (0, 500]",
+                options.gripper_speed, options.grip_force
             )));
         }
         let b = scene.robot.base;
@@ -216,6 +220,11 @@ impl World {
         // down the pads; per point the force stays within a newton of the servo's 20 N and
         // the can holds still. It costs no measurable time (benches/sim.rs).
         params.friction_model = FrictionModel::Coulomb;
+        // Contacts between two moving bodies are springs whose stiffness rapier scales by
+        // their mass; at the default 30 Hz a finger gripping a 90 g cube with 20 N sank 1 cm
+        // into it. At 120 Hz the pads sink a fraction of a millimetre, as the kinematic pads
+        // did against the 60 Hz of contacts with a body that does not move (the table's).
+        params.contact_softness.natural_frequency = DYNAMIC_CONTACT_HZ;
 
         let t = &scene.table;
         let table_body = phys.insert_body(
@@ -270,12 +279,11 @@ impl World {
             });
         }
 
-        let arm = Arm::build(robot, &base, &q, 0.0, &mut phys);
+        let arm = Arm::build(robot, &base, &q, [0.0; 2], &mut phys);
         let limits = GripperLimits {
             max_width: arm.max_width,
             speed: options.gripper_speed,
             force: options.grip_force,
-            max_squeeze: options.gripper_max_squeeze,
         };
         let mut world = World {
             phys,
@@ -323,8 +331,12 @@ impl World {
         let mut world = World::new(scene, robot, options)?;
         world.q = validate_joints(robot, &state.arm_joints)?;
         let mut g = state.gripper;
-        g.width = g.width.clamp(0.0, world.limits.max_width);
-        g.target = g.target.clamp(0.0, world.limits.max_width);
+        let max = world.limits.max_width;
+        g.width = g.width.clamp(0.0, max);
+        g.target = g.target.clamp(0.0, max);
+        let half = |v: [f64; 2]| v.map(|x| x.clamp(0.0, max / 2.0));
+        g.fingers = g.fingers.map(half);
+        g.setpoints = g.setpoints.map(half);
         world.gripper = g;
         for s in &state.objects {
             let Some(i) = world.index(&s.id) else {
@@ -361,18 +373,25 @@ impl World {
         Ok(world)
     }
 
-    /// Pose the arm without motion (construction, restore, reset). Contacts are only known
-    /// after rapier's next step, so that step holds the gripper still: a restored grasp
+    /// Pose the arm without motion (construction, restore, reset), the fingers where the
+    /// gripper state has them and their motors at its setpoints. Contacts are only known
+    /// after rapier's next step, so that step holds the setpoints still: a restored grasp
     /// must not close further just because its contacts are not seen yet.
     fn place_arm(&mut self) {
-        let width = self.gripper.width;
+        let fingers = self.gripper.fingers();
         self.arm.pose(
             &self.robot,
             &self.base,
             &self.q,
-            width,
+            fingers,
             &mut self.phys,
             true,
+        );
+        self.arm.drive(
+            &mut self.phys,
+            self.gripper.setpoints(),
+            [0.0; 2],
+            self.limits.force,
         );
         self.contacts_stale = true;
     }
@@ -401,7 +420,8 @@ impl World {
     }
 
     /// Command the gripper opening (metres between the pads, clamped to what it opens).
-    /// The fingers move at the gripper's speed and stop on contact with a small squeeze.
+    /// The fingers move at the gripper's speed and stop on contact, pushing with the grip
+    /// force.
     pub fn set_gripper(&mut self, width: f64) -> Result<(), SimError> {
         if !width.is_finite() {
             return Err(SimError::NotFinite {
@@ -415,24 +435,32 @@ impl World {
 
     /// One physics step.
     pub fn step(&mut self) {
-        let width = if self.contacts_stale {
-            self.gripper.width
+        let velocities = if self.contacts_stale {
+            [0.0; 2]
         } else {
-            let both = self.contacts.pads.iter().all(|p| !p.is_empty());
-            let force = self.grip_force();
-            self.gripper.update(self.dt, both, force, &self.limits)
+            self.gripper.update(self.dt, &self.limits)
         };
         self.arm.pose(
             &self.robot,
             &self.base,
             &self.q,
-            width,
+            self.gripper.fingers(),
             &mut self.phys,
             false,
+        );
+        self.arm.drive(
+            &mut self.phys,
+            self.gripper.setpoints(),
+            velocities,
+            self.limits.force,
         );
         self.phys.step();
         self.steps += 1;
         let now = self.gather();
+        let fingers = self.arm.finger_positions(&self.phys);
+        let both = now.pads.iter().all(|p| !p.is_empty());
+        let [l, r] = now.pad_impulse;
+        self.gripper.measured(fingers, both, l.min(r) / self.dt);
         let time = self.time();
         for (started, set_a, set_b) in [
             (true, &now.arm, &self.contacts.arm),
@@ -560,7 +588,7 @@ impl World {
         l.min(r) / self.dt
     }
 
-    /// The gripper's full state (opening, command, contact memory).
+    /// The gripper's full state (opening, command, fingers, motor setpoints).
     pub fn gripper(&self) -> Gripper {
         self.gripper
     }
