@@ -301,3 +301,20 @@ fn bad_input_is_an_error_not_a_panic() {
     invalid.objects[0].mass = -1.0;
     assert!(World::new(&invalid, &robot, WorldOptions::default()).is_err());
 }
+
+#[test]
+fn a_rolled_ball_keeps_its_bounding_box() {
+    let robot = Robot::panda();
+    let s = scene(vec![catalog("sphere", "ball", [0.5, 0.1])]);
+    let world = World::new(&s, &robot, WorldOptions::default()).unwrap();
+    let mut state = world.snapshot();
+    // Turned 45° about x, as after rolling an eighth of a turn.
+    let h = std::f64::consts::FRAC_PI_8;
+    state.objects[0].rotation = [h.sin(), 0.0, 0.0, h.cos()];
+    let world = World::from_state(&s, &robot, WorldOptions::default(), &state).unwrap();
+    let snap = world.task_snapshot();
+    let ball = snap.object("ball").unwrap();
+    for v in ball.half_extents {
+        assert!((v - 0.03).abs() < 1e-6, "{:?}", ball.half_extents);
+    }
+}

@@ -663,7 +663,13 @@ impl World {
             .map(|i| {
                 let o = &self.objects[i];
                 let pose = self.pose(i);
-                let half = rotated_half_extents(o.shape.half_extents(), &pose.rotation);
+                // A ball's box does not turn with it: one that rolled onto a plate would
+                // otherwise reach up to 73 % of its radius into the plate by its box and fail
+                // "above the target".
+                let half = match o.shape {
+                    Shape::Sphere { .. } => o.shape.half_extents(),
+                    _ => rotated_half_extents(o.shape.half_extents(), &pose.rotation),
+                };
                 let p = pose.translation.vector;
                 ObjectSnapshot {
                     id: o.id.clone(),
