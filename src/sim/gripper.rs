@@ -2,13 +2,15 @@
 //! physics step like the Franka Hand's force-limited grasp.
 //!
 //! The fingers are dynamic bodies on prismatic joints to the (kinematic) hand, each driven
-//! by a position motor whose force is capped at the grip force ([`super::arm`] builds them,
+//! by a position motor whose force is capped at the grip force (`sim::arm` builds them,
 //! [`super::world`] steps them). This module only moves the motors' setpoints: toward the
 //! commanded opening at the gripper's speed (half of it per finger), but never more than
 //! [`LEAD`] ahead of where the finger actually is. With the motor's stiffness set so that
 //! half of the lead already asks for the full force ([`motor_stiffness`]), a finger that is
 //! blocked by an object is pushed at exactly the force cap, whatever the object's size or
-//! stiffness, and a finger that is free follows its setpoint at the commanded speed.
+//! stiffness, and a finger that is free follows its setpoint at the commanded speed. Both
+//! motors share one setpoint, which couples the fingers like the Hand's mimic joint (see
+//! [`Gripper::update`]).
 //!
 //! *Why force-capped motors and not kinematic pads servoed on the measured force:* a
 //! kinematic pad's contact force depends on how far it presses into the object, and rapier
