@@ -78,6 +78,10 @@ struct Finger {
     frame1: Pose,
     /// The joint frame in the finger body's frame.
     frame2: Pose,
+    /// Where the joint frame's origin was posed the last two steps (older first).
+    trail: [Vector3<f64>; 2],
+    /// Acceleration of the joint frame along the slide over the coming step, m/s².
+    accel: f64,
 }
 
 /// The arm's bodies and the scratch space to pose them.
@@ -271,6 +275,8 @@ impl Arm {
                     joint,
                     frame1,
                     frame2,
+                    trail: [Vector3::zeros(); 2],
+                    accel: 0.0,
                 });
             }
             made.try_into().ok()
@@ -291,13 +297,14 @@ impl Arm {
             fingers,
             frames,
         };
-        arm.pose(robot, base, q, [0.0; 2], phys, true);
+        arm.pose(robot, base, q, [0.0; 2], phys, true, 0.0);
         arm
     }
 
     /// Pose every kinematic link (and the fingers' anchors) for `q` as the kinematic target
-    /// of the next step, or immediately (`teleport`, for construction and restored states,
-    /// which also puts the fingers at `fingers` along their joints, at rest).
+    /// of the next step of `dt` seconds, or immediately (`teleport`, for construction and
+    /// restored states, which also puts the fingers at `fingers` along their joints, at rest).
+    #[allow(clippy::too_many_arguments)]
     pub fn pose(
         &mut self,
         robot: &Robot,
@@ -306,6 +313,7 @@ impl Arm {
         fingers: [f64; 2],
         phys: &mut PhysicsWorld,
         teleport: bool,
+        dt: f64,
     ) {
         let width = if self.fingers.is_some() {
             fingers[0] + fingers[1]
@@ -338,12 +346,23 @@ impl Arm {
                 &(base * self.frames[placement.frame] * placement.offset),
             );
         }
-        let Some(list) = &self.fingers else {
+        let Some(list) = &mut self.fingers else {
             return;
         };
-        for (f, finger) in list.iter().enumerate() {
+        for (f, finger) in list.iter_mut().enumerate() {
             let parent = base * self.frames[chain.side_frames[finger.side].parent];
             place(phys, finger.anchor, &parent);
+            let joint = parent * finger.frame1;
+            let origin = joint.translation.vector;
+            if teleport || dt <= 0.0 {
+                finger.trail = [origin; 2];
+                finger.accel = 0.0;
+            } else {
+                let [before, last] = finger.trail;
+                let a = (origin - 2.0 * last + before) / (dt * dt);
+                finger.accel = a.dot(&(joint.rotation * Vector3::x()));
+                finger.trail = [last, origin];
+            }
             if teleport {
                 let along = Pose::translation(fingers[f], 0.0, 0.0);
                 let pose = parent * finger.frame1 * along * finger.frame2.inverse();
@@ -356,7 +375,14 @@ impl Arm {
     }
 
     /// Drive the finger motors toward `setpoints` (metres along the joints) moving at
-    /// `velocities`, pushing with at most `force` newtons each.
+    /// `velocities`, gripping with at most `force` newtons each.
+    ///
+    /// The cap is the grip force plus what the finger's own inertia needs to follow the
+    /// hand along its slide this step: the drive carries the finger, the cap limits the
+    /// grip. *Why:* a policy's commands change the hand's velocity between control steps
+    /// (0.15 m/s in one physics step, 36 m/s²), and a [`FINGER_MASS`] finger needs 18 N for
+    /// that; taken from a 20 N cap, the fingers and a light object sloshed along the closing
+    /// axis until a sponge squirted out at 20 m/s.
     pub fn drive(
         &self,
         phys: &mut PhysicsWorld,
@@ -370,6 +396,7 @@ impl Arm {
         let stiffness = motor_stiffness(force);
         let damping = motor_damping(stiffness);
         for (f, finger) in list.iter().enumerate() {
+            let cap = force + FINGER_MASS * finger.accel.abs();
             if let Some(joint) = phys.impulse_joints.get_mut(finger.joint, true) {
                 joint
                     .data
@@ -380,7 +407,7 @@ impl Arm {
                         stiffness as f32,
                         damping as f32,
                     )
-                    .set_motor_max_force(JointAxis::LinX, force as f32);
+                    .set_motor_max_force(JointAxis::LinX, cap as f32);
             }
         }
     }

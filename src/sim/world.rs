@@ -386,6 +386,7 @@ impl World {
             fingers,
             &mut self.phys,
             true,
+            self.dt,
         );
         self.arm.drive(
             &mut self.phys,
@@ -447,6 +448,7 @@ impl World {
             self.gripper.fingers(),
             &mut self.phys,
             false,
+            self.dt,
         );
         self.arm.drive(
             &mut self.phys,
