@@ -30,7 +30,7 @@ const ALLOWED: &[&str] = &[
     "format",
 ];
 
-/// OpenAI strict mode: every rule in REFERENCE.md §Strict JSON schema, plus its size limits.
+/// OpenAI strict mode: every rule of OpenAI's structured outputs, plus its size limits.
 fn strict_violations(schema: &Json) -> Vec<String> {
     let mut out = Vec::new();
     let root = schema.as_object().expect("schema is an object");

@@ -1,6 +1,6 @@
 //! The test campaign: the stages of the pipeline that produce and run test cases.
 //!
-//! `generate` is the first stage (`generate ──► test ──► select …`, DESIGN.md): it samples
+//! `generate` is the first stage (`generate ──► test ──► select …`): it samples
 //! candidate test scenes VLATest-style for the four tasks. `episode` runs a [`episode::Policy`]
 //! in closed loop on a scene (7-D delta actions at 10 Hz, judged by the task checker), and
 //! `expert` is a scripted, privileged policy that solves the tasks (an oracle and a source of

@@ -1,4 +1,4 @@
-//! Run records: what `vlamotor test` keeps of one test case (DESIGN.md §Files: the scene,
+//! Run records: what `vlamotor test` keeps of one test case (the scene,
 //! the result with every sub-predicate, and what the policy said), one JSON file per case so
 //! shards merge by copying files and an interrupted campaign resumes where it stopped.
 

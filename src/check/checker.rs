@@ -625,7 +625,7 @@ fn unknown_object<'a>(
 }
 
 impl CheckReport {
-    /// The JSON verdict of DESIGN.md: `{"ok", "program", "diagnostics"}`; `source` resolves
+    /// The JSON verdict: `{"ok", "program", "diagnostics"}`; `source` resolves
     /// DSL spans to line and column.
     pub fn to_json(&self, source: Option<crate::diag::render::Source<'_>>) -> Json {
         json!({

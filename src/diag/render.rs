@@ -16,7 +16,7 @@ pub struct Source<'a> {
     pub text: &'a str,
 }
 
-/// The JSON shape of one diagnostic (DESIGN.md §Checking and diagnostics); field order is stable.
+/// The JSON shape of one diagnostic; field order is stable.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct JsonDiagnostic {
     /// Stable code.

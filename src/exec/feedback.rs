@@ -2,7 +2,7 @@
 
 use serde::Serialize;
 
-/// What went wrong at run time (DESIGN.md §Grounding and execution).
+/// What went wrong at run time.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum ErrorKind {

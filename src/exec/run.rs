@@ -46,7 +46,7 @@ pub struct StateDeviation {
     pub grasped: bool,
 }
 
-/// Error signal and state deviation (DESIGN.md: the feedback a VLM gets).
+/// Error signal and state deviation (the feedback a VLM gets).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Feedback {
     /// What went wrong first.

@@ -41,7 +41,7 @@ pub enum SceneError {
     #[diagnostic(
         code(scene::parse),
         help(
-            "see DESIGN.md §Files for the scene format; `vlamotor` writes example scenes under examples/"
+            "compare with the example scenes under examples/ (README: Generate test scenes), or make one with `vlamotor generate`"
         )
     )]
     Parse {

@@ -11,7 +11,7 @@ use serde::Serialize;
 
 use super::error::SelectError;
 
-/// Hyper-parameters of Algorithm 1 (REFERENCE.md §Test selection).
+/// Hyper-parameters of Algorithm 1.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Params {
     /// Temperature τ of the neighbour weights `w = exp(−d/τ)`; must be > 0.

@@ -1,4 +1,4 @@
-//! Task success checkers with VLATest's thresholds (REFERENCE.md §Tasks).
+//! Task success checkers with VLATest's thresholds.
 //!
 //! A [`Checker`] is made from the task and the first [`TaskSnapshot`] (the initial poses)
 //! and fed one snapshot per *checker step*. Which steps those are is the caller's choice
@@ -12,7 +12,7 @@
 //! Thresholds (metres): see the constants. Half extents are those of the world-frame box
 //! around each object's (rotated) bounding box, so ‖half_xy‖ is VLATest's ½‖bbox_xy‖.
 //!
-//! One reading needs saying: REFERENCE.md asks for `0 < gap` on top of the target (gap =
+//! One reading needs saying: VLATest's rule asks for `0 < gap` on top of the target (gap =
 //! offset_z − B_half_z − A_half_z). An object resting on another has gap ≈ 0, a hair below
 //! zero where the contact solver lets it sink; so "above" here is `gap > −RESTING_SLOP`
 //! (SimplerEnv's own test is the weaker `offset_z > 0`).
