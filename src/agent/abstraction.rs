@@ -521,6 +521,19 @@ fn recoverability(state: &[ObjectAbstraction], a: &Body, b: Option<&Body>) -> Re
     }
 }
 
+fn not_lifted(a: &Body, facts: &Facts) -> CausalRelation {
+    CausalRelation {
+        kind: FailureKind::NotLifted,
+        step: None,
+        text: format!(
+            "the {} was held but lifted only {} (a lift needs {})",
+            a.label,
+            cm(facts.max_lift),
+            cm(LIFT)
+        ),
+    }
+}
+
 fn causes(
     task: &TaskSpec,
     trace: &EpisodeTrace,
@@ -592,16 +605,7 @@ fn causes(
             },
         }
     } else if facts.max_lift < LIFT && !held_at_end && facts.lost_at.is_none() {
-        CausalRelation {
-            kind: FailureKind::NotLifted,
-            step: None,
-            text: format!(
-                "the {} was held but lifted only {} (a lift needs {})",
-                a.label,
-                cm(facts.max_lift),
-                cm(LIFT)
-            ),
-        }
+        not_lifted(a, facts)
     } else if let (Some(k), None) = (facts.lost_at, facts.released_at) {
         CausalRelation {
             kind: FailureKind::GraspSlipped,
@@ -614,16 +618,7 @@ fn causes(
         }
     } else if task.kind == TaskKind::PickUp {
         if facts.max_lift < LIFT {
-            CausalRelation {
-                kind: FailureKind::NotLifted,
-                step: None,
-                text: format!(
-                    "the {} was held but lifted only {} (a lift needs {})",
-                    a.label,
-                    cm(facts.max_lift),
-                    cm(LIFT)
-                ),
-            }
+            not_lifted(a, facts)
         } else {
             let (kind, text) = match facts.released_at {
                 Some(k) => (

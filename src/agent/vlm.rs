@@ -98,27 +98,19 @@ impl VlmPlanner {
         let feedback = context
             .previous
             .map_or_else(|| "none (first attempt)".to_string(), |p| p.to_text());
+        let named = format!(
+            "task {}: object `{}`{}",
+            task.kind.as_str(),
+            task.object,
+            task.target
+                .as_deref()
+                .map(|b| format!(", target `{b}`"))
+                .unwrap_or_default()
+        );
         let instruction = if task.instruction.is_empty() {
-            format!(
-                "{} `{}`{}",
-                task.kind.as_str(),
-                task.object,
-                task.target
-                    .as_deref()
-                    .map(|b| format!(", target `{b}`"))
-                    .unwrap_or_default()
-            )
+            named
         } else {
-            format!(
-                "{} (task {}: object `{}`{})",
-                task.instruction,
-                task.kind.as_str(),
-                task.object,
-                task.target
-                    .as_deref()
-                    .map(|b| format!(", target `{b}`"))
-                    .unwrap_or_default()
-            )
+            format!("{} ({named})", task.instruction)
         };
         let answer_format = match self.answer {
             AnswerForm::Json => self.prompts.answer_json.as_str(),
