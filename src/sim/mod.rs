@@ -33,8 +33,9 @@ use crate::robot::RobotError;
 
 /// Version of the simulation's behaviour: bumped when a change to the physics, the gripper
 /// or the checkers changes what an episode does, so records of an earlier simulator are run
-/// again instead of resumed. 1: kinematic pads; 2: force-limited fingers.
-pub const SIM_VERSION: u32 = 2;
+/// again instead of resumed. 1: kinematic pads; 2: force-limited fingers; 3: rolling
+/// resistance (angular damping 5 s⁻¹ instead of 0.1).
+pub const SIM_VERSION: u32 = 3;
 
 /// Why a world could not be built, restored or commanded.
 #[derive(Debug, Clone, PartialEq, thiserror::Error, miette::Diagnostic)]

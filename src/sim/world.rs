@@ -51,8 +51,12 @@ const REST_TIME: f64 = 0.1;
 /// object on another), hertz; rapier's default is 30.
 const DYNAMIC_CONTACT_HZ: f32 = 120.0;
 
-/// Rolling resistance stand-in: without it a ball nudged once rolls forever.
-const ANGULAR_DAMPING: f32 = 0.1;
+/// Rolling resistance stand-in, per second: without it a ball nudged once rolls forever
+/// (rapier has no rolling friction). At 5 a rolling ball loses its speed with a 0.2 s time
+/// constant, a ball on a cloth-covered table; 0.1 (simulator 2) left balls a policy nudged
+/// still rolling seconds later, when a repair reached for them. It slows every object's
+/// turning, a tipping can's too.
+const ANGULAR_DAMPING: f32 = 5.0;
 
 /// How the world is simulated.
 #[derive(Debug, Clone, Copy, PartialEq)]
