@@ -83,13 +83,7 @@ impl Policy for Idle {
 }
 
 fn abstraction(scene: &Scene, episode: &Episode) -> Abstraction {
-    let failing: Vec<String> = episode
-        .report
-        .predicates
-        .iter()
-        .filter(|p| !p.holds)
-        .map(|p| p.name.clone())
-        .collect();
+    let failing = episode.report.failing();
     abstract_episode(
         scene,
         scene.task.as_ref().unwrap(),

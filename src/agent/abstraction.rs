@@ -316,7 +316,7 @@ pub fn abstract_episode(
     task: &TaskSpec,
     trace: &EpisodeTrace,
     success: bool,
-    failing: &[String],
+    failing: &[&str],
 ) -> Result<Abstraction, AbstractionError> {
     let bodies: Vec<Body> = trace
         .objects
@@ -540,7 +540,7 @@ fn causes(
     facts: &Facts,
     a: &Body,
     b: Option<&Body>,
-    failing: &[String],
+    failing: &[&str],
 ) -> Vec<CausalRelation> {
     let frames = &trace.frames;
     let last = &frames[frames.len() - 1];

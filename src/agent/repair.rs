@@ -324,13 +324,7 @@ pub fn abstract_case(case: &Case<'_>) -> Result<Abstraction, RepairError> {
         .task
         .as_ref()
         .ok_or_else(|| RepairError::NoTask(id.clone()))?;
-    let failing: Vec<String> = case
-        .record
-        .predicates
-        .iter()
-        .filter(|p| !p.holds)
-        .map(|p| p.name.clone())
-        .collect();
+    let failing = crate::sim::tasks::failing(&case.record.predicates);
     abstract_episode(
         case.scene,
         task,
@@ -635,13 +629,7 @@ pub fn repair_case(
                         record.reason = Some(match &replayed {
                             Ok(e) => format!(
                                 "the replay in the policy's action space does not meet the task: {} do not hold",
-                                e.report
-                                    .predicates
-                                    .iter()
-                                    .filter(|p| !p.holds)
-                                    .map(|p| p.name.as_str())
-                                    .collect::<Vec<_>>()
-                                    .join(", ")
+                                e.report.failing().join(", ")
                             ),
                             Err(e) => format!("the replay could not run: {e}"),
                         });

@@ -257,16 +257,7 @@ pub fn run_program_timed(
     let success_final = report.as_ref().is_some_and(|r| r.success_final);
     let error = trace.error.clone().or_else(|| {
         (task.is_some() && !success_final).then(|| {
-            let failed: Vec<&str> = report
-                .as_ref()
-                .map(|r| {
-                    r.predicates
-                        .iter()
-                        .filter(|p| !p.holds)
-                        .map(|p| p.name.as_str())
-                        .collect()
-                })
-                .unwrap_or_default();
+            let failed: Vec<&str> = report.as_ref().map(TaskReport::failing).unwrap_or_default();
             let placement = failed.iter().any(|n| {
                 n.contains("offset")
                     || n.contains("above")

@@ -142,6 +142,20 @@ impl TaskReport {
     pub fn predicate(&self, name: &str) -> Option<&Predicate> {
         self.predicates.iter().find(|p| p.name == name)
     }
+
+    /// The names of the predicates that do not hold at the latest step, in order.
+    pub fn failing(&self) -> Vec<&str> {
+        failing(&self.predicates)
+    }
+}
+
+/// The names of the predicates in `predicates` that do not hold, in order.
+pub fn failing(predicates: &[Predicate]) -> Vec<&str> {
+    predicates
+        .iter()
+        .filter(|p| !p.holds)
+        .map(|p| p.name.as_str())
+        .collect()
 }
 
 /// Why a checker could not be made.
