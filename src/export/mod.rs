@@ -1,4 +1,5 @@
-//! Exporting what runs produced: MCAP recordings now; training datasets (LeRobot, RLDS,
-//! JSONL) come with the export issue.
+//! Exporting what runs produced: MCAP recordings of runs, and training datasets (LeRobot
+//! v3.0, RLDS, JSONL) written from one in-memory episode form ([`dataset`]).
 
+pub mod dataset;
 pub mod mcap;
