@@ -20,6 +20,8 @@ fn main() -> ExitCode {
         Command::Test(args) => cli::test::run(args),
         Command::SelectEval(args) => cli::select::eval(args),
         Command::TrainPolicy(args) => cli::train::run(args),
+        Command::Demos(args) => cli::export::run_demos(args),
+        Command::Export(args) => cli::export::run_export(args),
         Command::Check(args) => cli::check::run(args),
         Command::VlmCheck(args) => cli::vlm::run(args),
         Command::Fmt(args) => cli::fmt::run(args),

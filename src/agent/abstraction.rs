@@ -15,7 +15,7 @@
 //! whether a repair from the final state can mean anything (an object off the table or out
 //! of reach cannot be repaired by the arm).
 
-use nalgebra::{Quaternion, UnitQuaternion, Vector3};
+use nalgebra::{UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
 
 use crate::campaign::trace::{EpisodeTrace, TraceFrame};
@@ -251,13 +251,11 @@ fn cm(v: f64) -> String {
 }
 
 fn position(f: &TraceFrame, i: usize) -> Vector3<f64> {
-    let o = f.objects[i];
-    Vector3::new(o[0], o[1], o[2])
+    f.object_position(i)
 }
 
 fn rotation(f: &TraceFrame, i: usize) -> UnitQuaternion<f64> {
-    let o = f.objects[i];
-    UnitQuaternion::from_quaternion(Quaternion::new(o[6], o[3], o[4], o[5]))
+    f.object_rotation(i)
 }
 
 fn tcp(f: &TraceFrame) -> Vector3<f64> {
@@ -271,8 +269,7 @@ fn tilt(f: &TraceFrame, i: usize) -> f64 {
 }
 
 fn yaw(f: &TraceFrame, i: usize) -> f64 {
-    let x = rotation(f, i) * Vector3::x();
-    x.y.atan2(x.x)
+    f.object_yaw(i)
 }
 
 /// The abstraction's view of one scene object.

@@ -18,7 +18,7 @@ use serde::{Deserialize, Serialize};
 use super::abstraction::{Abstraction, AbstractionError, abstract_episode};
 use super::planner::{AttemptFeedback, PlanContext, Planner, PlannerError, PlannerReply, Tokens};
 use super::trajectory::{replay, to_policy_actions};
-use crate::campaign::record::RunRecord;
+use crate::campaign::record::{RunFolderError, RunRecord};
 use crate::campaign::trace::EpisodeTrace;
 use crate::check::vlm::{VlmOptions, vlm_check};
 use crate::check::{CheckOptions, CheckedProgram};
@@ -53,6 +53,15 @@ pub enum DemoMode {
 }
 
 impl DemoMode {
+    /// The stable spelling (`from-failure`, `from-start`, `both`).
+    pub fn as_str(self) -> &'static str {
+        match self {
+            DemoMode::FromFailure => "from-failure",
+            DemoMode::FromStart => "from-start",
+            DemoMode::Both => "both",
+        }
+    }
+
     fn keeps_failure(self) -> bool {
         matches!(self, DemoMode::FromFailure | DemoMode::Both)
     }
@@ -744,4 +753,41 @@ pub fn repair_record_file(id: &str) -> String {
 /// The file name of a case's final program.
 pub fn repair_program_file(id: &str) -> String {
     format!("{id}.repair")
+}
+
+/// The file beside a repair record that keeps the failed episode a from-failure
+/// demonstration continues (so an export can join the two).
+pub fn failure_file(id: &str) -> String {
+    format!("{id}.failure.episode.json")
+}
+
+/// Every repair record (`*.repair.json`) in `dir`, sorted by id; two records of one case are
+/// refused.
+pub fn read_repair_folder(dir: &std::path::Path) -> Result<Vec<RepairRecord>, RunFolderError> {
+    let entries = std::fs::read_dir(dir).map_err(|e| RunFolderError::Unreadable {
+        path: dir.display().to_string(),
+        message: e.to_string(),
+    })?;
+    let mut records = Vec::new();
+    for entry in entries.flatten() {
+        let path = entry.path();
+        if !path.to_string_lossy().ends_with(".repair.json") {
+            continue;
+        }
+        let bad = |message: String| RunFolderError::BadRecord {
+            path: path.display().to_string(),
+            message,
+        };
+        let text = crate::fsio::read_text(&path, crate::campaign::record::MAX_RECORD_BYTES)
+            .map_err(|e| bad(e.to_string()))?;
+        records.push(RepairRecord::from_json_str(&text).map_err(bad)?);
+    }
+    records.sort_by(|a, b| a.id.cmp(&b.id));
+    if let Some(pair) = records.windows(2).find(|w| w[0].id == w[1].id) {
+        return Err(RunFolderError::Duplicate {
+            path: dir.display().to_string(),
+            id: pair[0].id.clone(),
+        });
+    }
+    Ok(records)
 }

@@ -168,12 +168,30 @@ pub struct Episode {
     pub trace: EpisodeTrace,
 }
 
+/// Names of the proprioception's components (see [`Observation::state`]).
+pub const STATE_NAMES: [&str; 8] = [
+    "tcp_x",
+    "tcp_y",
+    "tcp_z",
+    "tcp_rx",
+    "tcp_ry",
+    "tcp_rz",
+    "gripper_width",
+    "gripper_open_fraction",
+];
+
+/// Names of an action's components (see [`Action`]).
+pub const ACTION_NAMES: [&str; 7] = ["dx", "dy", "dz", "droll", "dpitch", "dyaw", "gripper"];
+
 /// Proprioception of `world` (see [`Observation::state`]).
 pub fn proprio(world: &World) -> [f64; 8] {
-    let tcp = world.ee_pose();
+    proprio_of(&world.ee_pose(), world.gripper_width())
+}
+
+/// Proprioception of a hand at TCP pose `tcp` with the gripper `width` open.
+pub fn proprio_of(tcp: &Pose, width: f64) -> [f64; 8] {
     let top_down = UnitQuaternion::from_euler_angles(std::f64::consts::PI, 0.0, 0.0);
     let r = (tcp.rotation * top_down.inverse()).scaled_axis();
-    let w = world.gripper_width();
     let t = tcp.translation.vector;
     [
         t.x,
@@ -182,9 +200,17 @@ pub fn proprio(world: &World) -> [f64; 8] {
         r.x,
         r.y,
         r.z,
-        w,
-        (w / OPEN_WIDTH).clamp(0.0, 1.0),
+        width,
+        (width / OPEN_WIDTH).clamp(0.0, 1.0),
     ]
+}
+
+impl Action {
+    /// The action as a vector in the order of [`ACTION_NAMES`].
+    pub fn to_vector(&self) -> [f64; 7] {
+        let d = self.delta;
+        [d[0], d[1], d[2], d[3], d[4], d[5], self.gripper]
+    }
 }
 
 /// An action with non-finite parts replaced (NaN holds still, the gripper keeps its last

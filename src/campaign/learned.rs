@@ -36,55 +36,118 @@ const TASK_FEATURES: std::ops::Range<usize> = 20..24;
 /// Version of the weights file format.
 pub const WEIGHTS_FORMAT: u32 = 1;
 
-/// The features of an observation for the task `task` (see the module docs).
-pub fn features(observation: &Observation<'_>, task: &TaskSpec) -> [f32; FEATURES] {
-    let mut f = [0.0f32; FEATURES];
-    let tcp = observation.world.ee_pose();
-    let tcp_p = tcp.translation.vector;
-    let (_, _, tcp_yaw) = tcp.rotation.euler_angles();
-    let table = observation.scene.table.top_z;
-    let mut put = |i: usize, v: f64| f[i] = v as f32;
-    let object = |id: &str| {
-        let state = observation.world.object(id)?;
-        let half = observation.scene.object(id)?.shape.half_extents();
-        Some((Vector3::from(state.position), state.yaw, half))
+/// Components of the environment state: what the policy perceives of the scene — the
+/// task's objects A and B (position and size; A's heading too), the table's height, the
+/// task (one-hot), and whether A and B were seen at all. It is the policy's whole input
+/// besides proprioception, so a dataset that records it (`observation.environment_state`)
+/// trains the policy exactly as a live episode does.
+pub const ENVIRONMENT_NAMES: [&str; ENVIRONMENT_DIM] = [
+    "object_x",
+    "object_y",
+    "object_z",
+    "object_yaw",
+    "object_half_x",
+    "object_half_y",
+    "object_half_z",
+    "target_x",
+    "target_y",
+    "target_z",
+    "target_half_x",
+    "target_half_y",
+    "target_half_z",
+    "table_z",
+    "task_pick_up",
+    "task_move_to",
+    "task_put_on",
+    "task_put_into",
+    "object_seen",
+    "target_seen",
+];
+/// Length of the environment state.
+pub const ENVIRONMENT_DIM: usize = 20;
+
+/// The environment state of `scene` for `task`, with `pose_of(id)` giving an object's
+/// position and heading now (`None`: not seen).
+pub fn perceive(
+    scene: &Scene,
+    task: &TaskSpec,
+    pose_of: impl Fn(&str) -> Option<([f64; 3], f64)>,
+) -> [f64; ENVIRONMENT_DIM] {
+    let mut e = [0.0; ENVIRONMENT_DIM];
+    let seen = |id: &str| Some((pose_of(id)?, scene.object(id)?.shape.half_extents()));
+    if let Some(((p, yaw), half)) = seen(&task.object) {
+        e[0..3].copy_from_slice(&p);
+        e[3] = yaw;
+        e[4..7].copy_from_slice(&half);
+        e[18] = 1.0;
+    }
+    if let Some(((p, _), half)) = task.target.as_deref().and_then(seen) {
+        e[7..10].copy_from_slice(&p);
+        e[10..13].copy_from_slice(&half);
+        e[19] = 1.0;
+    }
+    e[13] = scene.table.top_z;
+    let k = match task.kind {
+        TaskKind::PickUp => 14,
+        TaskKind::MoveTo => 15,
+        TaskKind::PutOn => 16,
+        TaskKind::PutInto => 17,
     };
-    if let Some((p, yaw, half)) = object(&task.object) {
-        let d = p - tcp_p;
+    e[k] = 1.0;
+    e
+}
+
+/// The network's features from proprioception ([`super::episode::proprio`]) and the
+/// environment state ([`perceive`]).
+pub fn features_from(state: &[f64; 8], environment: &[f64; ENVIRONMENT_DIM]) -> [f32; FEATURES] {
+    let mut f = [0.0f32; FEATURES];
+    let e = environment;
+    let tcp_p = Vector3::new(state[0], state[1], state[2]);
+    let top_down = UnitQuaternion::from_euler_angles(std::f64::consts::PI, 0.0, 0.0);
+    let tcp_rotation =
+        UnitQuaternion::from_scaled_axis(Vector3::new(state[3], state[4], state[5])) * top_down;
+    let (_, _, tcp_yaw) = tcp_rotation.euler_angles();
+    let table = e[13];
+    let mut put = |i: usize, v: f64| f[i] = v as f32;
+    if e[18] > 0.5 {
+        let d = Vector3::new(e[0], e[1], e[2]) - tcp_p;
         put(0, d.x);
         put(1, d.y);
         put(2, d.z);
         // The gripper is symmetric: a half turn of the object is the same grasp.
-        put(3, (2.0 * (yaw - tcp_yaw)).sin());
-        put(4, (2.0 * (yaw - tcp_yaw)).cos());
-        put(5, half[0]);
-        put(6, half[1]);
-        put(7, half[2]);
-        put(8, p.z - half[2] - table);
+        put(3, (2.0 * (e[3] - tcp_yaw)).sin());
+        put(4, (2.0 * (e[3] - tcp_yaw)).cos());
+        put(5, e[4]);
+        put(6, e[5]);
+        put(7, e[6]);
+        put(8, e[2] - e[6] - table);
     }
-    if let Some((p, _, half)) = task.target.as_deref().and_then(object) {
-        let d = p - tcp_p;
+    if e[19] > 0.5 {
+        let d = Vector3::new(e[7], e[8], e[9]) - tcp_p;
         put(9, d.x);
         put(10, d.y);
         put(11, d.z);
-        put(12, half[0]);
-        put(13, half[1]);
-        put(14, half[2]);
+        put(12, e[10]);
+        put(13, e[11]);
+        put(14, e[12]);
     }
-    let state = observation.state;
     put(15, state[2] - table);
     put(16, state[3]);
     put(17, state[4]);
     put(18, state[5]);
     put(19, state[7]);
-    let k = match task.kind {
-        TaskKind::PickUp => 20,
-        TaskKind::MoveTo => 21,
-        TaskKind::PutOn => 22,
-        TaskKind::PutInto => 23,
-    };
-    f[k] = 1.0;
+    for (i, k) in TASK_FEATURES.enumerate() {
+        put(k, e[14 + i]);
+    }
     f
+}
+
+/// The features of an observation for the task `task` (see the module docs).
+pub fn features(observation: &Observation<'_>, task: &TaskSpec) -> [f32; FEATURES] {
+    let environment = perceive(observation.scene, task, |id| {
+        observation.world.object(id).map(|s| (s.position, s.yaw))
+    });
+    features_from(&observation.state, &environment)
 }
 
 /// One training pair: the features of an observation and the scaled action taken there.
@@ -207,7 +270,7 @@ impl Weights {
     }
 }
 
-/// Options of [`train`].
+/// Options of [`train`] and [`train_episodes`].
 #[derive(Debug, Clone, Copy)]
 pub struct TrainOptions {
     /// Passes over the data.
@@ -216,8 +279,10 @@ pub struct TrainOptions {
     pub batch: usize,
     /// Adam's step size.
     pub learning_rate: f32,
-    /// Seed of the initialisation and the shuffling.
+    /// Seed of the initialisation, the validation split and the shuffling.
     pub seed: u64,
+    /// Share of the episodes held out for validation (0 for none).
+    pub validation: f32,
 }
 
 impl Default for TrainOptions {
@@ -227,8 +292,146 @@ impl Default for TrainOptions {
             batch: 64,
             learning_rate: 2e-3,
             seed: 0,
+            validation: 0.1,
         }
     }
+}
+
+/// The losses after one epoch.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct EpochLoss {
+    /// From 1.
+    pub epoch: usize,
+    /// Mean squared error over the training samples during the epoch.
+    pub train: f32,
+    /// Mean squared error over the validation samples after it.
+    pub validation: Option<f32>,
+}
+
+/// What [`train_episodes`] produced.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrainReport {
+    /// The weights.
+    #[serde(skip)]
+    pub weights: Option<Weights>,
+    /// Episodes and samples trained on.
+    pub train_episodes: usize,
+    /// Samples trained on.
+    pub train_samples: usize,
+    /// Episodes held out.
+    pub validation_episodes: usize,
+    /// Samples held out.
+    pub validation_samples: usize,
+    /// Continued from earlier weights (fine-tuning).
+    pub fine_tuned: bool,
+    /// Per epoch.
+    pub epochs: Vec<EpochLoss>,
+    /// Validation error of the trivial policy that always predicts the training set's
+    /// mean action: a trained policy should end well below it.
+    pub baseline_validation: Option<f32>,
+}
+
+impl TrainReport {
+    /// The last epoch's validation loss.
+    pub fn final_validation(&self) -> Option<f32> {
+        self.epochs.last().and_then(|e| e.validation)
+    }
+
+    /// The policy ended no better than predicting the mean action.
+    pub fn worse_than_baseline(&self) -> bool {
+        matches!(
+            (self.final_validation(), self.baseline_validation),
+            (Some(v), Some(b)) if v >= b
+        )
+    }
+}
+
+/// Mean squared error of `weights` on `data`.
+pub fn mean_squared_error(weights: &Weights, data: &[Sample]) -> Option<f32> {
+    if data.is_empty() {
+        return None;
+    }
+    let mut sum = 0.0f64;
+    for (x, want) in data {
+        let (_, y) = weights.predict(x);
+        for o in 0..OUTPUTS {
+            sum += f64::from(y[o] - want[o]).powi(2);
+        }
+    }
+    Some((sum / (data.len() * OUTPUTS) as f64) as f32)
+}
+
+/// Train on episodes of samples, holding out whole episodes for validation (a frame of an
+/// episode is never validated against its neighbours), from `init` when given (fine-tuning
+/// keeps its input normalisation), calling `on_epoch` after each epoch. `None` when there
+/// is nothing to train on.
+pub fn train_episodes(
+    episodes: &[Vec<Sample>],
+    options: &TrainOptions,
+    init: Option<&Weights>,
+    on_epoch: &mut dyn FnMut(&EpochLoss),
+) -> Option<TrainReport> {
+    let mut order: Vec<usize> = (0..episodes.len()).collect();
+    let mut rng = SplitMix64::new(options.seed ^ 0x5eed_0f_5b1e);
+    for i in (1..order.len()).rev() {
+        order.swap(i, rng.below(i + 1));
+    }
+    let held = if episodes.len() >= 2 {
+        ((episodes.len() as f32 * options.validation.clamp(0.0, 0.9)).round() as usize)
+            .min(episodes.len() - 1)
+    } else {
+        0
+    };
+    let (val_eps, train_eps) = order.split_at(held);
+    let collect = |ids: &[usize]| -> Vec<Sample> {
+        let mut ids = ids.to_vec();
+        ids.sort_unstable();
+        ids.iter()
+            .flat_map(|&i| episodes[i].iter().copied())
+            .collect()
+    };
+    let train_data = collect(train_eps);
+    let val_data = collect(val_eps);
+    if train_data.is_empty() {
+        return None;
+    }
+    let mut mean_action = [0.0f32; OUTPUTS];
+    for (_, y) in &train_data {
+        for o in 0..OUTPUTS {
+            mean_action[o] += y[o] / train_data.len() as f32;
+        }
+    }
+    let baseline = (!val_data.is_empty()).then(|| {
+        let sum: f64 = val_data
+            .iter()
+            .map(|(_, y)| {
+                (0..OUTPUTS)
+                    .map(|o| f64::from(y[o] - mean_action[o]).powi(2))
+                    .sum::<f64>()
+            })
+            .sum();
+        (sum / (val_data.len() * OUTPUTS) as f64) as f32
+    });
+    let mut epochs = Vec::new();
+    let weights = fit(&train_data, options, init, &mut |w, epoch, train| {
+        let e = EpochLoss {
+            epoch,
+            train,
+            validation: mean_squared_error(w, &val_data),
+        };
+        on_epoch(&e);
+        epochs.push(e);
+    })?;
+    Some(TrainReport {
+        weights: Some(weights),
+        train_episodes: train_eps.len(),
+        train_samples: train_data.len(),
+        validation_episodes: val_eps.len(),
+        validation_samples: val_data.len(),
+        fine_tuned: init.is_some(),
+        epochs,
+        baseline_validation: baseline,
+    })
 }
 
 /// Adam state of one parameter vector.
@@ -259,6 +462,19 @@ impl Adam {
 /// Train the network on (features, target) pairs; returns the weights and the final
 /// training loss (mean squared error over the last epoch). `None` when there is no data.
 pub fn train(data: &[Sample], options: &TrainOptions) -> Option<(Weights, f32)> {
+    let mut last = f32::NAN;
+    let weights = fit(data, options, None, &mut |_, _, loss| last = loss)?;
+    Some((weights, last))
+}
+
+/// The optimisation itself: from `init` or a seeded initialisation, `options.epochs`
+/// passes of Adam; `after_epoch(weights, epoch, training loss)` after each.
+fn fit(
+    data: &[Sample],
+    options: &TrainOptions,
+    init: Option<&Weights>,
+    after_epoch: &mut dyn FnMut(&Weights, usize, f32),
+) -> Option<Weights> {
     if data.is_empty() {
         return None;
     }
@@ -286,23 +502,25 @@ pub fn train(data: &[Sample], options: &TrainOptions) -> Option<(Weights, f32)> 
         }
     }
     let mut rng = SplitMix64::new(options.seed);
-    let mut init = |fan_in: usize, len: usize| -> Vec<f32> {
+    let mut draw = |fan_in: usize, len: usize| -> Vec<f32> {
         let scale = (1.0 / fan_in as f32).sqrt();
         (0..len)
             .map(|_| (rng.next_f32() * 2.0 - 1.0) * scale * 1.7)
             .collect()
     };
-    let mut w = Weights {
+    let fresh = Weights {
         format: WEIGHTS_FORMAT,
         mean,
         std,
-        w1: init(FEATURES, HIDDEN * FEATURES),
+        w1: draw(FEATURES, HIDDEN * FEATURES),
         b1: vec![0.0; HIDDEN],
-        w2: init(HIDDEN, HIDDEN * HIDDEN),
+        w2: draw(HIDDEN, HIDDEN * HIDDEN),
         b2: vec![0.0; HIDDEN],
-        w3: init(HIDDEN, OUTPUTS * HIDDEN),
+        w3: draw(HIDDEN, OUTPUTS * HIDDEN),
         b3: vec![0.0; OUTPUTS],
     };
+    // Fine-tuning keeps the network's own normalisation: its weights were learned for it.
+    let mut w = init.cloned().unwrap_or(fresh);
     let mut adam = [
         Adam::new(w.w1.len()),
         Adam::new(w.b1.len()),
@@ -314,8 +532,7 @@ pub fn train(data: &[Sample], options: &TrainOptions) -> Option<(Weights, f32)> 
     let mut order: Vec<usize> = (0..data.len()).collect();
     let batch = options.batch.max(1);
     let mut t = 0;
-    let mut last_loss = f32::NAN;
-    for _ in 0..options.epochs.max(1) {
+    for epoch in 1..=options.epochs.max(1) {
         // Fisher–Yates with the one generator: the same seed, the same order.
         for i in (1..order.len()).rev() {
             order.swap(i, rng.below(i + 1));
@@ -375,14 +592,18 @@ pub fn train(data: &[Sample], options: &TrainOptions) -> Option<(Weights, f32)> 
             a3.step(&mut w.w3, &g[4], lr, t);
             ab3.step(&mut w.b3, &g[5], lr, t);
         }
-        last_loss = epoch_loss;
+        after_epoch(&w, epoch, epoch_loss);
     }
-    Some((w, last_loss))
+    Some(w)
 }
 
 /// The embedded default weights, trained by
 /// `vlamotor generate --task all --count 150 --seed 100 --profile narrow -o train-pool` then
-/// `vlamotor train-policy train-pool -o assets/learned_policy.json --epochs 60`.
+/// `vlamotor train-policy train-pool -o assets/learned_policy.json --epochs 60` of an
+/// earlier vlamotor, which read the features live from the simulator and held no episodes
+/// out. Today's command learns from the recorded episodes (numbers rounded to 0.01 mm) and
+/// holds out a tenth of them (`--validation 0` does not), so it gives close, not identical,
+/// weights.
 const BUILTIN_WEIGHTS: &str = include_str!("../../assets/learned_policy.json");
 
 /// The embedded default weights.
@@ -500,60 +721,6 @@ pub fn write_dataset(
     };
     let text = serde_json::to_string_pretty(&meta).unwrap_or_default();
     crate::fsio::write_atomic(&dir.join(DATASET_META), format!("{text}\n").as_bytes())
-}
-
-/// The expert, watched: the features of every observation it acted on.
-struct Watched {
-    expert: super::expert::ScriptedExpert,
-    task: Option<TaskSpec>,
-    seen: Vec<[f32; FEATURES]>,
-}
-
-impl Policy for Watched {
-    fn name(&self) -> &str {
-        self.expert.name()
-    }
-
-    fn version(&self) -> &str {
-        self.expert.version()
-    }
-
-    fn reset(&mut self, scene: &Scene, task: &TaskSpec) {
-        self.expert.reset(scene, task);
-        self.task = Some(task.clone());
-        self.seen.clear();
-    }
-
-    fn act(&mut self, observation: &Observation<'_>) -> Result<PolicyOutput, String> {
-        let task = self.task.as_ref().ok_or("the expert was not reset")?;
-        self.seen.push(features(observation, task));
-        self.expert.act(observation)
-    }
-}
-
-/// Demonstrations from one scene: the (features, target) pairs of the expert's episode,
-/// the actions as executed (clipped), or `None` when the expert did not succeed (a failed
-/// demonstration would teach the failure).
-pub fn demonstrate(
-    scene: &Scene,
-    options: &super::episode::EpisodeOptions,
-) -> Result<Option<Vec<Sample>>, super::episode::EpisodeError> {
-    let mut watched = Watched {
-        expert: super::expert::ScriptedExpert::default(),
-        task: None,
-        seen: Vec::new(),
-    };
-    let episode = super::episode::run_episode(scene, &mut watched, options)?;
-    if !episode.report.success_final {
-        return Ok(None);
-    }
-    Ok(Some(
-        watched
-            .seen
-            .into_iter()
-            .zip(episode.trace.actions.iter().map(target))
-            .collect(),
-    ))
 }
 
 #[cfg(test)]

@@ -13,6 +13,7 @@ pub mod episode;
 pub mod expert;
 pub mod generate;
 pub mod learned;
+pub mod pool;
 pub mod record;
 pub mod trace;
 

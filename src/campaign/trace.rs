@@ -6,6 +6,7 @@
 //! trajectories and expert demonstrations take too: one kind of episode for `test`, `repair`
 //! and training. Numbers are rounded to 0.01 mm / 1e-5 rad so files stay small and stable.
 
+use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
 
 use super::episode::Action;
@@ -14,6 +15,9 @@ use crate::sim::{SimState, World};
 
 /// Version of the [`EpisodeTrace`] format.
 pub const TRACE_FORMAT: u32 = 1;
+
+/// Largest trace file read (a 10 000-step episode of a cluttered scene, with room).
+pub const MAX_TRACE_BYTES: u64 = 256 << 20;
 
 /// The world at one control step (before the step's action, or after the last one).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -38,6 +42,36 @@ pub struct TraceFrame {
     /// Indices of the objects a robot link other than the pads touches.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub arm_contacts: Vec<usize>,
+}
+
+impl TraceFrame {
+    /// The TCP pose.
+    pub fn tcp_pose(&self) -> crate::robot::Pose {
+        let [x, y, z, qx, qy, qz, qw] = self.tcp;
+        crate::robot::Pose::from_parts(
+            nalgebra::Translation3::new(x, y, z),
+            UnitQuaternion::from_quaternion(Quaternion::new(qw, qx, qy, qz)),
+        )
+    }
+
+    /// Position of object `i` (an index into [`EpisodeTrace::objects`]).
+    pub fn object_position(&self, i: usize) -> Vector3<f64> {
+        let o = self.objects[i];
+        Vector3::new(o[0], o[1], o[2])
+    }
+
+    /// Orientation of object `i`.
+    pub fn object_rotation(&self, i: usize) -> UnitQuaternion<f64> {
+        let o = self.objects[i];
+        UnitQuaternion::from_quaternion(Quaternion::new(o[6], o[3], o[4], o[5]))
+    }
+
+    /// Heading of object `i`: the angle of its x axis projected on the table, about z (as
+    /// the simulator reports it).
+    pub fn object_yaw(&self, i: usize) -> f64 {
+        let x = self.object_rotation(i) * Vector3::x();
+        x.y.atan2(x.x)
+    }
 }
 
 /// An episode at the control rate: `frames[k]` is the world before action `k`, and the last
@@ -203,6 +237,13 @@ impl EpisodeTrace {
             }
         }
         Ok(trace)
+    }
+
+    /// Read and check the trace file at `path` (the message names the file).
+    pub fn read(path: &std::path::Path) -> Result<EpisodeTrace, String> {
+        let text = crate::fsio::read_text(path, MAX_TRACE_BYTES).map_err(|e| e.to_string())?;
+        EpisodeTrace::from_json_str(&text)
+            .map_err(|e| format!("{}: not an episode trace: {e}", path.display()))
     }
 
     /// Compact JSON (a trace is read by tools, not people).

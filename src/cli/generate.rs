@@ -12,6 +12,7 @@ use clap::{Args, ValueEnum};
 use miette::{Result, miette};
 use serde::Serialize;
 
+use vlamotor::campaign::pool::{INDEX_FILE, read_index};
 use vlamotor::campaign::{
     GENERATOR_VERSION, GenerateRequest, IndexParams, PoolIndex, Profile, check_request,
     generate_case,
@@ -21,13 +22,6 @@ use vlamotor::task::TaskKind;
 
 use super::Format;
 use super::output::{Outcome, outln, print_json};
-
-/// The name of the pool's index file.
-/// (shared with `vlamotor test`)
-pub const INDEX_FILE: &str = "index.json";
-
-/// Largest index file read back (400 000 cases at about 600 bytes each, with room).
-const MAX_INDEX_BYTES: u64 = 1 << 30;
 
 /// Arguments of `vlamotor generate`.
 #[derive(Debug, Args)]
@@ -248,21 +242,6 @@ pub fn run(args: GenerateArgs) -> Result<Outcome> {
         }
     }
     Ok(Outcome::Ok)
-}
-
-/// The index at `path`, if there is one.
-pub fn read_index(path: &Path) -> Result<Option<PoolIndex>> {
-    if !path.exists() {
-        return Ok(None);
-    }
-    let text = fsio::read_text(path, MAX_INDEX_BYTES)?;
-    serde_json::from_str(&text).map(Some).map_err(|e| {
-        miette!(
-            help = "remove it, or choose another output directory",
-            "`{}` is not a vlamotor pool index: {e}",
-            path.display()
-        )
-    })
 }
 
 /// Write `bytes` to `path` unless it already holds exactly them; whether it wrote.

@@ -5,6 +5,7 @@ pub mod bench_run;
 pub mod bench_select;
 pub mod check;
 pub mod common;
+pub mod export;
 pub mod fmt;
 pub mod generate;
 pub mod ground;
@@ -38,8 +39,15 @@ pub enum Command {
     Generate(generate::GenerateArgs),
     /// Run a policy on every case of a generated pool; one run record per case.
     Test(test::TestArgs),
-    /// Train the built-in learned policy on the scripted expert's episodes on a pool.
+    /// Train or fine-tune the built-in learned policy: on the expert's episodes on a pool,
+    /// or on recorded episodes and exported datasets (`--data`).
     TrainPolicy(train::TrainArgs),
+    /// Record the original data: a policy's (the expert's) episodes on a pool, in the
+    /// episode form repairs use.
+    Demos(export::DemosArgs),
+    /// Export repaired and original episodes, merged with datasets, as one training
+    /// dataset: LeRobot v3.0, RLDS or JSONL.
+    Export(export::ExportArgs),
     /// Check Repair programs (`.repair` or `.json`) against the skills and a scene.
     Check(check::CheckArgs),
     /// Validate a model's raw answer: find the program, repair lenient JSON, check it.

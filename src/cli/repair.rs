@@ -22,8 +22,8 @@ use vlamotor::agent::openai::{ChatClient, ChatConfig};
 use vlamotor::agent::planner::Planner;
 use vlamotor::agent::prompts::Prompts;
 use vlamotor::agent::repair::{
-    Case, DemoMode, RepairOptions, RepairRecord, RepairStatus, abstract_case, repair_case,
-    repair_program_file, repair_record_file,
+    Case, DemoMode, RepairOptions, RepairRecord, RepairStatus, abstract_case, failure_file,
+    repair_case, repair_program_file, repair_record_file,
 };
 use vlamotor::agent::summary::{RepairsSummary, RunsSummary, summarize_repairs, summarize_runs};
 use vlamotor::agent::vlm::{AnswerForm, VlmPlanner};
@@ -36,10 +36,7 @@ use vlamotor::fsio;
 use super::Format;
 use super::common::SkillsArgs;
 use super::output::{Outcome, outln, print_json};
-use super::test::{Shard, parse_shard};
-
-/// Largest episode trace read.
-const MAX_TRACE_BYTES: u64 = 256 << 20;
+use vlamotor::campaign::pool::{Shard, is_plain_name, parse_shard};
 
 /// Largest `--ids` file read.
 const MAX_IDS_BYTES: u64 = 64 << 20;
@@ -219,22 +216,19 @@ fn read_trace(runs: &Path, record: &RunRecord) -> Result<EpisodeTrace> {
             record.id
         ));
     };
-    if !super::test::is_plain_name(file) {
+    if !is_plain_name(file) {
         return Err(miette!(
             "run record `{}`: `{file}` is not a plain file name",
             record.id
         ));
     }
-    let path = runs.join(file);
-    let text = fsio::read_text(&path, MAX_TRACE_BYTES).map_err(|e| {
+    EpisodeTrace::read(&runs.join(file)).map_err(|e| {
         miette!(
             help = "run `vlamotor test` again with this runs folder to write it",
             "run record `{}`: its episode trace: {e}",
             record.id
         )
-    })?;
-    EpisodeTrace::from_json_str(&text)
-        .map_err(|e| miette!("{}: not an episode trace: {e}", path.display()))
+    })
 }
 
 /// The finished record of case `id` in `dir`, if any, made by this planner for this very
@@ -328,6 +322,19 @@ pub fn run(args: RepairArgs) -> Result<Outcome> {
             trace: &trace,
         };
         let out = repair_case(&case, &record.scene, planner.as_mut(), &registry, &options)?;
+        // The failed episode first, so a from-failure demonstration on disk can always be
+        // joined to it.
+        if out
+            .record
+            .demos
+            .iter()
+            .any(|d| d.origin == DemoMode::FromFailure)
+        {
+            fsio::write_atomic(
+                &args.output.join(failure_file(&record.id)),
+                trace.to_json_string().as_bytes(),
+            )?;
+        }
         for ((_, t), demo) in out.traces.iter().zip(&out.record.demos) {
             fsio::write_atomic(&args.output.join(&demo.file), t.to_json_string().as_bytes())?;
         }

@@ -1,39 +1,64 @@
-//! `vlamotor train-policy`: train the built-in learned policy by behaviour cloning on the
-//! scripted expert's successful episodes on a pool.
+//! `vlamotor train-policy`: train (or fine-tune) the built-in learned policy by behaviour
+//! cloning, on the scripted expert's episodes on a pool, or on episodes already recorded
+//! or exported (`--data`: demos, runs and repairs folders, LeRobot, RLDS and JSONL
+//! datasets).
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 use miette::{IntoDiagnostic, Result, miette};
 use serde_json::json;
 
-use vlamotor::campaign::episode::EpisodeOptions;
-use vlamotor::campaign::learned::{TrainOptions, demonstrate, train, write_dataset};
+use vlamotor::campaign::episode::{EpisodeOptions, run_episode};
+use vlamotor::campaign::expert::ScriptedExpert;
+use vlamotor::campaign::learned::{
+    Sample, TrainOptions, TrainReport, train_episodes, write_dataset,
+};
+use vlamotor::campaign::pool::Pool;
+use vlamotor::export::convert::{builtin_spec, dataset_episode, samples};
+use vlamotor::export::dataset::{KeyMap, Provenance};
+use vlamotor::export::source::SourceEpisode;
+use vlamotor::export::training_episodes;
 use vlamotor::fsio;
-use vlamotor::scene::Scene;
 
 use super::Format;
-use super::generate::{INDEX_FILE, read_index};
 use super::output::{Outcome, outln, print_json};
+use super::test::read_weights;
 
 /// Arguments of `vlamotor train-policy`.
 #[derive(Debug, Args)]
 pub struct TrainArgs {
-    /// The pool of training scenes (from `vlamotor generate`, usually `--profile narrow`).
-    #[arg(value_name = "POOL")]
-    pub pool: PathBuf,
-    /// Where to write the weights (JSON).
+    /// A pool of training scenes (from `vlamotor generate`, usually `--profile narrow`):
+    /// the scripted expert is run on each and its successful episodes are learned.
+    #[arg(value_name = "POOL", required_unless_present = "data")]
+    pub pool: Option<PathBuf>,
+    /// Episodes to learn from: a folder of `vlamotor demos`, `test` or `repair`, or a
+    /// dataset of `vlamotor export` (LeRobot, RLDS, JSONL). Repeat to merge.
+    #[arg(long, value_name = "SOURCE")]
+    pub data: Vec<PathBuf>,
+    /// Continue from these weights (fine-tuning) instead of a fresh initialisation; `builtin`
+    /// names the embedded weights.
+    #[arg(long, value_name = "WEIGHTS")]
+    pub init: Option<PathBuf>,
+    /// Where to write the weights (JSON); the losses per epoch go beside them, in
+    /// `NAME.training.json`.
     #[arg(short, long, value_name = "FILE")]
     pub output: PathBuf,
     /// Passes over the demonstrations.
     #[arg(long, default_value_t = 40, value_parser = clap::value_parser!(u32).range(1..=10_000))]
     pub epochs: u32,
+    /// Adam's step size (fine-tuning usually wants a smaller one than the default).
+    #[arg(long, default_value_t = 2e-3, value_parser = parse_rate)]
+    pub learning_rate: f32,
+    /// Share of the episodes held out for validation (whole episodes, never single frames).
+    #[arg(long, default_value_t = 0.1, value_parser = parse_share)]
+    pub validation: f32,
     /// Also write the training set as test selection reads it: DIR/latents.npy and
     /// DIR/actions.npy (for `vlamotor select RUNS --train DIR`).
     #[arg(long, value_name = "DIR")]
     pub dataset: Option<PathBuf>,
-    /// Seed of the initialisation and the shuffling.
+    /// Seed of the initialisation, the validation split and the shuffling.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
     /// What to print on stdout.
@@ -41,80 +66,198 @@ pub struct TrainArgs {
     pub format: Format,
 }
 
-/// Run `vlamotor train-policy`.
-pub fn run(args: TrainArgs) -> Result<Outcome> {
-    let index_path = args.pool.join(INDEX_FILE);
-    let index = read_index(&index_path)?.ok_or_else(|| {
-        miette!(
-            help = "make one with `vlamotor generate --task all --count N --seed S --profile narrow -o POOL`",
-            "{} is not a pool: it has no {INDEX_FILE}",
-            args.pool.display()
-        )
-    })?;
-    let bar = ProgressBar::new(index.cases.len() as u64);
+fn parse_rate(text: &str) -> Result<f32, String> {
+    match text.parse::<f32>() {
+        Ok(v) if v.is_finite() && v > 0.0 && v <= 1.0 => Ok(v),
+        _ => Err(format!("`{text}` is not a step size in (0, 1]")),
+    }
+}
+
+fn parse_share(text: &str) -> Result<f32, String> {
+    match text.parse::<f32>() {
+        Ok(v) if (0.0..=0.9).contains(&v) => Ok(v),
+        _ => Err(format!("`{text}` is not a share from 0 to 0.9")),
+    }
+}
+
+/// The file beside the weights that keeps the training's losses.
+pub fn training_log_file(weights: &Path) -> PathBuf {
+    let stem = weights
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "weights".into());
+    weights.with_file_name(format!("{stem}.training.json"))
+}
+
+/// The expert's successful episodes on `pool`, as training samples.
+fn expert_episodes(pool_dir: &Path) -> Result<(Vec<Vec<Sample>>, usize)> {
+    let pool = Pool::open(pool_dir)?;
+    let bar = ProgressBar::new(pool.index.cases.len() as u64);
     bar.set_style(
         ProgressStyle::with_template("{bar:40} {pos}/{len} demonstrations, {elapsed} (eta {eta})")
             .into_diagnostic()?,
     );
-    let mut data = Vec::new();
-    let mut used = 0;
-    for case in &index.cases {
-        let path = args.pool.join(&case.file);
-        if std::path::Path::new(&case.file).file_name() != Some(case.file.as_ref()) {
-            return Err(miette!(
-                "{}: `{}` is not a plain file name",
-                index_path.display(),
-                case.file
-            ));
-        }
-        let scene = Scene::from_path(&path)?;
-        if let Some(pairs) = demonstrate(&scene, &EpisodeOptions::default())
-            .map_err(|e| miette!("case {}: {e}", case.id))?
-        {
-            used += 1;
-            data.extend(pairs);
-        }
+    let spec = builtin_spec("training", 10.0, Vec::new(), KeyMap::lerobot());
+    let mut episodes = Vec::new();
+    for case in &pool.index.cases {
+        let scene = pool.scene(case)?;
+        let episode = run_episode(
+            &scene.scene,
+            &mut ScriptedExpert::default(),
+            &EpisodeOptions::default(),
+        )
+        .map_err(|e| miette!("case {}: {e}", case.id))?;
         bar.inc(1);
+        // A failed demonstration would teach the failure.
+        if !episode.report.success_final {
+            continue;
+        }
+        let source = SourceEpisode {
+            trace: episode.trace,
+            provenance: Provenance {
+                kind: "original".into(),
+                case_id: case.id.clone(),
+                scene_digest: scene.digest,
+                policy: Some("expert".into()),
+                planner: None,
+                attempt: None,
+                origin: None,
+            },
+        };
+        episodes.push(samples(&dataset_episode(&source, None, &spec)?)?);
     }
     bar.finish_and_clear();
+    Ok((episodes, pool.index.cases.len()))
+}
+
+/// Run `vlamotor train-policy`.
+pub fn run(args: TrainArgs) -> Result<Outcome> {
+    let init = match args.init.as_deref() {
+        None => None,
+        Some(p) if p == Path::new("builtin") => Some(
+            vlamotor::campaign::learned::builtin_weights()
+                .map_err(|e| miette!("the embedded policy weights: {e}"))?,
+        ),
+        Some(p) => Some(read_weights(p)?),
+    };
+    if let Some(w) = &init {
+        w.validate()
+            .map_err(|e| miette!("--init: bad policy weights: {e}"))?;
+    }
+    let mut episodes = Vec::new();
+    let mut sources = Vec::new();
+    if let Some(pool) = &args.pool {
+        let (from_pool, cases) = expert_episodes(pool)?;
+        sources.push(json!({"path": pool.display().to_string(), "kind": "pool",
+                            "cases": cases, "episodes": from_pool.len()}));
+        episodes.extend(from_pool);
+    }
+    if !args.data.is_empty() {
+        let (from_data, counts) = training_episodes(&args.data)?;
+        sources.extend(
+            counts
+                .iter()
+                .map(|c| serde_json::to_value(c).unwrap_or_default()),
+        );
+        episodes.extend(from_data);
+    }
     let options = TrainOptions {
         epochs: args.epochs as usize,
         seed: args.seed,
+        learning_rate: args.learning_rate,
+        validation: args.validation,
         ..TrainOptions::default()
     };
-    let (weights, loss) = train(&data, &options).ok_or_else(|| {
+    let human = args.format == Format::Human;
+    let report: TrainReport = train_episodes(&episodes, &options, init.as_ref(), &mut |e| {
+        if human {
+            match e.validation {
+                Some(v) => eprintln!(
+                    "epoch {:>4}  train {:.5}  validation {v:.5}",
+                    e.epoch, e.train
+                ),
+                None => eprintln!("epoch {:>4}  train {:.5}", e.epoch, e.train),
+            }
+        }
+    })
+    .ok_or_else(|| {
         miette!(
-            help = "use a larger pool, or the narrow profile",
-            "the expert solved none of the {} cases: nothing to learn from",
-            index.cases.len()
+            help = "use a larger pool, the narrow profile, or sources with successful episodes",
+            "no successful episode to learn from"
         )
     })?;
+    let weights = report
+        .weights
+        .clone()
+        .ok_or_else(|| miette!("training returned no weights"))?;
     let text = serde_json::to_string(&weights).into_diagnostic()?;
     fsio::write_atomic(&args.output, format!("{text}\n").as_bytes())?;
-    if let Some(dir) = &args.dataset {
-        write_dataset(dir, &weights, &data)?;
-    }
-    let summary = json!({
-        "cases": index.cases.len(),
-        "demonstrations": used,
-        "samples": data.len(),
-        "epochs": options.epochs,
-        "final_loss": loss,
-        "version": weights.fingerprint(),
-        "weights": args.output.display().to_string(),
+    let log = json!({
+        "weights": weights.fingerprint(),
+        "init": args.init.as_ref().map(|p| p.display().to_string()),
+        "sources": sources,
+        "options": {"epochs": options.epochs, "learning_rate": options.learning_rate,
+                    "validation": options.validation, "seed": options.seed, "batch": options.batch},
+        "report": report,
     });
-    match args.format {
-        Format::Json => print_json(&summary)?,
-        Format::Human => outln!(
-            "trained on {} samples from {} of {} expert episodes ({} epochs, final loss {:.4}); weights {} in {}",
-            data.len(),
-            used,
-            index.cases.len(),
-            options.epochs,
-            loss,
-            weights.fingerprint(),
-            args.output.display()
-        ),
+    let log_text = serde_json::to_string_pretty(&log).into_diagnostic()?;
+    fsio::write_atomic(
+        &training_log_file(&args.output),
+        format!("{log_text}\n").as_bytes(),
+    )?;
+    if let Some(dir) = &args.dataset {
+        let flat: Vec<Sample> = episodes.iter().flatten().copied().collect();
+        write_dataset(dir, &weights, &flat)?;
     }
-    Ok(Outcome::Ok)
+    let worse = report.worse_than_baseline();
+    match args.format {
+        Format::Json => print_json(&json!({
+            "episodes": report.train_episodes + report.validation_episodes,
+            "samples": report.train_samples + report.validation_samples,
+            "train_episodes": report.train_episodes,
+            "validation_episodes": report.validation_episodes,
+            "epochs": options.epochs,
+            "final_loss": report.epochs.last().map(|e| e.train),
+            "final_validation": report.final_validation(),
+            "baseline_validation": report.baseline_validation,
+            "worse_than_baseline": worse,
+            "fine_tuned": report.fine_tuned,
+            "version": weights.fingerprint(),
+            "weights": args.output.display().to_string(),
+        }))?,
+        Format::Human => {
+            outln!(
+                "{} on {} samples of {} episodes ({} more held out), {} epochs: final loss {:.4}",
+                if report.fine_tuned {
+                    "fine-tuned"
+                } else {
+                    "trained"
+                },
+                report.train_samples,
+                report.train_episodes,
+                report.validation_episodes,
+                options.epochs,
+                report.epochs.last().map_or(f32::NAN, |e| e.train)
+            );
+            if let (Some(v), Some(b)) = (report.final_validation(), report.baseline_validation) {
+                outln!("validation loss {v:.4} (predicting the mean action: {b:.4})");
+            }
+            if worse {
+                outln!(
+                    "warning: the policy ends no better on held-out episodes than always predicting the mean action"
+                );
+            }
+            outln!(
+                "weights {} in {} (losses in {})",
+                weights.fingerprint(),
+                args.output.display(),
+                training_log_file(&args.output).display()
+            );
+        }
+    }
+    Ok(if worse {
+        Outcome::Findings
+    } else {
+        Outcome::Ok
+    })
 }

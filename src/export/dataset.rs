@@ -59,7 +59,9 @@ pub enum ExportError {
     #[error("cannot merge `{path}`: {problem}")]
     #[diagnostic(
         code(export::mismatch),
-        help("export with the same --keys, --cameras, --image-size and --fps as the dataset merged in")
+        help(
+            "export with the same --keys, --cameras, --image-size and --fps as the dataset merged in"
+        )
     )]
     Mismatch {
         /// The dataset that differs.
@@ -67,6 +69,13 @@ pub enum ExportError {
         /// How.
         problem: String,
     },
+    /// The sources hold no successful episode.
+    #[error("the sources hold no successful episode to export")]
+    #[diagnostic(
+        code(export::empty),
+        help("export the folders of `vlamotor repair` (repaired cases) or `vlamotor demos`")
+    )]
+    NoEpisodes,
     /// An encoder (parquet, protobuf, PNG) failed.
     #[error("cannot encode {what}: {message}")]
     #[diagnostic(code(export::encode))]

@@ -1,0 +1,500 @@
+//! The campaign engine: a generated pool of test cases, and running a policy over it with
+//! one record per case.
+//!
+//! Records are `RUNS/<id>.run.json`, each written atomically as soon as its episode ends,
+//! with the episode trace written before it, so an interrupted campaign resumes by running
+//! again (a case whose record is there, from the same policy, simulator and scene, is not
+//! run again), and a [`Shard`] splits a pool over machines whose record folders merge by
+//! copying. `vlamotor test`, `vlamotor demos` and the pipeline all run through
+//! [`run_pool`].
+
+use std::collections::{BTreeMap, HashSet};
+use std::path::{Path, PathBuf};
+
+use serde::Serialize;
+
+use super::episode::{EpisodeError, EpisodeOptions, Policy, default_horizon, run_episode};
+use super::generate::{IndexEntry, PoolIndex};
+use super::record::{
+    CAMPAIGN_FILE, CampaignInfo, MAX_RECORD_BYTES, RECORD_FORMAT, RunRecord, episode_file,
+    record_file, scene_digest,
+};
+use crate::fsio::{self, FileError};
+use crate::scene::{MAX_SCENE_BYTES, Scene, SceneError};
+use crate::task::TaskKind;
+
+/// The name of a pool's index file.
+pub const INDEX_FILE: &str = "index.json";
+
+/// Largest index file read (400 000 cases at about 600 bytes each, with room).
+pub const MAX_INDEX_BYTES: u64 = 1 << 30;
+
+/// Most shards a pool may be split into.
+pub const MAX_SHARDS: usize = 100_000;
+
+/// Why a pool could not be read or run.
+#[derive(Debug, thiserror::Error, miette::Diagnostic)]
+pub enum PoolError {
+    /// A file could not be read or written.
+    #[error(transparent)]
+    #[diagnostic(transparent)]
+    File(#[from] FileError),
+    /// The folder has no index.
+    #[error("`{dir}` is not a pool: it has no {INDEX_FILE}")]
+    #[diagnostic(
+        code(pool::missing),
+        help("make one with `vlamotor generate --task all --count N --seed S -o POOL`")
+    )]
+    NotAPool {
+        /// The folder.
+        dir: PathBuf,
+    },
+    /// The index does not parse, or lists something it must not.
+    #[error("`{path}`: {problem}")]
+    #[diagnostic(
+        code(pool::index),
+        help("regenerate the pool with `vlamotor generate`")
+    )]
+    BadIndex {
+        /// The index file.
+        path: PathBuf,
+        /// What is wrong.
+        problem: String,
+    },
+    /// A scene of the pool does not read, or is not the case the index lists.
+    #[error(transparent)]
+    #[diagnostic(transparent)]
+    Scene(#[from] SceneError),
+    /// A scene's task is not the one its index entry names.
+    #[error("{scene}: its task is not the one the index lists for case `{case}`")]
+    #[diagnostic(
+        code(pool::task),
+        help("the pool was edited or half replaced: regenerate it with `vlamotor generate`")
+    )]
+    TaskMismatch {
+        /// The scene file.
+        scene: PathBuf,
+        /// The case id.
+        case: String,
+    },
+    /// The shard holds no case.
+    #[error("shard {shard} of `{dir}` has no cases")]
+    #[diagnostic(
+        code(pool::shard),
+        help("a shard K/N holds the cases i with i mod N = K − 1: use fewer shards")
+    )]
+    EmptyShard {
+        /// `K/N`.
+        shard: String,
+        /// The pool.
+        dir: PathBuf,
+    },
+    /// An episode could not run.
+    #[error("case {case}: {source}")]
+    #[diagnostic(code(pool::episode))]
+    Episode {
+        /// The case id.
+        case: String,
+        /// Why.
+        source: EpisodeError,
+    },
+}
+
+/// One shard of a pool: `index` of `count`, both from 1.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Shard {
+    /// K.
+    pub index: usize,
+    /// N.
+    pub count: usize,
+}
+
+impl Shard {
+    /// The whole pool.
+    pub const ALL: Shard = Shard { index: 1, count: 1 };
+
+    /// Whether the case at position `i` of the pool belongs to this shard.
+    pub fn holds(&self, i: usize) -> bool {
+        i % self.count == self.index - 1
+    }
+}
+
+impl std::fmt::Display for Shard {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}/{}", self.index, self.count)
+    }
+}
+
+/// Parse `K/N`.
+pub fn parse_shard(text: &str) -> Result<Shard, String> {
+    let bad = || format!("`{text}` is not a shard: write K/N with 1 ≤ K ≤ N ≤ {MAX_SHARDS}");
+    let (k, n) = text.split_once('/').ok_or_else(bad)?;
+    let (index, count): (usize, usize) = (
+        k.trim().parse().map_err(|_| bad())?,
+        n.trim().parse().map_err(|_| bad())?,
+    );
+    if index == 0 || index > count || count > MAX_SHARDS {
+        return Err(bad());
+    }
+    Ok(Shard { index, count })
+}
+
+/// A single file name of letters, digits, `_`, `-` and `.`, not starting with a dot.
+pub fn is_plain_name(name: &str) -> bool {
+    !name.is_empty()
+        && !name.starts_with('.')
+        && name.len() <= 255
+        && name
+            .bytes()
+            .all(|b| b.is_ascii_alphanumeric() || matches!(b, b'_' | b'-' | b'.'))
+}
+
+/// Read a pool index; `None` when the file does not exist.
+pub fn read_index(path: &Path) -> Result<Option<PoolIndex>, PoolError> {
+    if !path.exists() {
+        return Ok(None);
+    }
+    let text = fsio::read_text(path, MAX_INDEX_BYTES)?;
+    serde_json::from_str(&text)
+        .map(Some)
+        .map_err(|e| PoolError::BadIndex {
+            path: path.to_path_buf(),
+            problem: format!("not a vlamotor pool index: {e}"),
+        })
+}
+
+/// A generated pool, its index checked: ids unique, ids and file names plain (the index is
+/// data, and must not steer reads or writes out of the pool and the runs folder).
+#[derive(Debug, Clone)]
+pub struct Pool {
+    /// The pool's folder.
+    pub dir: PathBuf,
+    /// Its index.
+    pub index: PoolIndex,
+}
+
+/// A scene of a pool, read and checked against its index entry.
+#[derive(Debug, Clone)]
+pub struct PoolScene {
+    /// The scene.
+    pub scene: Scene,
+    /// Digest of its text ([`scene_digest`]).
+    pub digest: String,
+    /// Its file.
+    pub path: PathBuf,
+}
+
+impl Pool {
+    /// Open the pool in `dir`.
+    pub fn open(dir: &Path) -> Result<Pool, PoolError> {
+        let path = dir.join(INDEX_FILE);
+        let index = read_index(&path)?.ok_or_else(|| PoolError::NotAPool {
+            dir: dir.to_path_buf(),
+        })?;
+        let bad = |problem: String| PoolError::BadIndex {
+            path: path.clone(),
+            problem,
+        };
+        let mut ids = HashSet::new();
+        for case in &index.cases {
+            if !ids.insert(case.id.as_str()) {
+                return Err(bad(format!("case id `{}` appears twice", case.id)));
+            }
+            if !is_plain_name(&case.id) || !is_plain_name(&case.file) {
+                return Err(bad(format!(
+                    "case `{}` (file `{}`) is not a plain file name",
+                    case.id, case.file
+                )));
+            }
+        }
+        Ok(Pool {
+            dir: dir.to_path_buf(),
+            index,
+        })
+    }
+
+    /// The cases of `shard`, in pool order.
+    pub fn shard(&self, shard: Shard) -> Vec<&IndexEntry> {
+        self.index
+            .cases
+            .iter()
+            .enumerate()
+            .filter(|(i, _)| shard.holds(*i))
+            .map(|(_, c)| c)
+            .collect()
+    }
+
+    /// Read the scene of `case`, checking that its task is the one the index lists.
+    pub fn scene(&self, case: &IndexEntry) -> Result<PoolScene, PoolError> {
+        let path = self.dir.join(&case.file);
+        let text = fsio::read_text(&path, MAX_SCENE_BYTES)?;
+        let digest = scene_digest(&text);
+        let scene = Scene::from_json_str(&text, &path.display().to_string())?;
+        let matches = scene.task.as_ref().is_some_and(|t| {
+            t.kind == case.task && t.object == case.object && t.target == case.target
+        });
+        if !matches {
+            return Err(PoolError::TaskMismatch {
+                scene: path,
+                case: case.id.clone(),
+            });
+        }
+        Ok(PoolScene {
+            scene,
+            digest,
+            path,
+        })
+    }
+}
+
+/// Options of [`run_pool`].
+#[derive(Debug, Clone)]
+pub struct PoolRunOptions {
+    /// Which cases to run.
+    pub shard: Shard,
+    /// The episode options (horizon; `None` picks each task's default).
+    pub episode: EpisodeOptions,
+}
+
+impl Default for PoolRunOptions {
+    fn default() -> Self {
+        PoolRunOptions {
+            shard: Shard::ALL,
+            episode: EpisodeOptions::default(),
+        }
+    }
+}
+
+/// What [`run_pool`] reports after each case.
+#[derive(Debug, Clone, Copy)]
+pub struct CaseDone<'a> {
+    /// The record.
+    pub record: &'a RunRecord,
+    /// It was resumed from an earlier record rather than run.
+    pub resumed: bool,
+}
+
+/// The records of a run over a pool.
+#[derive(Debug, Clone)]
+pub struct PoolRun {
+    /// One per case of the shard, pool order.
+    pub records: Vec<RunRecord>,
+    /// How many were resumed.
+    pub resumed: usize,
+}
+
+/// Run `policy` on every case of `options.shard` of `pool`, writing records (and their
+/// traces) into `out`; `on_case` is called after each case (progress).
+pub fn run_pool(
+    pool: &Pool,
+    policy: &mut dyn Policy,
+    out: &Path,
+    options: &PoolRunOptions,
+    on_case: &mut dyn FnMut(CaseDone<'_>),
+) -> Result<PoolRun, PoolError> {
+    let cases = pool.shard(options.shard);
+    if cases.is_empty() {
+        return Err(PoolError::EmptyShard {
+            shard: options.shard.to_string(),
+            dir: pool.dir.clone(),
+        });
+    }
+    std::fs::create_dir_all(out).map_err(|source| FileError::Io {
+        action: "create the folder",
+        path: out.to_path_buf(),
+        source,
+    })?;
+    let info = CampaignInfo {
+        format: RECORD_FORMAT,
+        pool: pool.dir.display().to_string(),
+        pool_cases: pool.index.cases.len(),
+        policy: policy.name().to_string(),
+        policy_version: policy.version().to_string(),
+    };
+    let info_text = serde_json::to_string_pretty(&info).unwrap_or_default();
+    // Written with the first record, so a pool refused halfway leaves the folder untouched.
+    let mut info_written = false;
+    let mut records = Vec::with_capacity(cases.len());
+    let mut resumed = 0;
+    for case in cases {
+        let path = out.join(record_file(&case.id));
+        let scene = pool.scene(case)?;
+        let horizon = options
+            .episode
+            .horizon
+            .unwrap_or_else(|| default_horizon(case.task));
+        if let Some(done) = finished(out, &path, policy, &scene.digest, horizon) {
+            resumed += 1;
+            on_case(CaseDone {
+                record: &done,
+                resumed: true,
+            });
+            records.push(done);
+            continue;
+        }
+        let episode = run_episode(&scene.scene, policy, &options.episode).map_err(|source| {
+            PoolError::Episode {
+                case: case.id.clone(),
+                source,
+            }
+        })?;
+        let record = RunRecord::new(
+            &case.id,
+            &case.file,
+            &scene.digest,
+            &case.instruction,
+            &episode,
+        );
+        if !info_written {
+            fsio::write_atomic(
+                &out.join(CAMPAIGN_FILE),
+                format!("{info_text}\n").as_bytes(),
+            )?;
+            info_written = true;
+        }
+        // The trace first: a record on disk always has its trace beside it.
+        fsio::write_atomic(
+            &out.join(episode_file(&case.id)),
+            episode.trace.to_json_string().as_bytes(),
+        )?;
+        let text = serde_json::to_string_pretty(&record).unwrap_or_default();
+        fsio::write_atomic(&path, format!("{text}\n").as_bytes())?;
+        on_case(CaseDone {
+            record: &record,
+            resumed: false,
+        });
+        records.push(record);
+    }
+    Ok(PoolRun { records, resumed })
+}
+
+/// The record at `path`, if it is a finished run of this policy, for this many steps, on
+/// the scene with this digest, with its episode trace in `runs`.
+fn finished(
+    runs: &Path,
+    path: &Path,
+    policy: &dyn Policy,
+    digest: &str,
+    horizon: usize,
+) -> Option<RunRecord> {
+    let text = fsio::read_text(path, MAX_RECORD_BYTES).ok()?;
+    RunRecord::from_json_str(&text).ok().filter(|r| {
+        // Records from before traces were kept cannot be repaired: run them again.
+        r.episode.as_ref().is_some_and(|e| *e == episode_file(&r.id) && runs.join(e).is_file())
+            && r.policy == policy.name()
+            && r.sim_version == crate::sim::SIM_VERSION
+            && r.policy_version == policy.version()
+            && r.scene_digest == digest
+            && r.steps == horizon
+            // Records from before the TCP path was kept cannot be scored for coverage.
+            && (r.steps == 0 || !r.tcp_path.is_empty())
+    })
+}
+
+/// Per task: cases run and how many succeeded.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct TaskTally {
+    /// The task.
+    pub task: String,
+    /// Cases run.
+    pub cases: usize,
+    /// Succeeded at the final step.
+    pub success_final: usize,
+    /// Succeeded at some step.
+    pub success_any: usize,
+}
+
+/// A summary of a run over a pool.
+#[derive(Debug, Clone, Serialize)]
+pub struct PoolSummary {
+    /// The policy's name.
+    pub policy: String,
+    /// `K/N`.
+    pub shard: String,
+    /// Cases run or resumed.
+    pub cases: usize,
+    /// Resumed from earlier records.
+    pub resumed: usize,
+    /// Succeeded at the final step.
+    pub success_final: usize,
+    /// Per task, in task order.
+    pub tasks: Vec<TaskTally>,
+    /// `task: failure` → cases.
+    pub failures: BTreeMap<String, usize>,
+}
+
+/// Summarise `run` of `policy` over `shard`.
+pub fn summarize(policy: &str, shard: Shard, run: &PoolRun) -> PoolSummary {
+    let records = &run.records;
+    let tasks = [
+        TaskKind::PickUp,
+        TaskKind::MoveTo,
+        TaskKind::PutOn,
+        TaskKind::PutInto,
+    ]
+    .into_iter()
+    .filter_map(|kind| {
+        let of: Vec<&RunRecord> = records.iter().filter(|r| r.task == kind).collect();
+        (!of.is_empty()).then(|| TaskTally {
+            task: kind.as_str().to_string(),
+            cases: of.len(),
+            success_final: of.iter().filter(|r| r.success_final).count(),
+            success_any: of.iter().filter(|r| r.success_any).count(),
+        })
+    })
+    .collect();
+    let mut failures = BTreeMap::new();
+    for r in records {
+        if let Some(f) = &r.failure {
+            *failures
+                .entry(format!("{}: {f}", r.task.as_str()))
+                .or_insert(0) += 1;
+        }
+    }
+    PoolSummary {
+        policy: policy.to_string(),
+        shard: shard.to_string(),
+        cases: records.len(),
+        resumed: run.resumed,
+        success_final: records.iter().filter(|r| r.success_final).count(),
+        tasks,
+        failures,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn shards_parse_and_partition() {
+        let s = parse_shard("2/3").unwrap();
+        assert_eq!(s.to_string(), "2/3");
+        assert!(s.holds(1) && s.holds(4) && !s.holds(0));
+        for bad in ["0/3", "4/3", "x", "1/0", "1/100001"] {
+            assert!(parse_shard(bad).is_err(), "{bad}");
+        }
+    }
+
+    #[test]
+    fn plain_names() {
+        assert!(is_plain_name("pick_up_00001.scene.json"));
+        for bad in ["", ".hidden", "../x", "a/b", "a b"] {
+            assert!(!is_plain_name(bad), "{bad}");
+        }
+    }
+
+    #[test]
+    fn a_folder_without_an_index_is_not_a_pool() {
+        let dir = tempfile::tempdir().unwrap();
+        assert!(matches!(
+            Pool::open(dir.path()),
+            Err(PoolError::NotAPool { .. })
+        ));
+        std::fs::write(dir.path().join(INDEX_FILE), "{").unwrap();
+        assert!(matches!(
+            Pool::open(dir.path()),
+            Err(PoolError::BadIndex { .. })
+        ));
+    }
+}
