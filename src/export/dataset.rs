@@ -479,6 +479,7 @@ impl StagedDir {
             path: parent.to_path_buf(),
             source,
         })?;
+        remove_stale_partials(parent, &name);
         let tmp = parent.join(format!(".{name}.{}.partial", std::process::id()));
         if tmp.exists() {
             std::fs::remove_dir_all(&tmp).map_err(|source| FileError::Io {
@@ -533,6 +534,33 @@ impl StagedDir {
         }
         self.published = true;
         Ok(self.out.clone())
+    }
+}
+
+/// Remove the temporary folders that killed exports to `parent/name` left behind (their
+/// process is gone); a live export's folder is left alone.
+fn remove_stale_partials(parent: &Path, name: &str) {
+    let Ok(entries) = std::fs::read_dir(parent) else {
+        return;
+    };
+    let prefix = format!(".{name}.");
+    for entry in entries.flatten() {
+        let file = entry.file_name();
+        let file = file.to_string_lossy();
+        let Some(pid) = file
+            .strip_prefix(&prefix)
+            .and_then(|rest| rest.strip_suffix(".partial"))
+            .and_then(|pid| pid.parse::<u32>().ok())
+        else {
+            continue;
+        };
+        // Without /proc there is no cheap way to tell: leave it.
+        let alive = pid == std::process::id()
+            || !Path::new("/proc").is_dir()
+            || Path::new(&format!("/proc/{pid}")).exists();
+        if !alive {
+            let _ = std::fs::remove_dir_all(entry.path());
+        }
     }
 }
 
