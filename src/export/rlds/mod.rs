@@ -511,4 +511,37 @@ mod tests {
             serde_json::json!(["7"])
         );
     }
+
+    #[test]
+    fn corrupt_examples_are_errors_never_panics() {
+        use prost::Message as _;
+        let dir = tempfile::tempdir().unwrap();
+        let spec = spec(KeyMap::lerobot());
+        let original = episode(&spec, "a", "lift", 2, 0.0);
+        write(dir.path(), &spec, std::slice::from_ref(&original), 1 << 30);
+        let shard = shard_files(dir.path()).remove(0);
+        let mut data = Vec::new();
+        read::read_records(&shard, |_, d| {
+            data = d;
+            Ok(())
+        })
+        .unwrap();
+        let paths = feature_paths(&spec).unwrap();
+        let decode = |bytes: &[u8]| {
+            proto::Example::decode(bytes)
+                .map_err(|e| e.to_string())
+                .and_then(|ex| read::episode(&spec, &paths, ex))
+        };
+        assert_eq!(decode(&data).unwrap(), original);
+        let mut errors = 0;
+        for at in 0..data.len() {
+            for mask in [0x01, 0x80, 0xff] {
+                let mut bytes = data.clone();
+                bytes[at] ^= mask;
+                errors += usize::from(decode(&bytes).is_err());
+            }
+            errors += usize::from(decode(&data[..at]).is_err());
+        }
+        assert!(errors > data.len(), "{errors} errors");
+    }
 }

@@ -31,15 +31,15 @@ pub(crate) struct Feature {
 /// The `kind` oneof of `tensorflow.Feature`.
 #[derive(Clone, PartialEq, prost::Oneof)]
 pub(crate) enum Kind {
-    /// Field 1.
+    /// `bytes_list`, field 1.
     #[prost(message, tag = "1")]
-    BytesList(BytesList),
-    /// Field 2.
+    Bytes(BytesList),
+    /// `float_list`, field 2.
     #[prost(message, tag = "2")]
-    FloatList(FloatList),
-    /// Field 3.
+    Floats(FloatList),
+    /// `int64_list`, field 3.
     #[prost(message, tag = "3")]
-    Int64List(Int64List),
+    Ints(Int64List),
 }
 
 /// `tensorflow.BytesList`.
@@ -69,19 +69,19 @@ pub(crate) struct Int64List {
 impl Feature {
     pub(crate) fn bytes(value: Vec<Vec<u8>>) -> Feature {
         Feature {
-            kind: Some(Kind::BytesList(BytesList { value })),
+            kind: Some(Kind::Bytes(BytesList { value })),
         }
     }
 
     pub(crate) fn floats(value: Vec<f32>) -> Feature {
         Feature {
-            kind: Some(Kind::FloatList(FloatList { value })),
+            kind: Some(Kind::Floats(FloatList { value })),
         }
     }
 
     pub(crate) fn ints(value: Vec<i64>) -> Feature {
         Feature {
-            kind: Some(Kind::Int64List(Int64List { value })),
+            kind: Some(Kind::Ints(Int64List { value })),
         }
     }
 }
@@ -90,7 +90,7 @@ impl Feature {
 /// itself holds CRCs does not degenerate.
 pub(crate) fn masked_crc(data: &[u8]) -> u32 {
     let crc = crc32c::crc32c(data);
-    ((crc >> 15) | (crc << 17)).wrapping_add(0xa282_ead8)
+    crc.rotate_right(15).wrapping_add(0xa282_ead8)
 }
 
 /// Bytes of framing around each record: length, its CRC, and the data's CRC.

@@ -193,24 +193,24 @@ impl Taken {
 
     fn ints(&mut self, name: &str, n: usize) -> Result<Vec<i64>, String> {
         match self.take(name)? {
-            Kind::Int64List(l) if l.value.len() == n => Ok(l.value),
-            Kind::Int64List(l) => Err(format!("`{name}` holds {} values, not {n}", l.value.len())),
+            Kind::Ints(l) if l.value.len() == n => Ok(l.value),
+            Kind::Ints(l) => Err(format!("`{name}` holds {} values, not {n}", l.value.len())),
             _ => Err(format!("`{name}` is not an int64 list")),
         }
     }
 
     fn floats(&mut self, name: &str, n: usize) -> Result<Vec<f32>, String> {
         match self.take(name)? {
-            Kind::FloatList(l) if l.value.len() == n => Ok(l.value),
-            Kind::FloatList(l) => Err(format!("`{name}` holds {} values, not {n}", l.value.len())),
+            Kind::Floats(l) if l.value.len() == n => Ok(l.value),
+            Kind::Floats(l) => Err(format!("`{name}` holds {} values, not {n}", l.value.len())),
             _ => Err(format!("`{name}` is not a float list")),
         }
     }
 
     fn bytes(&mut self, name: &str, n: usize) -> Result<Vec<Vec<u8>>, String> {
         match self.take(name)? {
-            Kind::BytesList(l) if l.value.len() == n => Ok(l.value),
-            Kind::BytesList(l) => Err(format!("`{name}` holds {} values, not {n}", l.value.len())),
+            Kind::Bytes(l) if l.value.len() == n => Ok(l.value),
+            Kind::Bytes(l) => Err(format!("`{name}` holds {} values, not {n}", l.value.len())),
             _ => Err(format!("`{name}` is not a bytes list")),
         }
     }
@@ -227,14 +227,14 @@ impl Taken {
 }
 
 /// The episode an Example holds, or what is wrong with it.
-fn episode(
+pub(super) fn episode(
     spec: &DatasetSpec,
     paths: &FeaturePaths,
     example: Example,
 ) -> Result<DatasetEpisode, String> {
     let mut f = Taken(example.features.unwrap_or_default().feature);
     let n = match f.take("steps/is_first")? {
-        Kind::Int64List(l) => {
+        Kind::Ints(l) => {
             let n = l.value.len();
             if n == 0 {
                 return Err("the episode has no steps".into());
