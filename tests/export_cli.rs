@@ -21,18 +21,49 @@ fn campaign() -> &'static (PathBuf, PathBuf, PathBuf, PathBuf) {
             ["pool", "demos", "runs", "repairs"].map(|n| root.join(n));
         let s = |p: &Path| p.to_str().unwrap().to_string();
         json_ok(&[
-            "generate", "--task", "all", "--count", "3", "--seed", "5", "--profile", "wide",
-            "-o", &s(&pool), "--format", "json",
+            "generate",
+            "--task",
+            "all",
+            "--count",
+            "3",
+            "--seed",
+            "5",
+            "--profile",
+            "wide",
+            "-o",
+            &s(&pool),
+            "--format",
+            "json",
         ]);
         let d = json_ok(&["demos", &s(&pool), "-o", &s(&demos), "--format", "json"]);
         assert!(d["success_final"].as_u64().unwrap() >= 6, "{d}");
         let out = vlamotor(&[
-            "test", &s(&pool), "--policy", "learned", "-o", &s(&runs), "--format", "json",
+            "test",
+            &s(&pool),
+            "--policy",
+            "learned",
+            "-o",
+            &s(&runs),
+            "--format",
+            "json",
         ]);
-        assert_eq!(out.status.code(), Some(1), "some cases fail: {}", stderr(&out));
+        assert_eq!(
+            out.status.code(),
+            Some(1),
+            "some cases fail: {}",
+            stderr(&out)
+        );
         let out = vlamotor(&[
-            "repair", &s(&runs), "--planner", "builtin", "-o", &s(&repairs), "--demos", "both",
-            "--format", "json",
+            "repair",
+            &s(&runs),
+            "--planner",
+            "builtin",
+            "-o",
+            &s(&repairs),
+            "--demos",
+            "both",
+            "--format",
+            "json",
         ]);
         assert!(matches!(out.status.code(), Some(0 | 1)), "{}", stderr(&out));
         (root, demos, runs, repairs)
@@ -171,26 +202,36 @@ fn a_jsonl_export_holds_every_success_with_its_provenance_and_frames() {
 #[test]
 fn training_reads_an_export_back_as_the_episodes_it_came_from() {
     let (root, demos, _, repairs) = campaign();
-    let out = root.join("ds-plain");
-    json_ok(&[
-        "export",
-        repairs.to_str().unwrap(),
-        demos.to_str().unwrap(),
-        "--format",
-        "jsonl",
-        "--cameras",
-        "none",
-        "--repair-segment-only",
-        "-o",
-        out.to_str().unwrap(),
-        "--print",
-        "json",
-    ]);
-    let (from_dataset, _) = training_episodes(std::slice::from_ref(&out)).unwrap();
     let (from_folders, counts) = training_episodes(&[repairs.clone(), demos.clone()]).unwrap();
     assert_eq!(counts[0].kind, "repairs");
     assert_eq!(counts[1].kind, "runs");
-    assert_eq!(from_dataset, from_folders);
+    let mut out = PathBuf::new();
+    for format in ["jsonl", "rlds"] {
+        out = root.join(format!("ds-plain-{format}"));
+        json_ok(&[
+            "export",
+            repairs.to_str().unwrap(),
+            demos.to_str().unwrap(),
+            "--format",
+            format,
+            "--cameras",
+            "front",
+            "--image-size",
+            "16x16",
+            "--repair-segment-only",
+            "-o",
+            out.to_str().unwrap(),
+            "--print",
+            "json",
+        ]);
+        let (from_dataset, counts) = training_episodes(std::slice::from_ref(&out)).unwrap();
+        assert_eq!(counts[0].kind, format);
+        assert!(
+            from_dataset == from_folders,
+            "{format}: other samples than the folders'"
+        );
+    }
+    let out = root.join("ds-plain-jsonl");
 
     let train = |data: &[&Path], name: &str, extra: &[&str]| {
         let weights = root.join(name);
@@ -208,11 +249,18 @@ fn training_reads_an_export_back_as_the_episodes_it_came_from() {
     };
     let (a, _) = train(&[&out], "a.json", &[]);
     let (b, _) = train(&[repairs, demos], "b.json", &[]);
-    assert_eq!(a["version"], b["version"], "the same samples, the same weights");
+    assert_eq!(
+        a["version"], b["version"],
+        "the same samples, the same weights"
+    );
     assert!(a["validation_episodes"].as_u64().unwrap() >= 1);
 
     // Fine-tuning starts from the embedded weights and keeps the losses per epoch.
-    let (c, weights) = train(&[&out], "c.json", &["--init", "builtin", "--learning-rate", "5e-4"]);
+    let (c, weights) = train(
+        &[&out],
+        "c.json",
+        &["--init", "builtin", "--learning-rate", "5e-4"],
+    );
     assert_eq!(c["fine_tuned"], true);
     assert_ne!(c["version"], a["version"]);
     let log: serde_json::Value = serde_json::from_str(
@@ -298,7 +346,10 @@ fn outputs_are_never_half_written_or_silently_replaced() {
     std::thread::sleep(std::time::Duration::from_millis(1500));
     child.kill().unwrap();
     child.wait().unwrap();
-    assert!(!out.exists(), "a killed export leaves nothing at the output");
+    assert!(
+        !out.exists(),
+        "a killed export leaves nothing at the output"
+    );
     let args = [
         "export",
         demos.to_str().unwrap(),
@@ -336,8 +387,11 @@ fn bad_export_arguments_are_usage_errors() {
     let o = root.join("ds-bad");
     let o = o.to_str().unwrap();
     let keys = root.join("keys.json");
-    std::fs::write(&keys, r#"{"state": "a", "environment_state": "a", "action": "b", "cameras": {}}"#)
-        .unwrap();
+    std::fs::write(
+        &keys,
+        r#"{"state": "a", "environment_state": "a", "action": "b", "cameras": {}}"#,
+    )
+    .unwrap();
     for (args, needle) in [
         (vec!["--cameras", "top"], "no camera `top`"),
         (vec!["--image-size", "0x3"], "is not a size"),
@@ -355,7 +409,14 @@ fn bad_export_arguments_are_usage_errors() {
     assert!(stderr(&out).contains("not a folder"), "{}", stderr(&out));
     let empty = root.join("empty");
     std::fs::create_dir_all(&empty).unwrap();
-    let out = vlamotor(&["export", empty.to_str().unwrap(), "--format", "jsonl", "-o", o]);
+    let out = vlamotor(&[
+        "export",
+        empty.to_str().unwrap(),
+        "--format",
+        "jsonl",
+        "-o",
+        o,
+    ]);
     assert_eq!(out.status.code(), Some(2));
     assert!(stderr(&out).contains("no run records"), "{}", stderr(&out));
     assert!(!Path::new(o).exists());

@@ -10,6 +10,7 @@ pub mod convert;
 pub mod dataset;
 pub mod jsonl;
 pub mod mcap;
+pub mod rlds;
 pub mod source;
 
 use std::path::{Path, PathBuf};
@@ -90,6 +91,7 @@ pub fn read_dataset(
 ) -> Result<DatasetSpec, ExportError> {
     match kind {
         SourceKind::Jsonl => jsonl::read(dir, visit),
+        SourceKind::Rlds => rlds::read(dir, visit),
         other => Err(ExportError::Malformed {
             path: dir.to_path_buf(),
             format: other.as_str(),
@@ -102,6 +104,7 @@ pub fn read_dataset(
 pub fn read_dataset_spec(dir: &Path, kind: SourceKind) -> Result<DatasetSpec, ExportError> {
     match kind {
         SourceKind::Jsonl => jsonl::read_spec(dir),
+        SourceKind::Rlds => rlds::read_spec(dir),
         other => Err(ExportError::Malformed {
             path: dir.to_path_buf(),
             format: other.as_str(),
@@ -117,6 +120,7 @@ fn create_sink(
 ) -> Result<Box<dyn EpisodeSink>, ExportError> {
     match format {
         DatasetFormat::Jsonl => Ok(Box::new(jsonl::JsonlWriter::create(dir, spec)?)),
+        DatasetFormat::Rlds => rlds::create(dir, spec, &rlds::RldsOptions::default()),
         other => Err(ExportError::Encode {
             what: format!("a {} dataset", other.as_str()),
             message: "this build of vlamotor writes no such dataset".into(),
