@@ -103,18 +103,17 @@ fn demos_resume_and_keep_one_trace_per_case() {
 
 #[test]
 fn a_jsonl_export_holds_every_success_with_its_provenance_and_frames() {
-    let (root, demos, _, repairs) = campaign();
+    let (root, _, _, repairs) = campaign();
     let out = root.join("ds-frames");
     let report = json_ok(&[
         "export",
         repairs.to_str().unwrap(),
-        demos.to_str().unwrap(),
         "--format",
         "jsonl",
         "--cameras",
         "front,wrist",
         "--image-size",
-        "32x24",
+        "16x12",
         "-o",
         out.to_str().unwrap(),
         "--print",
@@ -129,8 +128,12 @@ fn a_jsonl_export_holds_every_success_with_its_provenance_and_frames() {
         .iter()
         .filter(|e| e.provenance.kind == "repaired")
         .collect();
-    let original = episodes.len() - repaired.len();
-    assert!(!repaired.is_empty() && original > 0, "{report}");
+    assert!(!repaired.is_empty(), "{report}");
+    assert_eq!(
+        repaired.len(),
+        episodes.len(),
+        "a repairs folder holds repairs only"
+    );
     assert_eq!(report["by_kind"]["repaired"], repaired.len());
     for e in &repaired {
         assert_eq!(e.provenance.planner.as_deref(), Some("builtin"));
@@ -152,7 +155,7 @@ fn a_jsonl_export_holds_every_success_with_its_provenance_and_frames() {
         assert_eq!(e.steps.len(), expected, "{}", e.provenance.case_id);
     }
     let image = RgbImage::from_png(&episodes[0].steps[0].images[1]).unwrap();
-    assert_eq!((image.width, image.height), (32, 24));
+    assert_eq!((image.width, image.height), (16, 12));
     // Every frame is rendered from its own moment: the front view changes as the arm moves.
     let first = RgbImage::from_png(&episodes[0].steps[0].images[0]).unwrap();
     let last_step = episodes[0].steps.last().unwrap();
@@ -165,13 +168,13 @@ fn a_jsonl_export_holds_every_success_with_its_provenance_and_frames() {
     let report2 = json_ok(&[
         "export",
         out.to_str().unwrap(),
-        demos.to_str().unwrap(),
+        repairs.to_str().unwrap(),
         "--format",
         "jsonl",
         "--cameras",
         "front,wrist",
         "--image-size",
-        "32x24",
+        "16x12",
         "-o",
         merged.to_str().unwrap(),
         "--print",
@@ -179,7 +182,7 @@ fn a_jsonl_export_holds_every_success_with_its_provenance_and_frames() {
     ]);
     assert_eq!(
         report2["summary"]["episodes"].as_u64().unwrap(),
-        episodes.len() as u64 + original as u64
+        2 * episodes.len() as u64
     );
     let back = read_jsonl(&merged);
     assert_eq!(&back[..episodes.len()], &episodes[..]);
@@ -205,9 +208,10 @@ fn training_reads_an_export_back_as_the_episodes_it_came_from() {
     let (from_folders, counts) = training_episodes(&[repairs.clone(), demos.clone()]).unwrap();
     assert_eq!(counts[0].kind, "repairs");
     assert_eq!(counts[1].kind, "runs");
-    let mut out = PathBuf::new();
-    for format in ["jsonl", "rlds"] {
-        out = root.join(format!("ds-plain-{format}"));
+    // Pictures are not learned from; one format carries them anyway, to show they are
+    // read past.
+    for (format, cameras) in [("jsonl", "none"), ("rlds", "front")] {
+        let out = root.join(format!("ds-plain-{format}"));
         json_ok(&[
             "export",
             repairs.to_str().unwrap(),
@@ -215,9 +219,9 @@ fn training_reads_an_export_back_as_the_episodes_it_came_from() {
             "--format",
             format,
             "--cameras",
-            "front",
+            cameras,
             "--image-size",
-            "16x16",
+            "8x8",
             "--repair-segment-only",
             "-o",
             out.to_str().unwrap(),

@@ -372,7 +372,7 @@ pub fn train_episodes(
     on_epoch: &mut dyn FnMut(&EpochLoss),
 ) -> Option<TrainReport> {
     let mut order: Vec<usize> = (0..episodes.len()).collect();
-    let mut rng = SplitMix64::new(options.seed ^ 0x5eed_0f_5b1e);
+    let mut rng = SplitMix64::new(options.seed ^ 0x005e_ed0f_5b1e);
     for i in (1..order.len()).rev() {
         order.swap(i, rng.below(i + 1));
     }

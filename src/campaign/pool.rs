@@ -254,6 +254,8 @@ pub struct PoolRunOptions {
     pub shard: Shard,
     /// The episode options (horizon; `None` picks each task's default).
     pub episode: EpisodeOptions,
+    /// Stop once this many cases succeeded (collecting a fixed number of demonstrations).
+    pub max_successes: Option<usize>,
 }
 
 impl Default for PoolRunOptions {
@@ -261,6 +263,7 @@ impl Default for PoolRunOptions {
         PoolRunOptions {
             shard: Shard::ALL,
             episode: EpisodeOptions::default(),
+            max_successes: None,
         }
     }
 }
@@ -277,7 +280,7 @@ pub struct CaseDone<'a> {
 /// The records of a run over a pool.
 #[derive(Debug, Clone)]
 pub struct PoolRun {
-    /// One per case of the shard, pool order.
+    /// One per case of the shard run, pool order (all of them unless stopped early).
     pub records: Vec<RunRecord>,
     /// How many were resumed.
     pub resumed: usize,
@@ -316,7 +319,11 @@ pub fn run_pool(
     let mut info_written = false;
     let mut records = Vec::with_capacity(cases.len());
     let mut resumed = 0;
+    let mut successes = 0;
     for case in cases {
+        if options.max_successes.is_some_and(|m| successes >= m) {
+            break;
+        }
         let path = out.join(record_file(&case.id));
         let scene = pool.scene(case)?;
         let horizon = options
@@ -325,6 +332,7 @@ pub fn run_pool(
             .unwrap_or_else(|| default_horizon(case.task));
         if let Some(done) = finished(out, &path, policy, &scene.digest, horizon) {
             resumed += 1;
+            successes += usize::from(done.success_final);
             on_case(CaseDone {
                 record: &done,
                 resumed: true,
@@ -359,6 +367,7 @@ pub fn run_pool(
         )?;
         let text = serde_json::to_string_pretty(&record).unwrap_or_default();
         fsio::write_atomic(&path, format!("{text}\n").as_bytes())?;
+        successes += usize::from(record.success_final);
         on_case(CaseDone {
             record: &record,
             resumed: false,

@@ -69,6 +69,7 @@ pub fn run(args: TestArgs) -> Result<Outcome> {
             horizon: args.horizon.map(|h| h as usize),
             ..EpisodeOptions::default()
         },
+        max_successes: None,
     };
     let bar = ProgressBar::new(pool.shard(args.shard).len() as u64);
     bar.set_style(
