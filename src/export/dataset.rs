@@ -59,7 +59,9 @@ pub enum ExportError {
     #[error("cannot merge `{path}`: {problem}")]
     #[diagnostic(
         code(export::mismatch),
-        help("export with the same --keys, --cameras, --image-size and --fps as the dataset merged in")
+        help(
+            "export with the same --keys, --cameras, --image-size and --fps as the dataset merged in"
+        )
     )]
     Mismatch {
         /// The dataset that differs.

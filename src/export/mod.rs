@@ -2,4 +2,5 @@
 //! v3.0, RLDS, JSONL) written from one in-memory episode form ([`dataset`]).
 
 pub mod dataset;
+pub mod lerobot;
 pub mod mcap;
