@@ -13,6 +13,14 @@
 //!
 //! [`create`] gives a streaming writer ([`LerobotWriter`]); [`read`] hands the episodes back
 //! one at a time and [`read_spec`] reads only what a merge needs to compare.
+//!
+//! Statistics, in `stats.json` and per episode as the episode metadata's
+//! `stats/{feature}/{min,max,mean,std,count,q01,…}` columns (as LeRobot writes them): the
+//! float vectors and the index columns exactly, over every frame; the images per channel,
+//! scaled to [0, 1] and shaped `[3][1][1]`, over the frames LeRobot itself would sample
+//! (every frame of an episode up to 100, then about `len^0.75`; frames of 300 pixels a
+//! side or more strided to ~150 first), exact over the sampled pixels, `count` being the
+//! number of frames sampled. Only those frames are decoded.
 
 mod read;
 mod stats;
@@ -156,6 +164,10 @@ impl Layout {
             part,
         })
         .collect();
+        let mut seen = std::collections::BTreeSet::new();
+        if let Some(twice) = spec.cameras.iter().find(|c| !seen.insert(c.name.as_str())) {
+            return Err(format!("camera `{}` is listed twice", twice.name));
+        }
         let mut images = Vec::new();
         for camera in &spec.cameras {
             let key = spec
@@ -170,12 +182,6 @@ impl Layout {
                 width: camera.width,
                 height: camera.height,
             });
-        }
-        let mut seen = std::collections::BTreeSet::new();
-        for spec_camera in &spec.cameras {
-            if !seen.insert(spec_camera.name.as_str()) {
-                return Err(format!("camera `{}` is listed twice", spec_camera.name));
-            }
         }
         Ok(Layout { vectors, images })
     }

@@ -3,7 +3,7 @@
 //! index against its neighbours, and what does not fit is an [`ExportError::Malformed`].
 
 use std::fs::File;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use arrow_array::cast::AsArray;
 use arrow_array::types::{Float32Type, Int64Type};
@@ -418,8 +418,11 @@ fn read_episodes(dir: &Path, info: &Info) -> Result<Vec<EpisodeMeta>, ExportErro
                     .checked_mul(info.chunks_size)
                     .and_then(|n| n.checked_add(df))
                     .ok_or_else(|| bad("its data file indices are out of range".into()))?;
-                let previous = episodes.last().map_or(0, |p| p.data_file);
-                if data_number != previous && data_number != previous + 1 {
+                let follows = match episodes.last() {
+                    None => data_number == 0,
+                    Some(p) => data_number == p.data_file || data_number == p.data_file + 1,
+                };
+                if !follows {
                     return Err(bad(
                         "its data file does not follow the previous episode's".into()
                     ));
@@ -481,7 +484,7 @@ fn read_episodes(dir: &Path, info: &Info) -> Result<Vec<EpisodeMeta>, ExportErro
 
 /// The episodes of one data file, in order.
 fn read_data_file(
-    path: &PathBuf,
+    path: &Path,
     spec: &DatasetSpec,
     layout: &Layout,
     tasks: &[String],
@@ -563,12 +566,12 @@ fn read_data_file(
                 Some(_) => {}
             }
             let expected = k as f64 / spec.fps;
-            let ts = if timestamps.is_valid(r) {
-                f64::from(timestamps.value(r))
-            } else {
-                f64::NAN
-            };
-            if !((ts - expected).abs() <= 1e-4_f64.max(expected * 1e-6)) {
+            let ts = timestamps
+                .is_valid(r)
+                .then(|| f64::from(timestamps.value(r)));
+            let close = ts.is_some_and(|ts| (ts - expected).abs() <= 1e-4_f64.max(expected * 1e-6));
+            if !close {
+                let ts = ts.map_or("missing".to_string(), |t| t.to_string());
                 return Err(bad(format!("its timestamp is {ts}, expected {expected}")));
             }
             let mut step = DatasetStep {

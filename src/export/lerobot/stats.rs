@@ -148,7 +148,7 @@ impl PixelHistogram {
             let mean = values().map(|(v, c)| v * c).sum::<f64>() / n as f64;
             let var = values().map(|(v, c)| c * (v - mean).powi(2)).sum::<f64>() / n as f64;
             let min = values().next().map_or(0.0, |(v, _)| v);
-            let max = values().last().map_or(0.0, |(v, _)| v);
+            let max = values().next_back().map_or(0.0, |(v, _)| v);
             // The value at a rank of the sorted pixels, without sorting them.
             let at = |rank: u64| {
                 let mut seen = 0;

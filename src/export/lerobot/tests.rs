@@ -388,3 +388,30 @@ fn a_visitor_error_stops_the_reading() {
     assert!(matches!(err, ExportError::Mismatch { .. }));
     assert_eq!(seen, 1);
 }
+
+#[test]
+fn an_empty_dataset_reads_back_empty() {
+    let dir = tempfile::tempdir().unwrap();
+    let spec = spec(2);
+    let summary = write(dir.path(), &spec, &[], &LerobotOptions::default());
+    assert_eq!((summary.episodes, summary.files), (0, 0));
+    let (back, got) = read_all(dir.path()).unwrap();
+    assert_eq!((back, got.len()), (spec, 0));
+}
+
+#[test]
+fn a_spec_that_cannot_be_a_dataset_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut bad = spec(2);
+    bad.cameras[1].name = "front".into();
+    assert!(create(dir.path(), &bad, &LerobotOptions::default()).is_err());
+    let mut bad = spec(2);
+    bad.fps = 0.0;
+    assert!(create(dir.path(), &bad, &LerobotOptions::default()).is_err());
+    let mut bad = spec(2);
+    bad.cameras[0].name = "side".into();
+    let err = create(dir.path(), &bad, &LerobotOptions::default())
+        .err()
+        .unwrap();
+    assert!(err.to_string().contains("`side` has no key"), "{err}");
+}
