@@ -132,10 +132,18 @@ fn check_info(info: &Value, spec: &DatasetSpec, layout: &Layout) -> Result<Info,
     if chunks_size == 0 || chunks_size > 1 << 32 {
         return Err(format!("chunks_size {chunks_size} is out of range"));
     }
+    let (total_episodes, total_tasks) = (count("total_episodes")?, count("total_tasks")?);
+    // Each episode has one task; more tasks than that is not a vlamotor dataset (and would
+    // size the task table by an untrusted number).
+    if total_tasks > total_episodes {
+        return Err(format!(
+            "it counts {total_tasks} tasks for {total_episodes} episodes"
+        ));
+    }
     Ok(Info {
-        total_episodes: count("total_episodes")?,
+        total_episodes,
         total_frames: count("total_frames")?,
-        total_tasks: count("total_tasks")?,
+        total_tasks,
         chunks_size: chunks_size as usize,
     })
 }

@@ -324,6 +324,10 @@ fn malformed_datasets_are_errors_not_panics() {
     std::fs::write(&info_path, info.to_string()).unwrap();
     expect_malformed(dir.path(), "14 frames");
     info["total_frames"] = 13.into();
+    info["total_tasks"] = 1_000_000_000_000u64.into();
+    std::fs::write(&info_path, info.to_string()).unwrap();
+    expect_malformed(dir.path(), "tasks for 4 episodes");
+    info["total_tasks"] = 2.into();
     info["features"]["action"]["shape"] = serde_json::json!([3]);
     std::fs::write(&info_path, info.to_string()).unwrap();
     expect_malformed(dir.path(), "feature `action`");
