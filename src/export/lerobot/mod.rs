@@ -22,6 +22,7 @@
 //! side or more strided to ~150 first), exact over the sampled pixels, `count` being the
 //! number of frames sampled. Only those frames are decoded.
 
+mod meta;
 mod read;
 mod stats;
 mod write;

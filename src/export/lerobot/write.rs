@@ -6,7 +6,6 @@ use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-use arrow_array::builder::{ListBuilder, StringBuilder};
 use arrow_array::{
     ArrayRef, BinaryArray, FixedSizeListArray, Float32Array, Int64Array, RecordBatch, StringArray,
     StructArray,
@@ -18,14 +17,15 @@ use parquet::file::properties::{EnabledStatistics, WriterProperties};
 use parquet::schema::types::ColumnPath;
 use serde_json::{Value, json};
 
+use super::meta::{MetaFiles, MetaRow, write_tasks};
 use super::stats::{self, PixelHistogram, ScalarStats};
 use super::{
-    CODEBASE_VERSION, DATA_PATH, INDEX_COLUMNS, Layout, LerobotOptions, SPEC_FILE, STAT_NAMES,
+    CODEBASE_VERSION, DATA_PATH, INDEX_COLUMNS, Layout, LerobotOptions, SPEC_FILE,
     VIDEO_FILES_SIZE_IN_MB, chunk_file, chunk_path, fps_json, png_size,
 };
 use crate::export::dataset::{
     DatasetEpisode, DatasetSpec, DatasetSummary, EpisodeSink, ExportError, FeatureStats,
-    Provenance, StatsAccumulator,
+    StatsAccumulator,
 };
 use crate::fsio::{self, FileError};
 use crate::render::image::RgbImage;
@@ -37,9 +37,6 @@ const BATCH_IMAGE_BYTES: usize = 512 << 20;
 /// A frame larger than this is refused: it cannot be a rendered camera frame, and a few of
 /// them would overflow a batch.
 const MAX_IMAGE_BYTES: usize = 256 << 20;
-
-/// Episode metadata rows buffered before they are written as one row group.
-const META_ROWS_PER_GROUP: usize = 256;
 
 /// Start a LeRobot v3.0 dataset in the empty folder `dir` (see [`LerobotWriter`]).
 pub fn create(
@@ -78,16 +75,16 @@ pub struct LerobotWriter {
 }
 
 /// A parquet file being written.
-struct OpenFile {
-    writer: ArrowWriter<BufWriter<File>>,
-    path: PathBuf,
-    chunk: usize,
-    file: usize,
-    rows: u64,
+pub(super) struct OpenFile {
+    pub(super) writer: ArrowWriter<BufWriter<File>>,
+    pub(super) path: PathBuf,
+    pub(super) chunk: usize,
+    pub(super) file: usize,
+    pub(super) rows: u64,
 }
 
 impl OpenFile {
-    fn create(
+    pub(super) fn create(
         path: PathBuf,
         chunk: usize,
         file: usize,
@@ -117,7 +114,7 @@ impl OpenFile {
         })
     }
 
-    fn write(&mut self, batch: &RecordBatch) -> Result<(), ExportError> {
+    pub(super) fn write(&mut self, batch: &RecordBatch) -> Result<(), ExportError> {
         self.writer
             .write(batch)
             .map_err(|e| encode(&self.path, e))?;
@@ -126,15 +123,15 @@ impl OpenFile {
     }
 
     /// End the row group, so [`OpenFile::size`] counts it.
-    fn flush(&mut self) -> Result<(), ExportError> {
+    pub(super) fn flush(&mut self) -> Result<(), ExportError> {
         self.writer.flush().map_err(|e| encode(&self.path, e))
     }
 
-    fn size(&self) -> u64 {
+    pub(super) fn size(&self) -> u64 {
         self.writer.bytes_written() as u64
     }
 
-    fn close(self) -> Result<(), ExportError> {
+    pub(super) fn close(self) -> Result<(), ExportError> {
         let path = self.path;
         let io = |action, source| FileError::Io {
             action,
@@ -148,7 +145,7 @@ impl OpenFile {
     }
 }
 
-fn encode(path: &Path, e: impl std::fmt::Display) -> ExportError {
+pub(super) fn encode(path: &Path, e: impl std::fmt::Display) -> ExportError {
     ExportError::Encode {
         what: format!("`{}`", path.display()),
         message: e.to_string(),
@@ -157,7 +154,7 @@ fn encode(path: &Path, e: impl std::fmt::Display) -> ExportError {
 
 /// Uncompressed (PNG dominates and is compressed already), no dictionaries (frames do not
 /// repeat), no statistics for the image columns (min/max of PNG bytes help no query).
-fn properties(no_stats: &[&str]) -> WriterProperties {
+pub(super) fn properties(no_stats: &[&str]) -> WriterProperties {
     let mut props = WriterProperties::builder()
         .set_compression(Compression::UNCOMPRESSED)
         .set_dictionary_enabled(false)
@@ -219,7 +216,7 @@ fn data_schema(layout: &Layout) -> SchemaRef {
 }
 
 /// The features with statistics, in column order, and whether each is an image.
-fn stats_features(layout: &Layout) -> Vec<(String, bool)> {
+pub(super) fn stats_features(layout: &Layout) -> Vec<(String, bool)> {
     layout
         .vectors
         .iter()
@@ -597,233 +594,4 @@ fn write_json(path: &Path, value: &Value) -> Result<(), ExportError> {
     let mut text = serde_json::to_string_pretty(value).map_err(|e| encode(path, e))?;
     text.push('\n');
     Ok(fsio::write_atomic(path, text.as_bytes())?)
-}
-
-/// `meta/tasks.parquet` as pandas writes a frame indexed by `task`: the `task_index` column,
-/// then the index as a column, and the `pandas` schema metadata that makes
-/// `pd.read_parquet` restore the index (LeRobot looks tasks up with `tasks.loc[text]`).
-fn write_tasks(path: &Path, tasks: &[String]) -> Result<(), ExportError> {
-    let pandas = json!({
-        "index_columns": ["task"],
-        "column_indexes": [{
-            "name": null,
-            "field_name": null,
-            "pandas_type": "unicode",
-            "numpy_type": "object",
-            "metadata": {"encoding": "UTF-8"},
-        }],
-        "columns": [
-            {
-                "name": "task_index",
-                "field_name": "task_index",
-                "pandas_type": "int64",
-                "numpy_type": "int64",
-                "metadata": null,
-            },
-            {
-                "name": "task",
-                "field_name": "task",
-                "pandas_type": "unicode",
-                "numpy_type": "object",
-                "metadata": null,
-            },
-        ],
-        "attributes": {},
-        "creator": {"library": "vlamotor", "version": env!("CARGO_PKG_VERSION")},
-        // The layout above is pandas 2's (strings as `object`); readers do not check this.
-        "pandas_version": "2.2.3",
-    });
-    let schema = Arc::new(Schema::new_with_metadata(
-        vec![
-            Field::new("task_index", DataType::Int64, true),
-            Field::new("task", DataType::Utf8, true),
-        ],
-        HashMap::from([("pandas".to_string(), pandas.to_string())]),
-    ));
-    let batch = RecordBatch::try_new(
-        schema.clone(),
-        vec![
-            Arc::new(Int64Array::from_iter_values(0..tasks.len() as i64)),
-            Arc::new(StringArray::from_iter_values(tasks)),
-        ],
-    )
-    .map_err(|e| encode(path, e))?;
-    let mut open = OpenFile::create(path.to_path_buf(), 0, 0, schema, properties(&[]))?;
-    open.write(&batch)?;
-    open.close()
-}
-
-/// One row of the episode metadata.
-struct MetaRow {
-    episode_index: i64,
-    task: String,
-    length: i64,
-    data_chunk: i64,
-    data_file: i64,
-    from: i64,
-    to: i64,
-    /// In [`stats_features`] order.
-    stats: Vec<Option<FeatureStats>>,
-    meta_chunk: i64,
-    meta_file: i64,
-    provenance: Provenance,
-}
-
-/// The episode metadata files, rolled like the data files.
-struct MetaFiles {
-    dir: PathBuf,
-    schema: SchemaRef,
-    features: Vec<(String, bool)>,
-    limit: u64,
-    chunks_size: usize,
-    open: Option<OpenFile>,
-    files: usize,
-    rows: Vec<MetaRow>,
-}
-
-impl MetaFiles {
-    fn new(dir: &Path, layout: &Layout, options: &LerobotOptions) -> MetaFiles {
-        let features = stats_features(layout);
-        let int = |name: &str| Field::new(name, DataType::Int64, true);
-        let text = |name: &str| Field::new(name, DataType::Utf8, true);
-        let mut fields = vec![
-            int("episode_index"),
-            Field::new(
-                "tasks",
-                DataType::List(Arc::new(Field::new_list_field(DataType::Utf8, true))),
-                true,
-            ),
-            int("length"),
-            int("data/chunk_index"),
-            int("data/file_index"),
-            int("dataset_from_index"),
-            int("dataset_to_index"),
-        ];
-        for (key, image) in &features {
-            for name in STAT_NAMES {
-                fields.push(Field::new(
-                    format!("stats/{key}/{name}"),
-                    stats::column_type(name, *image),
-                    true,
-                ));
-            }
-        }
-        fields.extend([
-            int("meta/episodes/chunk_index"),
-            int("meta/episodes/file_index"),
-            text("provenance/kind"),
-            text("provenance/case_id"),
-            text("provenance/scene_digest"),
-            text("provenance/policy"),
-            text("provenance/planner"),
-            int("provenance/attempt"),
-            text("provenance/origin"),
-        ]);
-        MetaFiles {
-            dir: dir.to_path_buf(),
-            schema: Arc::new(Schema::new(fields)),
-            features,
-            limit: options.file_size_limit,
-            chunks_size: options.chunks_size,
-            open: None,
-            files: 0,
-            rows: Vec::new(),
-        }
-    }
-
-    /// Add a row, pointing it at the file it will be written to.
-    fn push(&mut self, mut row: MetaRow) -> Result<(), ExportError> {
-        if self.rows.is_empty() {
-            if let Some(open) = &self.open
-                && open.size() >= self.limit
-                && let Some(full) = self.open.take()
-            {
-                full.close()?;
-            }
-            if self.open.is_none() {
-                let (chunk, file) = chunk_file(self.files, self.chunks_size);
-                let path = chunk_path(&self.dir, "meta/episodes", chunk, file);
-                self.open = Some(OpenFile::create(
-                    path,
-                    chunk,
-                    file,
-                    self.schema.clone(),
-                    properties(&[]),
-                )?);
-                self.files += 1;
-            }
-        }
-        if let Some(open) = &self.open {
-            row.meta_chunk = open.chunk as i64;
-            row.meta_file = open.file as i64;
-        }
-        self.rows.push(row);
-        if self.rows.len() >= META_ROWS_PER_GROUP {
-            self.write_rows()?;
-        }
-        Ok(())
-    }
-
-    fn write_rows(&mut self) -> Result<(), ExportError> {
-        let (Some(open), false) = (&mut self.open, self.rows.is_empty()) else {
-            return Ok(());
-        };
-        let rows = std::mem::take(&mut self.rows);
-        let ints = |f: fn(&MetaRow) -> i64| -> ArrayRef {
-            Arc::new(Int64Array::from_iter_values(rows.iter().map(f)))
-        };
-        let texts = |f: fn(&Provenance) -> Option<&str>| -> ArrayRef {
-            Arc::new(StringArray::from_iter(
-                rows.iter().map(|r| f(&r.provenance)),
-            ))
-        };
-        let mut tasks = ListBuilder::new(StringBuilder::new());
-        for row in &rows {
-            tasks.values().append_value(&row.task);
-            tasks.append(true);
-        }
-        let mut columns: Vec<ArrayRef> = vec![
-            ints(|r| r.episode_index),
-            Arc::new(tasks.finish()),
-            ints(|r| r.length),
-            ints(|r| r.data_chunk),
-            ints(|r| r.data_file),
-            ints(|r| r.from),
-            ints(|r| r.to),
-        ];
-        for (f, (_, image)) in self.features.iter().enumerate() {
-            for name in STAT_NAMES {
-                columns.push(stats::column(
-                    name,
-                    *image,
-                    rows.iter().map(|r| r.stats.get(f).and_then(Option::as_ref)),
-                ));
-            }
-        }
-        columns.extend([
-            ints(|r| r.meta_chunk),
-            ints(|r| r.meta_file),
-            texts(|p| Some(&p.kind)),
-            texts(|p| Some(&p.case_id)),
-            texts(|p| Some(&p.scene_digest)),
-            texts(|p| p.policy.as_deref()),
-            texts(|p| p.planner.as_deref()),
-            Arc::new(Int64Array::from_iter(
-                rows.iter().map(|r| r.provenance.attempt.map(i64::from)),
-            )),
-            texts(|p| p.origin.as_deref()),
-        ]);
-        let batch = RecordBatch::try_new(self.schema.clone(), columns)
-            .map_err(|e| encode(&open.path, e))?;
-        open.write(&batch)?;
-        open.flush()
-    }
-
-    fn finish(mut self) -> Result<(), ExportError> {
-        self.write_rows()?;
-        match self.open.take() {
-            Some(open) => open.close(),
-            None => Ok(()),
-        }
-    }
 }
