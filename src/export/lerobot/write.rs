@@ -50,8 +50,8 @@ pub fn create(
 /// Writes a LeRobot v3.0 dataset as episodes arrive: each episode becomes one row group
 /// of the current data file (never split across files), its metadata row is buffered a few
 /// hundred at a time, and what depends on every episode (`info.json`, `stats.json`,
-/// `tasks.parquet`) is written by [`EpisodeSink::finish`]. Memory holds one episode's
-/// frames and the low-dimensional values the statistics need, never the images.
+/// `tasks.parquet`) is written by [`EpisodeSink::finish`]. Memory holds the episode being
+/// written and the low-dimensional values the statistics need, no earlier episode's images.
 ///
 /// An episode refused by [`EpisodeSink::push`] because it does not fit the spec leaves the
 /// writer usable; after a failed write the writer refuses everything.
