@@ -9,6 +9,7 @@
 pub mod convert;
 pub mod dataset;
 pub mod jsonl;
+pub mod lerobot;
 pub mod mcap;
 pub mod rlds;
 pub mod source;
@@ -92,10 +93,11 @@ pub fn read_dataset(
     match kind {
         SourceKind::Jsonl => jsonl::read(dir, visit),
         SourceKind::Rlds => rlds::read(dir, visit),
+        SourceKind::Lerobot => lerobot::read(dir, visit),
         other => Err(ExportError::Malformed {
             path: dir.to_path_buf(),
             format: other.as_str(),
-            problem: "this build of vlamotor reads no such dataset".into(),
+            problem: "it is a folder of episode traces, not a dataset".into(),
         }),
     }
 }
@@ -105,10 +107,11 @@ pub fn read_dataset_spec(dir: &Path, kind: SourceKind) -> Result<DatasetSpec, Ex
     match kind {
         SourceKind::Jsonl => jsonl::read_spec(dir),
         SourceKind::Rlds => rlds::read_spec(dir),
+        SourceKind::Lerobot => lerobot::read_spec(dir),
         other => Err(ExportError::Malformed {
             path: dir.to_path_buf(),
             format: other.as_str(),
-            problem: "this build of vlamotor reads no such dataset".into(),
+            problem: "it is a folder of episode traces, not a dataset".into(),
         }),
     }
 }
@@ -121,10 +124,7 @@ fn create_sink(
     match format {
         DatasetFormat::Jsonl => Ok(Box::new(jsonl::JsonlWriter::create(dir, spec)?)),
         DatasetFormat::Rlds => rlds::create(dir, spec, &rlds::RldsOptions::default()),
-        other => Err(ExportError::Encode {
-            what: format!("a {} dataset", other.as_str()),
-            message: "this build of vlamotor writes no such dataset".into(),
-        }),
+        DatasetFormat::Lerobot => lerobot::create(dir, spec, &lerobot::LerobotOptions::default()),
     }
 }
 
