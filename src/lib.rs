@@ -25,4 +25,5 @@ pub mod scene;
 pub mod select;
 pub mod sim;
 pub mod skills;
+pub mod snapshot;
 pub mod task;

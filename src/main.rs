@@ -27,6 +27,7 @@ fn main() -> ExitCode {
         Command::Fmt(args) => cli::fmt::run(args),
         Command::Ground(args) => cli::ground::run(args),
         Command::Run(args) => cli::run::run(args),
+        Command::Snapshot(args) => cli::snapshot::run(args),
         Command::Skills(args) => cli::skills::list(args),
         Command::Schema(args) => cli::skills::schema(args),
         Command::Explain(args) => cli::skills::explain(args),

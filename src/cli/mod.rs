@@ -17,6 +17,7 @@ pub mod robot;
 pub mod run;
 pub mod select;
 pub mod skills;
+pub mod snapshot;
 pub mod test;
 pub mod train;
 pub mod vlm;
@@ -58,6 +59,9 @@ pub enum Command {
     Run(run::RunArgs),
     /// Ground a program in a scene: core operations, target poses, IK solutions, waypoints (JSON).
     Ground(ground::GroundArgs),
+    /// Snapshot tests of grounding: compare every program's plan under DIR with
+    /// `snapshots/NAME.snap` beside it; print a diff, write `NAME.snap.new`, or `--accept`.
+    Snapshot(snapshot::SnapshotArgs),
     /// List the skill registry.
     Skills(skills::SkillsListArgs),
     /// Print the JSON Schema of the program form, built from the registry.
