@@ -63,7 +63,13 @@ fn changed_lines(diff: &str) -> Vec<&str> {
 #[test]
 fn the_examples_snapshots_pass() {
     let o = vlamotor(&[
-        "snapshot", EXAMPLE, "--skills", SKILLS, "--physics", "--format", "json",
+        "snapshot",
+        EXAMPLE,
+        "--skills",
+        SKILLS,
+        "--physics",
+        "--format",
+        "json",
     ]);
     let v = json(&o);
     assert_eq!(o.status.code(), Some(0), "{v:#}\n{}", stderr(&o));
@@ -95,7 +101,10 @@ fn the_examples_snapshots_pass() {
 
 #[test]
 fn a_snapshot_is_in_insta_format() {
-    for (path, expression) in [(SNAPSHOT, "grounded plan"), (PHYSICS_SNAPSHOT, "physics outcome")] {
+    for (path, expression) in [
+        (SNAPSHOT, "grounded plan"),
+        (PHYSICS_SNAPSHOT, "physics outcome"),
+    ] {
         let bytes = std::fs::read(path).unwrap();
         let text = String::from_utf8(bytes).unwrap();
         assert!(!text.contains('\r'), "{path}: LF line endings only");
@@ -146,10 +155,7 @@ fn a_changed_default_names_the_step_and_the_value_that_moved() {
     assert_eq!(program["status"], "changed", "{v:#}");
     let diff = program["diff"].as_str().unwrap();
     // The hunk names the step; the lines that moved are the release's retreat, 5 cm higher.
-    assert!(
-        diff.contains("@@ step 4 place_and_release: ok\n"),
-        "{diff}"
-    );
+    assert!(diff.contains("@@ step 4 place_and_release: ok\n"), "{diff}");
     let lines = changed_lines(diff);
     assert!(
         lines.contains(&"-    tcp position: 499.9, -160.0, 227.0 mm")
@@ -157,7 +163,9 @@ fn a_changed_default_names_the_step_and_the_value_that_moved() {
         "{diff}"
     );
     assert!(
-        lines.iter().all(|l| !l.contains("tcp position") || l.contains("27")),
+        lines
+            .iter()
+            .all(|l| !l.contains("tcp position") || l.contains("27")),
         "only the retreat's target moves: {diff}"
     );
     // The snapshot is untouched; the new plan waits for review beside it.
@@ -176,9 +184,14 @@ fn a_changed_default_names_the_step_and_the_value_that_moved() {
     let o = vlamotor(&["snapshot", example_s, "--skills", skills_s]);
     assert_eq!(o.status.code(), Some(1));
     let out = stdout(&o);
-    assert!(out.contains("can_on_plate.repair: changed (wrote "), "{out}");
     assert!(
-        out.contains("--- ") && out.contains("+++ ") && out.contains("+    tcp position: 499.9, -160.0, 277.0 mm"),
+        out.contains("can_on_plate.repair: changed (wrote "),
+        "{out}"
+    );
+    assert!(
+        out.contains("--- ")
+            && out.contains("+++ ")
+            && out.contains("+    tcp position: 499.9, -160.0, 277.0 mm"),
         "{out}"
     );
 
@@ -225,7 +238,11 @@ fn a_bad_program_is_reported_and_the_others_still_run() {
     // Another, with the only scene of its folder.
     let only = root.join("only");
     std::fs::create_dir_all(&only).unwrap();
-    std::fs::copy("examples/pick_up/cube.scene.json", only.join("cube.scene.json")).unwrap();
+    std::fs::copy(
+        "examples/pick_up/cube.scene.json",
+        only.join("cube.scene.json"),
+    )
+    .unwrap();
     std::fs::write(
         only.join("pick.repair"),
         "task pick_up(red_cube)\nretry_grasp(red_cube)\n",
@@ -299,7 +316,10 @@ fn a_bad_program_is_reported_and_the_others_still_run() {
     let o = vlamotor(&["snapshot", r]);
     assert_eq!(o.status.code(), Some(1));
     let err = stderr(&o);
-    assert!(err.contains("unknown-object") && err.contains("blue_cube"), "{err}");
+    assert!(
+        err.contains("unknown-object") && err.contains("blue_cube"),
+        "{err}"
+    );
     assert!(err.contains("# scene: PATH"), "{err}");
     // Accepting the good one does not make the bad ones pass.
     let o = vlamotor(&["snapshot", r, "--accept"]);
@@ -312,5 +332,9 @@ fn a_bad_program_is_reported_and_the_others_still_run() {
 fn a_missing_folder_is_a_usage_error() {
     let o = vlamotor(&["snapshot", "no/such/folder"]);
     assert_eq!(o.status.code(), Some(2));
-    assert!(stderr(&o).contains("neither a folder nor a program"), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("neither a folder nor a program"),
+        "{}",
+        stderr(&o)
+    );
 }

@@ -8,7 +8,7 @@ use serde_json::json;
 
 use vlamotor::diag::render::{Source, render_human, to_json};
 use vlamotor::snapshot::{
-    ProgramReport, Problem, SnapshotOptions, Status, find_programs, snapshot_program,
+    Problem, ProgramReport, SnapshotOptions, Status, find_programs, snapshot_program,
 };
 
 use super::Format;
@@ -64,7 +64,11 @@ pub fn run(args: SnapshotArgs) -> Result<Outcome> {
             "summary": {"ok": ok, "new": new, "changed": changed, "error": errors},
         }))?,
         Format::Human => {
-            let verb = if args.accept { ", accepted" } else { "" };
+            let verb = if args.accept && new + changed > 0 {
+                " (accepted)"
+            } else {
+                ""
+            };
             outln!(
                 "{} program{}: {ok} ok, {new} new, {changed} changed{verb}, {errors} error{}",
                 reports.len(),
@@ -128,7 +132,11 @@ fn print_problem(report: &ProgramReport, problem: &Problem) {
             let name = report.program.display().to_string();
             eprint!(
                 "{}",
-                render_human(diagnostics, Some(Source { name: &name, text }), human_options())
+                render_human(
+                    diagnostics,
+                    Some(Source { name: &name, text }),
+                    human_options()
+                )
             );
             eprintln!(
                 "{name} does not check, so it is not grounded; fix it, or `vlamotor check` it with its scene"

@@ -18,7 +18,10 @@ pub const CONTEXT_LINES: usize = 3;
 enum Token<'a> {
     Text(&'a str),
     /// `mantissa × 10^-scale`, exactly as written (`-12.345` is −12345, scale 3).
-    Decimal { mantissa: i128, scale: usize },
+    Decimal {
+        mantissa: i128,
+        scale: usize,
+    },
 }
 
 fn is_word(b: u8) -> bool {
@@ -211,7 +214,10 @@ mod tests {
             "    tcp position: 500.2, -10.0, 150.0 mm"
         ));
         // The precision is part of the snapshot.
-        assert!(!lines_match("gripper opening: 75.0 mm", "gripper opening: 75.00 mm"));
+        assert!(!lines_match(
+            "gripper opening: 75.0 mm",
+            "gripper opening: 75.00 mm"
+        ));
     }
 
     #[test]
@@ -231,7 +237,7 @@ mod tests {
         let diff = unified_diff(old, &new, "a.snap", "a.snap.new").unwrap();
         assert_eq!(
             diff,
-            "--- a.snap\n+++ a.snap.new\n@@ -6,5 +6,5 @@ step 2 b: ok\n     t: 4.0\n step 2 b: ok\n   op 1 y\n-    d: 0.500 s\n+    d: 0.800 s\n     e: 1\n plan: ok\n"
+            "--- a.snap\n+++ a.snap.new\n@@ -6,6 +6,6 @@ step 2 b: ok\n     t: 4.0\n step 2 b: ok\n   op 1 y\n-    d: 0.500 s\n+    d: 0.800 s\n     e: 1\n plan: ok\n"
         );
         // Within the tolerance there is no diff at all.
         let near = old.replace("v: 1.0", "v: 1.1");

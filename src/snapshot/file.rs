@@ -132,6 +132,9 @@ mod tests {
     fn text_without_a_header_is_not_a_snapshot() {
         assert_eq!(body_of("step 1 a: ok\n"), None);
         assert_eq!(body_of("---\nsource: x\n"), None);
-        assert_eq!(body_of("---\r\nsource: x\r\n---\r\nbody\r\n").as_deref(), Some("body"));
+        assert_eq!(
+            body_of("---\r\nsource: x\r\n---\r\nbody\r\n").as_deref(),
+            Some("body")
+        );
     }
 }

@@ -2,7 +2,7 @@
 //!
 //! Every program under a folder is checked and grounded in its scene, and its plan, as the
 //! stable text of [`plan::plan_text`], is compared with `snapshots/NAME.snap` beside it
-//! (insta's file format, [`file`]); with physics, the run's outcome
+//! (insta's file format, [`mod@file`]); with physics, the run's outcome
 //! ([`plan::physics_text`]) is compared with `snapshots/NAME.physics.snap` too. A new or
 //! changed body is written as `NAME.snap.new` for review, or accepted as the snapshot.
 //!
@@ -14,7 +14,7 @@ pub mod diff;
 pub mod file;
 pub mod plan;
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 
 use crate::check::input::{MAX_PROGRAM_BYTES, detect_form, read_program};
@@ -147,7 +147,11 @@ pub struct ProgramReport {
 impl ProgramReport {
     /// The diffs of every file, one after the other.
     pub fn diff(&self) -> Option<String> {
-        let diffs: Vec<&str> = self.files.iter().filter_map(|f| f.diff.as_deref()).collect();
+        let diffs: Vec<&str> = self
+            .files
+            .iter()
+            .filter_map(|f| f.diff.as_deref())
+            .collect();
         (!diffs.is_empty()).then(|| diffs.concat())
     }
 }
@@ -211,7 +215,9 @@ pub enum SnapshotError {
     #[diagnostic(transparent)]
     Sim(#[from] SimError),
     /// A file where a snapshot should be is not one.
-    #[error("`{path}` is not a snapshot in insta's format (a YAML header between `---` lines, then the body)")]
+    #[error(
+        "`{path}` is not a snapshot in insta's format (a YAML header between `---` lines, then the body)"
+    )]
     #[diagnostic(
         code(snapshot::malformed),
         help("delete it, or rerun with --accept to replace it")
@@ -294,9 +300,11 @@ pub fn find_programs(roots: &[PathBuf]) -> Result<Vec<ProgramFile>, SnapshotErro
         }
     }
     let mut owners: BTreeMap<PathBuf, PathBuf> = BTreeMap::new();
+    let mut seen = BTreeSet::new();
     let mut found: Vec<ProgramFile> = Vec::new();
     for path in paths {
-        if found.iter().any(|f| f.path == path) {
+        // A program under two of the folders given is snapshotted once.
+        if !seen.insert(path.clone()) {
             continue;
         }
         let snapshot = snapshot_path(&path, Kind::Plan);
@@ -470,7 +478,10 @@ pub fn snapshot_program(
     Ok(report)
 }
 
-/// The bodies to compare: (kind, the scene as the header names it, body). `None` when the
+/// A body to compare: its kind, the scene as the header names it, and the text.
+type Body = (Kind, String, String);
+
+/// The bodies to compare. `None` when the
 /// program does not check (its diagnostics are then in the report).
 fn bodies(
     path: &Path,
@@ -478,7 +489,7 @@ fn bodies(
     registry: &Registry,
     options: SnapshotOptions,
     report: &mut ProgramReport,
-) -> Result<Option<Vec<(Kind, String, String)>>, SnapshotError> {
+) -> Result<Option<Vec<Body>>, SnapshotError> {
     let scene_written = scene_of(path, text)?;
     let dir = path.parent().unwrap_or(Path::new(""));
     let scene_path = dir.join(&scene_written);

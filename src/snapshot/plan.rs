@@ -55,10 +55,7 @@ pub fn quaternion_text(q: [f64; 4]) -> String {
         .map(|i| &parts[i])
         .find(|p| p.bytes().any(|b| b.is_ascii_digit() && b != b'0'));
     if first.is_some_and(|p| p.starts_with('-')) {
-        parts = q
-            .iter()
-            .map(|c| fixed(-*c, QUATERNION_DECIMALS))
-            .collect();
+        parts = q.iter().map(|c| fixed(-*c, QUATERNION_DECIMALS)).collect();
     }
     parts.join(", ")
 }
@@ -114,11 +111,7 @@ fn one_line(s: &str) -> String {
 fn error_line(out: &mut String, what: &str, error: Option<&ErrorSignal>, duration_s: f64) {
     match error {
         None => {
-            let _ = writeln!(
-                out,
-                "{what}: ok, {} s",
-                fixed(duration_s, TIME_S_DECIMALS)
-            );
+            let _ = writeln!(out, "{what}: ok, {} s", fixed(duration_s, TIME_S_DECIMALS));
         }
         Some(e) => {
             let _ = writeln!(
@@ -238,8 +231,8 @@ mod tests {
             "1.0000, 0.0000, 0.0000, 0.0000"
         );
         assert_eq!(
-            quaternion_text([0.0, -0.7071, 0.7071, 0.0]),
-            "0.0000, 0.7071, -0.7071, 0.0000"
+            quaternion_text([0.0, -0.6, 0.8, 0.0]),
+            "0.0000, 0.6000, -0.8000, 0.0000"
         );
     }
 }
