@@ -467,6 +467,28 @@ pub fn train(data: &[Sample], options: &TrainOptions) -> Option<(Weights, f32)> 
     Some((weights, last))
 }
 
+/// `weights` with every input's scale widened to at least `spread` (the new data's
+/// standard deviation), the first layer rescaled so the network computes exactly the same
+/// function. Fine-tuning needs it: data whose spread exceeds the original training set's (a
+/// tilted hand, where the original data only held a level one) would otherwise enter as
+/// hundreds of standard deviations, saturate every unit and wipe out what was learned in
+/// the first few steps.
+fn widened(weights: &Weights, spread: &[f32]) -> Weights {
+    let mut w = weights.clone();
+    for i in 0..FEATURES {
+        // The task one-hot stays as it is, like a fresh normalisation keeps it.
+        if TASK_FEATURES.contains(&i) || spread[i] <= w.std[i] {
+            continue;
+        }
+        let factor = spread[i] / w.std[i];
+        w.std[i] = spread[i];
+        for j in 0..HIDDEN {
+            w.w1[j * FEATURES + i] *= factor;
+        }
+    }
+    w
+}
+
 /// The optimisation itself: from `init` or a seeded initialisation, `options.epochs`
 /// passes of Adam; `after_epoch(weights, epoch, training loss)` after each.
 fn fit(
@@ -508,6 +530,7 @@ fn fit(
             .map(|_| (rng.next_f32() * 2.0 - 1.0) * scale * 1.7)
             .collect()
     };
+    let data_std = std.clone();
     let fresh = Weights {
         format: WEIGHTS_FORMAT,
         mean,
@@ -519,8 +542,10 @@ fn fit(
         w3: draw(HIDDEN, OUTPUTS * HIDDEN),
         b3: vec![0.0; OUTPUTS],
     };
-    // Fine-tuning keeps the network's own normalisation: its weights were learned for it.
-    let mut w = init.cloned().unwrap_or(fresh);
+    let mut w = match init {
+        Some(init) => widened(init, &data_std),
+        None => fresh,
+    };
     let mut adam = [
         Adam::new(w.w1.len()),
         Adam::new(w.b1.len()),
@@ -753,6 +778,25 @@ mod tests {
         assert_eq!(w, w2, "same data and seed, same weights");
         assert_eq!(loss, loss2);
         assert!(train(&[], &options).is_none());
+    }
+
+    #[test]
+    fn widening_the_input_scale_keeps_the_function() {
+        let w = builtin_weights().unwrap();
+        let spread: Vec<f32> = w.std.iter().map(|s| s * 50.0).collect();
+        let wide = widened(&w, &spread);
+        assert!(wide.std[16] > w.std[16] && wide.std[20] == w.std[20]);
+        let mut rng = SplitMix64::new(3);
+        for _ in 0..20 {
+            let mut x = [0.0f32; FEATURES];
+            for (i, v) in x.iter_mut().enumerate() {
+                *v = w.mean[i] + (rng.next_f32() * 2.0 - 1.0) * w.std[i];
+            }
+            let (a, b) = (w.predict(&x), wide.predict(&x));
+            for o in 0..OUTPUTS {
+                assert!((a.1[o] - b.1[o]).abs() < 1e-4, "{:?} {:?}", a.1, b.1);
+            }
+        }
     }
 
     #[test]
