@@ -764,30 +764,10 @@ pub fn failure_file(id: &str) -> String {
 /// Every repair record (`*.repair.json`) in `dir`, sorted by id; two records of one case are
 /// refused.
 pub fn read_repair_folder(dir: &std::path::Path) -> Result<Vec<RepairRecord>, RunFolderError> {
-    let entries = std::fs::read_dir(dir).map_err(|e| RunFolderError::Unreadable {
-        path: dir.display().to_string(),
-        message: e.to_string(),
-    })?;
-    let mut records = Vec::new();
-    for entry in entries.flatten() {
-        let path = entry.path();
-        if !path.to_string_lossy().ends_with(".repair.json") {
-            continue;
-        }
-        let bad = |message: String| RunFolderError::BadRecord {
-            path: path.display().to_string(),
-            message,
-        };
-        let text = crate::fsio::read_text(&path, crate::campaign::record::MAX_RECORD_BYTES)
-            .map_err(|e| bad(e.to_string()))?;
-        records.push(RepairRecord::from_json_str(&text).map_err(bad)?);
-    }
-    records.sort_by(|a, b| a.id.cmp(&b.id));
-    if let Some(pair) = records.windows(2).find(|w| w[0].id == w[1].id) {
-        return Err(RunFolderError::Duplicate {
-            path: dir.display().to_string(),
-            id: pair[0].id.clone(),
-        });
-    }
-    Ok(records)
+    crate::campaign::record::read_record_folder(
+        dir,
+        ".repair.json",
+        RepairRecord::from_json_str,
+        |r| &r.id,
+    )
 }

@@ -222,6 +222,17 @@ pub enum RunFolderError {
 /// Every run record (`*.run.json`) in `dir`, sorted by id (so nothing depends on the file
 /// system's listing order); two records of one case are refused.
 pub fn read_run_folder(dir: &std::path::Path) -> Result<Vec<RunRecord>, RunFolderError> {
+    read_record_folder(dir, ".run.json", RunRecord::from_json_str, |r| &r.id)
+}
+
+/// Every record whose file name ends in `suffix` in `dir`, parsed by `parse`, sorted by
+/// `id`; two records of one id are refused.
+pub fn read_record_folder<T>(
+    dir: &std::path::Path,
+    suffix: &str,
+    parse: impl Fn(&str) -> Result<T, String>,
+    id: impl Fn(&T) -> &str,
+) -> Result<Vec<T>, RunFolderError> {
     let entries = std::fs::read_dir(dir).map_err(|e| RunFolderError::Unreadable {
         path: dir.display().to_string(),
         message: e.to_string(),
@@ -229,7 +240,7 @@ pub fn read_run_folder(dir: &std::path::Path) -> Result<Vec<RunRecord>, RunFolde
     let mut records = Vec::new();
     for entry in entries.flatten() {
         let path = entry.path();
-        if !path.to_string_lossy().ends_with(".run.json") {
+        if !path.to_string_lossy().ends_with(suffix) {
             continue;
         }
         let bad = |message: String| RunFolderError::BadRecord {
@@ -238,13 +249,13 @@ pub fn read_run_folder(dir: &std::path::Path) -> Result<Vec<RunRecord>, RunFolde
         };
         let text =
             crate::fsio::read_text(&path, MAX_RECORD_BYTES).map_err(|e| bad(e.to_string()))?;
-        records.push(RunRecord::from_json_str(&text).map_err(bad)?);
+        records.push(parse(&text).map_err(bad)?);
     }
-    records.sort_by(|a, b| a.id.cmp(&b.id));
-    if let Some(pair) = records.windows(2).find(|w| w[0].id == w[1].id) {
+    records.sort_by(|a, b| id(a).cmp(id(b)));
+    if let Some(pair) = records.windows(2).find(|w| id(&w[0]) == id(&w[1])) {
         return Err(RunFolderError::Duplicate {
             path: dir.display().to_string(),
-            id: pair[0].id.clone(),
+            id: id(&pair[0]).to_string(),
         });
     }
     Ok(records)

@@ -212,7 +212,8 @@ pub fn run(args: TrainArgs) -> Result<Outcome> {
     let worse = report.worse_than_baseline();
     match args.format {
         Format::Json => print_json(&json!({
-            "episodes": report.train_episodes + report.validation_episodes,
+            "sources": sources,
+            "demonstrations": report.train_episodes + report.validation_episodes,
             "samples": report.train_samples + report.validation_samples,
             "train_episodes": report.train_episodes,
             "validation_episodes": report.validation_episodes,

@@ -348,7 +348,7 @@ pub struct DatasetSummary {
 }
 
 /// Statistics of one feature, per component, as LeRobot's `stats.json` holds them.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 pub struct FeatureStats {
     /// Smallest value.
     pub min: Vec<f64>,
@@ -399,18 +399,7 @@ impl StatsAccumulator {
         if self.columns.first().is_none_or(Vec::is_empty) {
             return None;
         }
-        let mut s = FeatureStats {
-            min: vec![],
-            max: vec![],
-            mean: vec![],
-            std: vec![],
-            count: vec![],
-            q01: vec![],
-            q10: vec![],
-            q50: vec![],
-            q90: vec![],
-            q99: vec![],
-        };
+        let mut s = FeatureStats::default();
         for column in &self.columns {
             let mut sorted = column.clone();
             sorted.sort_by(f64::total_cmp);

@@ -121,18 +121,7 @@ impl PixelHistogram {
         if self.frames == 0 {
             return None;
         }
-        let mut s = FeatureStats {
-            min: vec![],
-            max: vec![],
-            mean: vec![],
-            std: vec![],
-            count: vec![],
-            q01: vec![],
-            q10: vec![],
-            q50: vec![],
-            q90: vec![],
-            q99: vec![],
-        };
+        let mut s = FeatureStats::default();
         for counts in &self.counts {
             let n: u64 = counts.iter().sum();
             if n == 0 {

@@ -407,18 +407,7 @@ impl RldsWriter {
 
 /// Statistics of no values: empty lists (an export of no episodes).
 fn empty_stats() -> FeatureStats {
-    FeatureStats {
-        min: vec![],
-        max: vec![],
-        mean: vec![],
-        std: vec![],
-        count: vec![],
-        q01: vec![],
-        q10: vec![],
-        q50: vec![],
-        q90: vec![],
-        q99: vec![],
-    }
+    FeatureStats::default()
 }
 
 /// Width, height, bit depth and colour type from a PNG's signature and IHDR chunk.
