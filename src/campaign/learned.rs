@@ -475,13 +475,13 @@ pub fn train(data: &[Sample], options: &TrainOptions) -> Option<(Weights, f32)> 
 /// the first few steps.
 fn widened(weights: &Weights, spread: &[f32]) -> Weights {
     let mut w = weights.clone();
-    for i in 0..FEATURES {
+    for (i, &wider) in spread.iter().enumerate().take(FEATURES) {
         // The task one-hot stays as it is, like a fresh normalisation keeps it.
-        if TASK_FEATURES.contains(&i) || spread[i] <= w.std[i] {
+        if TASK_FEATURES.contains(&i) || wider <= w.std[i] {
             continue;
         }
-        let factor = spread[i] / w.std[i];
-        w.std[i] = spread[i];
+        let factor = wider / w.std[i];
+        w.std[i] = wider;
         for j in 0..HIDDEN {
             w.w1[j * FEATURES + i] *= factor;
         }
