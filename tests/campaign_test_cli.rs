@@ -386,6 +386,17 @@ fn the_learned_policy_is_trained_from_the_expert_and_records_latents() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("two records"));
     std::fs::remove_file(&copy).unwrap();
+    // Records of two policies in one folder are refused: their latents are not comparable.
+    let text = std::fs::read_to_string(&first).unwrap();
+    let mut other: serde_json::Value = serde_json::from_str(&text).unwrap();
+    other["policy_version"] = serde_json::json!("0123456789abcdef");
+    other["id"] = serde_json::json!("zz_other");
+    let mixed = dir.join("trained").join("zz_other.run.json");
+    std::fs::write(&mixed, other.to_string()).unwrap();
+    let out = vlamotor(&["select", &runs, "--train", &dataset, "--budget", "2"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("mixes the records"));
+    std::fs::remove_file(&mixed).unwrap();
 
     // Records without latents (the expert's) cannot be selected from.
     let expert_runs = dir.join("expert").display().to_string();
@@ -410,4 +421,70 @@ fn the_learned_policy_is_trained_from_the_expert_and_records_latents() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("not policy weights"));
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_runs_folder_belongs_to_one_pool_and_one_policy() {
+    let dir = temp_dir("owner");
+    let p = |n: &str| dir.join(n).display().to_string();
+    for (name, seed) in [("a", "3"), ("b", "4")] {
+        json_ok(&[
+            "generate",
+            "--task",
+            "pick_up",
+            "--count",
+            "1",
+            "--seed",
+            seed,
+            "-o",
+            &p(name),
+            "--format",
+            "json",
+        ]);
+    }
+    let runs = p("runs");
+    let test = |pool: &str, policy: &str, extra: &[&str]| {
+        let mut args = vec![
+            "test",
+            pool,
+            "--policy",
+            policy,
+            "-o",
+            &runs,
+            "--horizon",
+            "3",
+            "--format",
+            "json",
+        ];
+        args.extend_from_slice(extra);
+        vlamotor(&args)
+    };
+    assert!(matches!(
+        test(&p("a"), "expert", &[]).status.code(),
+        Some(0 | 1)
+    ));
+    // The same pool and policy resume; another policy or pool is refused, and nothing is
+    // written.
+    assert!(matches!(
+        test(&p("a"), "expert", &[]).status.code(),
+        Some(0 | 1)
+    ));
+    let before = records(Path::new(&runs));
+    for (pool, policy) in [(p("a"), "learned"), (p("b"), "expert")] {
+        let out = test(&pool, policy, &[]);
+        let err = String::from_utf8_lossy(&out.stderr).into_owned();
+        assert_eq!(out.status.code(), Some(2), "{err}");
+        assert!(
+            err.contains("holds the records of") && err.contains("--force"),
+            "{err}"
+        );
+        assert_eq!(records(Path::new(&runs)), before);
+    }
+    let out = test(&p("a"), "learned", &["--force"]);
+    assert!(matches!(out.status.code(), Some(0 | 1)));
+    assert!(
+        records(Path::new(&runs))
+            .iter()
+            .all(|r| r.policy == "learned")
+    );
 }

@@ -17,7 +17,7 @@ use super::episode::{EpisodeError, EpisodeOptions, Policy, default_horizon, run_
 use super::generate::{IndexEntry, PoolIndex};
 use super::record::{
     CAMPAIGN_FILE, CampaignInfo, MAX_RECORD_BYTES, RECORD_FORMAT, RunRecord, episode_file,
-    record_file, scene_digest,
+    pool_digest, record_file, scene_digest,
 };
 use crate::fsio::{self, FileError};
 use crate::scene::{MAX_SCENE_BYTES, Scene, SceneError};
@@ -88,6 +88,22 @@ pub enum PoolError {
         shard: String,
         /// The pool.
         dir: PathBuf,
+    },
+    /// The runs folder holds another pool's or another policy's records.
+    #[error("`{dir}` holds the records of {theirs}, not of {ours}")]
+    #[diagnostic(
+        code(pool::foreign_runs),
+        help(
+            "use another output folder (one per pool and policy), or pass --force to run into it anyway"
+        )
+    )]
+    ForeignRuns {
+        /// The runs folder.
+        dir: PathBuf,
+        /// What it holds.
+        theirs: String,
+        /// What was asked.
+        ours: String,
     },
     /// An episode could not run.
     #[error("case {case}: {source}")]
@@ -256,6 +272,8 @@ pub struct PoolRunOptions {
     pub episode: EpisodeOptions,
     /// Stop once this many cases succeeded (collecting a fixed number of demonstrations).
     pub max_successes: Option<usize>,
+    /// Run into a folder that holds another pool's or policy's records.
+    pub force: bool,
 }
 
 impl Default for PoolRunOptions {
@@ -264,6 +282,7 @@ impl Default for PoolRunOptions {
             shard: Shard::ALL,
             episode: EpisodeOptions::default(),
             max_successes: None,
+            force: false,
         }
     }
 }
@@ -313,7 +332,11 @@ pub fn run_pool(
         pool_cases: pool.index.cases.len(),
         policy: policy.name().to_string(),
         policy_version: policy.version().to_string(),
+        pool_digest: Some(pool_digest(&pool.index)),
     };
+    if !options.force {
+        check_owner(out, &info)?;
+    }
     let info_text = serde_json::to_string_pretty(&info).unwrap_or_default();
     // Written with the first record, so a pool refused halfway leaves the folder untouched.
     let mut info_written = false;
@@ -375,6 +398,33 @@ pub fn run_pool(
         records.push(record);
     }
     Ok(PoolRun { records, resumed })
+}
+
+/// Refuse a runs folder whose `campaign.json` names another pool or policy (a folder
+/// without one, or one from before pools were digested, is taken as it is).
+fn check_owner(out: &Path, ours: &CampaignInfo) -> Result<(), PoolError> {
+    let Ok(text) = fsio::read_text(&out.join(CAMPAIGN_FILE), 1 << 20) else {
+        return Ok(());
+    };
+    let Ok(theirs) = serde_json::from_str::<CampaignInfo>(&text) else {
+        return Ok(());
+    };
+    let describe = |i: &CampaignInfo| {
+        format!(
+            "policy `{}` version {} on pool `{}` ({} cases)",
+            i.policy, i.policy_version, i.pool, i.pool_cases
+        )
+    };
+    let other_pool =
+        matches!((&theirs.pool_digest, &ours.pool_digest), (Some(a), Some(b)) if a != b);
+    if other_pool || theirs.policy != ours.policy || theirs.policy_version != ours.policy_version {
+        return Err(PoolError::ForeignRuns {
+            dir: out.to_path_buf(),
+            theirs: describe(&theirs),
+            ours: describe(ours),
+        });
+    }
+    Ok(())
 }
 
 /// The record at `path`, if it is a finished run of this policy, for this many steps, on

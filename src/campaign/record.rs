@@ -176,6 +176,16 @@ pub struct CampaignInfo {
     pub policy: String,
     /// Its version.
     pub policy_version: String,
+    /// Digest of the pool's parameters and case list ([`pool_digest`]): a runs folder holds
+    /// one pool's records (absent in folders written before it was kept).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pool_digest: Option<String>,
+}
+
+/// The digest that names a pool: its index's parameters and cases, whatever its folder is
+/// called or wherever it was copied.
+pub fn pool_digest(index: &crate::campaign::generate::PoolIndex) -> String {
+    scene_digest(&serde_json::to_string(index).unwrap_or_default())
 }
 
 /// The file name of a runs folder's [`CampaignInfo`].

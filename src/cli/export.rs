@@ -43,6 +43,9 @@ pub struct DemosArgs {
     /// Run only the cases of shard K of N.
     #[arg(long, value_name = "K/N", value_parser = parse_shard, default_value = "1/1")]
     pub shard: Shard,
+    /// Run into a folder that holds another pool's or another policy's records.
+    #[arg(long)]
+    pub force: bool,
     /// Stop once this many episodes succeeded (a fixed number of demonstrations).
     #[arg(long, value_name = "N", value_parser = clap::value_parser!(u64).range(1..))]
     pub limit: Option<u64>,
@@ -64,6 +67,7 @@ pub fn run_demos(args: DemosArgs) -> Result<Outcome> {
         shard: args.shard,
         episode: EpisodeOptions::default(),
         max_successes: args.limit.map(|n| n as usize),
+        force: args.force,
     };
     let run = run_pool(&pool, policy.as_mut(), &args.output, &options, &mut |_| {
         bar.inc(1)

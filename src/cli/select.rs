@@ -285,6 +285,22 @@ impl RunInputs {
                 runs.display()
             ));
         }
+        // Latents of two policies live in two spaces: a mixture cannot be ranked.
+        if let Some(other) = records.iter().find(|r| {
+            r.policy != records[0].policy || r.policy_version != records[0].policy_version
+        }) {
+            return Err(miette::miette!(
+                help = "keep one runs folder per policy (and per pool)",
+                "{} mixes the records of policy `{}` version {} (case `{}`) and `{}` version {} (case `{}`)",
+                runs.display(),
+                records[0].policy,
+                records[0].policy_version,
+                records[0].id,
+                other.policy,
+                other.policy_version,
+                other.id
+            ));
+        }
         let mut latents = Vec::new();
         let mut predictions = Vec::new();
         let mut dim = None;

@@ -44,6 +44,9 @@ pub struct TestArgs {
     /// Control steps per episode (default: 80 to pick up, 120 for the other tasks).
     #[arg(long, value_parser = clap::value_parser!(u32).range(1..=10_000))]
     pub horizon: Option<u32>,
+    /// Run into a folder that holds another pool's or another policy's records.
+    #[arg(long)]
+    pub force: bool,
     /// What to print on stdout: a summary, or the summary as JSON.
     #[arg(long, value_enum, default_value_t)]
     pub format: Format,
@@ -70,6 +73,7 @@ pub fn run(args: TestArgs) -> Result<Outcome> {
             ..EpisodeOptions::default()
         },
         max_successes: None,
+        force: args.force,
     };
     let bar = ProgressBar::new(pool.shard(args.shard).len() as u64);
     bar.set_style(

@@ -16,7 +16,7 @@ use crate::robot::{JointConfig, Pose};
 use crate::sim::World;
 use crate::sim::tasks::{Checker, TaskReport};
 
-/// How far a held object may move against the hand before it counts as slipping (REFERENCE:
+/// How far a held object may move against the hand before it counts as slipping (in rapier,
 /// cylinders slip 3–10 mm during a lift).
 pub const SLIP_TOLERANCE: f64 = 0.01;
 
