@@ -115,9 +115,74 @@ pub fn write_atomic_with<E: From<FileError>>(
     result
 }
 
+/// Check, before any work, that a file can be written at `path`: its folder exists and the
+/// path is not a folder. A long run should not end by failing to save what it made.
+pub fn check_output_file(path: &Path) -> Result<(), FileError> {
+    let io = |source| FileError::Io {
+        action: "write",
+        path: path.to_path_buf(),
+        source,
+    };
+    if path == Path::new("-") {
+        return Ok(());
+    }
+    if path.is_dir() {
+        return Err(io(std::io::Error::new(
+            std::io::ErrorKind::IsADirectory,
+            "it is a folder; name a file",
+        )));
+    }
+    let dir = path
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    if !dir.is_dir() {
+        return Err(io(std::io::Error::new(
+            std::io::ErrorKind::NotFound,
+            format!(
+                "its folder `{}` does not exist; create it first",
+                dir.display()
+            ),
+        )));
+    }
+    Ok(())
+}
+
+/// Check, before any work, that a folder can be made at `path`: it is a folder already, or
+/// its parent exists.
+pub fn check_output_dir(path: &Path) -> Result<(), FileError> {
+    if path.is_dir() {
+        return Ok(());
+    }
+    if path.exists() {
+        return Err(FileError::Io {
+            action: "create the folder",
+            path: path.to_path_buf(),
+            source: std::io::Error::new(
+                std::io::ErrorKind::AlreadyExists,
+                "a file is in the way; name a folder",
+            ),
+        });
+    }
+    check_output_file(path)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn outputs_are_checked_before_the_work() {
+        let dir = tempfile::tempdir().unwrap();
+        assert!(check_output_file(&dir.path().join("a.json")).is_ok());
+        assert!(check_output_file(dir.path()).is_err());
+        let err = check_output_file(&dir.path().join("nodir/a.json")).unwrap_err();
+        assert!(err.to_string().contains("does not exist"), "{err}");
+        assert!(check_output_dir(&dir.path().join("new")).is_ok());
+        std::fs::write(dir.path().join("f"), b"x").unwrap();
+        assert!(check_output_dir(&dir.path().join("f")).is_err());
+        assert!(check_output_dir(&dir.path().join("nodir/new")).is_err());
+    }
 
     #[test]
     fn a_failed_fill_leaves_the_old_file_and_no_temporary() {

@@ -518,3 +518,36 @@ fn picture_problems_are_found_before_the_run_or_do_not_lose_it() {
     assert!(stderr.contains("scene it was saved from"), "{stderr}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn outputs_are_checked_before_any_work() {
+    let dir = temp_dir("outputs");
+    let missing = dir.join("nodir");
+    let file = |n: &str| missing.join(n).display().to_string();
+    for args in [
+        vec![
+            "run",
+            "--scene",
+            "examples/pick_up/cube.scene.json",
+            "examples/pick_up/missed_cube.repair",
+            "--record",
+        ],
+        vec![
+            "render",
+            "--scene",
+            "examples/pick_up/cube.scene.json",
+            "-o",
+        ],
+    ] {
+        let target = file("x.out");
+        let mut all = args.clone();
+        all.push(&target);
+        let out = vlamotor(&all);
+        assert_eq!(out.status.code(), Some(2), "{all:?}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains("does not exist"), "{all:?}: {err}");
+        // Refused before the run: no physics summary was printed.
+        assert!(out.stdout.is_empty(), "{all:?}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -154,6 +154,17 @@ pub struct RenderArgs {
 
 /// Run `vlamotor render`.
 pub fn run(args: RenderArgs) -> Result<Outcome> {
+    for path in [
+        Some(&args.output),
+        args.depth.as_ref(),
+        args.seg.as_ref(),
+        args.seg_ids.as_ref(),
+    ]
+    .into_iter()
+    .flatten()
+    {
+        vlamotor::fsio::check_output_file(path)?;
+    }
     let scene = Scene::from_path(&args.scene)?;
     let moment = match &args.state {
         Some(path) => {

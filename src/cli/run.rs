@@ -86,6 +86,13 @@ pub fn run(args: RunArgs) -> Result<Outcome> {
         ));
     }
     let images = (args.record.is_some() && !args.no_images) || args.frames.is_some();
+    // Outputs first: a run that cannot save what it made should not run.
+    for path in [&args.record, &args.sheet].into_iter().flatten() {
+        vlamotor::fsio::check_output_file(path)?;
+    }
+    if let Some(dir) = &args.frames {
+        vlamotor::fsio::check_output_dir(dir)?;
+    }
     // Check the camera before spending time on the run.
     let (filmer, _) = args.view.filmer(&scene, Some(Robot::panda()))?;
     let from_state = args.from_state.as_deref().map(load_state).transpose()?;

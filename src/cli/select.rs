@@ -189,6 +189,9 @@ fn tensor_for<'a>(tensors: &'a [String], role: &str) -> Option<&'a str> {
 
 /// Run `vlamotor select`.
 pub fn run(args: SelectArgs) -> Result<Outcome> {
+    if let Some(path) = &args.output {
+        fsio::check_output_file(path)?;
+    }
     if let (Some(runs), Some(train)) = (&args.runs, &args.train) {
         return run_on_records(&args, runs, train);
     }

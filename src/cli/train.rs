@@ -132,6 +132,10 @@ fn expert_episodes(pool_dir: &Path) -> Result<(Vec<Vec<Sample>>, usize)> {
 
 /// Run `vlamotor train-policy`.
 pub fn run(args: TrainArgs) -> Result<Outcome> {
+    fsio::check_output_file(&args.output)?;
+    if let Some(dir) = &args.dataset {
+        fsio::check_output_dir(dir)?;
+    }
     let init = match args.init.as_deref() {
         None => None,
         Some(p) if p == Path::new("builtin") => Some(
