@@ -39,11 +39,18 @@ pub fn did_you_mean<'a>(name: &str, candidates: impl IntoIterator<Item = &'a str
     let mut scored: Vec<(usize, &str)> = candidates
         .into_iter()
         .filter_map(|c| {
-            let d = edit_distance(&lower, &c.to_ascii_lowercase());
-            let limit = (name.chars().count().max(c.chars().count()) / 3).clamp(1, 4);
+            let (n, m) = (lower.chars().count(), c.chars().count());
+            let limit = (n.max(m) / 3).clamp(1, 4);
             let part = !lower.is_empty()
                 && lower.len() >= 4
                 && (c.split('_').any(|p| p == lower) || lower.split('_').any(|p| p == c));
+            // Lengths that differ by more than the limit put the distance past it: skipping
+            // them keeps the cost linear in the name, however long a name an input holds.
+            let d = if n.abs_diff(m) > limit {
+                usize::MAX
+            } else {
+                edit_distance(&lower, &c.to_ascii_lowercase())
+            };
             if d == 0 && c != name {
                 Some((0, c))
             } else if d > 0 && d <= limit {
@@ -79,6 +86,14 @@ mod tests {
         assert_eq!(edit_distance("kitten", "sitting"), 3);
         assert_eq!(edit_distance("rety_grasp", "retry_grasp"), 1);
         assert_eq!(edit_distance("fornt", "front"), 1);
+    }
+
+    #[test]
+    fn a_huge_name_is_compared_in_linear_time() {
+        // A 1 MiB name against names of 10–20 characters: the length bound skips the
+        // quadratic distance (which would take a 1 MiB × 20 table per candidate).
+        let huge = "x".repeat(1 << 20);
+        assert!(did_you_mean(&huge, ["retry_grasp", "release_object"]).is_empty());
     }
 
     #[test]
