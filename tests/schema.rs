@@ -235,3 +235,17 @@ fn schemas_accept_checked_programs_and_reject_malformed_ones() {
         "{errors:?}"
     );
 }
+
+#[test]
+fn the_schema_and_the_parser_agree_on_the_longest_program() {
+    let registry = Registry::builtin();
+    for p in [Profile::Strict, Profile::Portable, Profile::Validation] {
+        let schema = program_schema(&registry, p, None);
+        let max = schema["properties"]["steps"]["maxItems"].as_u64();
+        assert_eq!(
+            max,
+            Some(vlamotor::lang::parser::MAX_STEPS as u64),
+            "{p:?}: {schema}"
+        );
+    }
+}

@@ -48,7 +48,7 @@ pub fn program_schema(registry: &Registry, profile: Profile, scene: Option<&Scen
                 Profile::Strict => json!({"anyOf": [task, {"type": "null"}]}),
                 _ => task,
             },
-            "steps": {"type": "array", "items": steps_items, "minItems": 1, "maxItems": 100},
+            "steps": {"type": "array", "items": steps_items, "minItems": 1, "maxItems": crate::lang::parser::MAX_STEPS},
         },
         "required": match profile {
             Profile::Strict => json!(["task", "steps"]),
