@@ -71,6 +71,15 @@ pub fn json_error(text: &str, error: &serde_json::Error, base: usize) -> Diagnos
         .next()
         .unwrap_or(&message)
         .to_string();
+    // Nesting past the reader's depth is a limit of the input, not a slip in its JSON.
+    if message.contains("recursion limit exceeded") {
+        return Diagnostic::new(
+            Code::InputLimit,
+            "the program nests arrays or objects more than 128 deep".to_string(),
+        )
+        .at(Location::Span(Span::new(offset, offset)))
+        .help("a program is a flat list of steps with plain arguments; is this the right file?");
+    }
     Diagnostic::new(
         Code::Json,
         format!("the program is not valid JSON: {message}"),
@@ -99,6 +108,18 @@ fn offset_of(text: &str, line: usize, column: usize) -> usize {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn deep_nesting_is_an_input_limit() {
+        let text = "[".repeat(100_000);
+        let read = read_program(&text, Form::Json);
+        assert_eq!(
+            read.diagnostics[0].code,
+            Code::InputLimit,
+            "{:?}",
+            read.diagnostics
+        );
+    }
 
     #[test]
     fn forms_and_json_errors() {
