@@ -458,4 +458,8 @@ fn bench_select_reports_knn_and_the_rest() {
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(String::from_utf8_lossy(&o.stdout).contains("knn"));
+    // A size past what a benchmark allocates is refused up front, not aborted on.
+    let o = vlamotor(&["bench", "select", "--n-train", "100000000", "--dim", "1000"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("GB of features"), "{}", stderr(&o));
 }

@@ -98,8 +98,29 @@ struct BenchTimings {
     select_total: f64,
 }
 
+/// Most bytes of synthetic features a benchmark may allocate.
+const MAX_BENCH_BYTES: u128 = 16 << 30;
+
 /// Run `vlamotor bench select`.
 pub fn run(args: BenchSelectArgs) -> Result<Outcome> {
+    // Refused before allocating: a typo in a size must not abort on a huge allocation.
+    let element = match args.dtype {
+        BenchDtype::F32 => 4u128,
+        BenchDtype::F16 => 2,
+    };
+    let bytes = (args.n_train as u128 * element + args.n_cand as u128 * 4) * args.dim as u128;
+    if bytes > MAX_BENCH_BYTES || args.n_train == 0 || args.n_cand == 0 || args.dim == 0 {
+        return Err(miette::miette!(
+            help = "the defaults (100 000 × 4096 training features, 2 000 candidates) take 1.6 GB",
+            "--n-train {} --n-cand {} --dim {} asks for {:.1} GB of features; the benchmark \
+             allocates at most {} GiB",
+            args.n_train,
+            args.n_cand,
+            args.dim,
+            bytes as f64 / 1e9,
+            MAX_BENCH_BYTES >> 30
+        ));
+    }
     let threads = args.threads.unwrap_or_else(knn::default_threads);
     let started = Instant::now();
     let train32;
