@@ -15,7 +15,7 @@ use vlamotor::motion::bench::{
 use vlamotor::robot::{IkOptions, Robot};
 
 use super::Format;
-use super::output::{Outcome, outln, print_json};
+use super::output::{Outcome, errln, outln, print_json};
 
 /// Subcommands of `vlamotor bench`.
 #[derive(Debug, Subcommand)]
@@ -141,7 +141,7 @@ fn ik(args: BenchIkArgs) -> Result<Outcome> {
     };
     if let Some(path) = &args.write_problems {
         write_json(path, &targets)?;
-        eprintln!("wrote {} targets to {}", targets.len(), path.display());
+        errln!("wrote {} targets to {}", targets.len(), path.display());
         return Ok(Outcome::Ok);
     }
     let poses = targets
@@ -161,7 +161,7 @@ fn plan(args: BenchPlanArgs) -> Result<Outcome> {
     if let Some(path) = &args.write_problems {
         let problems = tabletop_problems(args.n, args.seed);
         write_json(path, &problems)?;
-        eprintln!("wrote {} problems to {}", problems.len(), path.display());
+        errln!("wrote {} problems to {}", problems.len(), path.display());
         return Ok(Outcome::Ok);
     }
     let Some(path) = &args.problems else {

@@ -22,7 +22,7 @@ use vlamotor::scene::Scene;
 
 use super::Format;
 use super::common::{SkillsArgs, human_options};
-use super::output::{Outcome, outln, print_json};
+use super::output::{Outcome, err, outln, print_json};
 
 /// The embedded default program.
 const DEFAULT_PROGRAM: &str = include_str!("../../benches/programs/pick_and_place.repair");
@@ -157,7 +157,7 @@ fn once(
     let report = check_text(text, detect_form(name, text), registry, &options);
     let check = started.elapsed();
     let Some(program) = report.program else {
-        eprint!(
+        err!(
             "{}",
             render_human(
                 &report.diagnostics,

@@ -12,7 +12,7 @@ use vlamotor::fsio::read_text;
 
 use super::Format;
 use super::common::{ContextArgs, SkillsArgs, human_options};
-use super::output::{Outcome, outln, print_json};
+use super::output::{Outcome, err, outln, print_json};
 
 /// Arguments of `vlamotor check`.
 #[derive(Debug, Args)]
@@ -54,7 +54,7 @@ pub fn run(args: CheckArgs) -> Result<Outcome> {
                 verdicts.push(v);
             }
             Format::Human => {
-                eprint!(
+                err!(
                     "{}",
                     render_human(&report.diagnostics, Some(source), human_options())
                 );

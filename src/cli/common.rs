@@ -11,7 +11,7 @@ use vlamotor::scene::Scene;
 use vlamotor::skills::Registry;
 use vlamotor::task::TaskKind;
 
-use super::output::color_enabled;
+use super::output::{color_enabled, err};
 
 /// `--skills DIR`: extra skill declarations.
 #[derive(Debug, Args, Default)]
@@ -29,7 +29,7 @@ impl SkillsArgs {
         let mut errors = false;
         for report in &reports {
             errors |= vlamotor::diag::has_errors(&report.diagnostics);
-            eprint!(
+            err!(
                 "{}",
                 render_human(
                     &report.diagnostics,
@@ -105,7 +105,7 @@ pub fn load_checked_program(
     match report.program {
         Some(program) => Ok(program),
         None => {
-            eprint!(
+            err!(
                 "{}",
                 render_human(
                     &report.diagnostics,

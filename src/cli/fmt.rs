@@ -13,7 +13,7 @@ use vlamotor::lang::Form;
 use vlamotor::lang::printer::{to_dsl, to_json};
 
 use super::common::{SkillsArgs, human_options};
-use super::output::{Outcome, out, outln};
+use super::output::{Outcome, err, errln, out, outln};
 
 /// The form to write.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -51,7 +51,7 @@ pub fn run(args: FmtArgs) -> Result<Outcome> {
         let form = detect_form(&name, &text);
         let read = read_program(&text, form);
         let Some(program) = read.program.filter(|_| !has_errors(&read.diagnostics)) else {
-            eprint!(
+            err!(
                 "{}",
                 render_human(
                     &read.diagnostics,
@@ -62,7 +62,7 @@ pub fn run(args: FmtArgs) -> Result<Outcome> {
                     human_options()
                 )
             );
-            eprintln!("{name}: not formatted: fix the errors above first");
+            errln!("{name}: not formatted: fix the errors above first");
             outcome = Outcome::Findings;
             continue;
         };

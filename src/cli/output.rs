@@ -59,7 +59,25 @@ macro_rules! out {
     }};
 }
 
-pub(crate) use {out, outln};
+/// `eprintln!` for messages on stderr that ignores a closed pipe: `eprintln!` panics
+/// (exit 101) when the reader of stderr has gone, and a message nobody can read is no
+/// reason to crash or to change the exit code.
+macro_rules! errln {
+    ($($t:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stderr(), $($t)*);
+    }};
+}
+
+/// `eprint!` counterpart of [`errln`].
+macro_rules! err {
+    ($($t:tt)*) => {{
+        use std::io::Write as _;
+        let _ = write!(std::io::stderr(), $($t)*);
+    }};
+}
+
+pub(crate) use {err, errln, out, outln};
 
 /// Print a serialisable value as pretty JSON on stdout.
 pub fn print_json<T: serde::Serialize + ?Sized>(value: &T) -> Result<()> {

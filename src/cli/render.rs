@@ -21,7 +21,7 @@ use vlamotor::sim::SimState;
 pub const START_GRIPPER_WIDTH: f64 = 0.08;
 
 use super::Format;
-use super::output::{Outcome, outln, print_json};
+use super::output::{Outcome, errln, outln, print_json};
 
 /// Which viewpoint to render from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum, Default)]
@@ -186,7 +186,7 @@ pub fn run(args: RenderArgs) -> Result<Outcome> {
     let camera = filmer.camera(&moment)?;
     let frame = world.render(&camera, filmer.options())?;
     for w in &frame.warnings {
-        eprintln!("{:?}", miette::Report::new(w.clone()));
+        errln!("{:?}", miette::Report::new(w.clone()));
     }
     write(&args.output, &frame.rgb.to_png()?)?;
     let mut files = vec![args.output.display().to_string()];

@@ -10,7 +10,7 @@ use vlamotor::motion::bench::PoseTarget;
 use vlamotor::robot::{Ik, IkOptions, JointConfig, Pose, Robot};
 
 use super::Format;
-use super::output::{Outcome, outln, print_json};
+use super::output::{Outcome, errln, outln, print_json};
 
 /// Subcommands of `vlamotor robot`.
 #[derive(Debug, Subcommand)]
@@ -237,7 +237,7 @@ fn ik(args: IkArgs) -> Result<Outcome> {
                     "error": {"code": e.code(), "message": e.to_string(),
                               "residual": match &e { vlamotor::robot::IkError::Unreachable { residual } => json!(residual), _ => json!(null) }},
                 }))?,
-                Format::Human => eprintln!("error[{}]: {e}", e.code()),
+                Format::Human => errln!("error[{}]: {e}", e.code()),
             }
             Ok(Outcome::Findings)
         }

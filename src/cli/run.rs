@@ -17,7 +17,7 @@ use vlamotor::scene::Scene;
 
 use super::Format;
 use super::common::{SkillsArgs, load_checked_program};
-use super::output::{Outcome, outln, print_json};
+use super::output::{Outcome, errln, outln, print_json};
 use super::render::{CameraArgs, load_state};
 
 /// Arguments of `vlamotor run`.
@@ -100,7 +100,7 @@ pub fn run(args: RunArgs) -> Result<Outcome> {
     }
     let pictures = args.record.is_some() || args.frames.is_some() || args.sheet.is_some();
     if !pictures && args.view.is_set() {
-        eprintln!(
+        errln!(
             "warning: camera options only matter with --frames, --sheet or --record; nothing is filmed"
         );
     }

@@ -23,7 +23,7 @@ use vlamotor::select::{
 };
 
 use super::Format;
-use super::output::{Outcome, outln, print_json};
+use super::output::{Outcome, errln, outln, print_json};
 
 /// Arguments of `vlamotor select`, on run records or on feature files.
 #[derive(Debug, Args)]
@@ -784,7 +784,7 @@ fn print_human(report: &Report, output: Option<&Path>) {
         }
     }
     if let Some(path) = output {
-        eprintln!("wrote {}", path.display());
+        errln!("wrote {}", path.display());
     }
 }
 

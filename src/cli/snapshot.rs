@@ -13,7 +13,7 @@ use vlamotor::snapshot::{
 
 use super::Format;
 use super::common::{SkillsArgs, human_options};
-use super::output::{Outcome, color_enabled, out, outln, print_json};
+use super::output::{Outcome, color_enabled, err, errln, out, outln, print_json};
 
 /// Arguments of `vlamotor snapshot`.
 #[derive(Debug, Args)]
@@ -130,7 +130,7 @@ fn print_problem(report: &ProgramReport, problem: &Problem) {
     match problem {
         Problem::Check { text, diagnostics } => {
             let name = report.program.display().to_string();
-            eprint!(
+            err!(
                 "{}",
                 render_human(
                     diagnostics,
@@ -138,7 +138,7 @@ fn print_problem(report: &ProgramReport, problem: &Problem) {
                     human_options()
                 )
             );
-            eprintln!(
+            errln!(
                 "{name} does not check, so it is not grounded; fix it, or `vlamotor check` it with its scene"
             );
         }
@@ -150,8 +150,8 @@ fn print_problem(report: &ProgramReport, problem: &Problem) {
             };
             let mut text = String::new();
             match GraphicalReportHandler::new_themed(theme).render_report(&mut text, e) {
-                Ok(()) => eprint!("{text}"),
-                Err(_) => eprintln!("error: {e}"),
+                Ok(()) => err!("{text}"),
+                Err(_) => errln!("error: {e}"),
             }
         }
     }

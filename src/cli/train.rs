@@ -23,7 +23,7 @@ use vlamotor::export::training_episodes;
 use vlamotor::fsio;
 
 use super::Format;
-use super::output::{Outcome, outln, print_json};
+use super::output::{Outcome, errln, outln, print_json};
 use super::test::read_weights;
 
 /// Arguments of `vlamotor train-policy`.
@@ -172,11 +172,12 @@ pub fn run(args: TrainArgs) -> Result<Outcome> {
     let report: TrainReport = train_episodes(&episodes, &options, init.as_ref(), &mut |e| {
         if human {
             match e.validation {
-                Some(v) => eprintln!(
+                Some(v) => errln!(
                     "epoch {:>4}  train {:.5}  validation {v:.5}",
-                    e.epoch, e.train
+                    e.epoch,
+                    e.train
                 ),
-                None => eprintln!("epoch {:>4}  train {:.5}", e.epoch, e.train),
+                None => errln!("epoch {:>4}  train {:.5}", e.epoch, e.train),
             }
         }
     })

@@ -11,7 +11,7 @@ use vlamotor::diag::render::{Source, counts, render_human, render_prompt};
 use vlamotor::fsio::read_text;
 
 use super::common::{ContextArgs, SkillsArgs, human_options};
-use super::output::{Outcome, out, outln, print_json};
+use super::output::{Outcome, err, out, outln, print_json};
 
 /// Output formats of `vlm-check`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum, Default)]
@@ -67,7 +67,7 @@ pub fn run(args: VlmCheckArgs) -> Result<Outcome> {
         VlmFormat::Json => print_json(&report.to_json(Some(source)))?,
         VlmFormat::Prompt => out!("{}", render_prompt(&report.diagnostics, Some(source))),
         VlmFormat::Human => {
-            eprint!(
+            err!(
                 "{}",
                 render_human(&report.diagnostics, Some(source), human_options())
             );
