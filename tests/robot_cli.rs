@@ -58,6 +58,82 @@ fn ik_solves_and_reports_unreachable_poses() {
 }
 
 #[test]
+fn a_huge_quaternion_is_normalised_not_overflowed() {
+    // 1e200 squared overflows: a naive norm is infinite and the rotation collapses to zero.
+    let (code, out, err) = vlamotor(&[
+        "robot",
+        "ik",
+        "--pose",
+        "0.4,0.1,0.3,1e200,1e200,0,0",
+        "--format",
+        "json",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    let solution = &v["solutions"][0];
+    assert!(solution["orientation_error"].as_f64().unwrap() < 1e-6);
+    let joints: Vec<String> = solution["joints"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|j| j.as_f64().unwrap().to_string())
+        .collect();
+    // The joints found reach the pose asked for: (0.7071, 0.7071, 0, 0) up to sign.
+    let (code, out, err) = vlamotor(&[
+        "robot",
+        "fk",
+        "--joints",
+        &joints.join(","),
+        "--format",
+        "json",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    let p: Vec<f64> = v["tip"]["position"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect();
+    for (got, want) in p.iter().zip([0.4, 0.1, 0.3]) {
+        assert!((got - want).abs() < 1e-4, "{p:?}");
+    }
+    let q: Vec<f64> = v["tip"]["quaternion"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect();
+    let h = std::f64::consts::FRAC_1_SQRT_2;
+    let dot = (q[0] * h + q[1] * h).abs();
+    assert!((dot - 1.0).abs() < 1e-4, "{q:?}");
+}
+
+#[test]
+fn poses_that_name_no_orientation_are_refused_everywhere() {
+    let dir = std::env::temp_dir().join(format!("vlamotor-badpose-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let scene = dir.join("empty.scene.json");
+    std::fs::write(&scene, r#"{"format": 1, "objects": []}"#).unwrap();
+    let scene = scene.to_str().unwrap();
+    for pose in [
+        "0.4,0.1,0.3,0,0,0,0",
+        "0.4,0.1,0.3,1e-12,0,0,0",
+        "0.4,0.1,0.3,nan,0,0,1",
+        "0.4,0.1,0.3,0,inf,0,1",
+        "0.4,0.1,0.3,0,0,-inf,0",
+    ] {
+        let (code, _, err) = vlamotor(&["robot", "ik", "--pose", pose]);
+        assert_eq!(code, 2, "ik {pose}: {err}");
+        assert!(err.contains("--pose") && !err.contains("panicked"), "{err}");
+        let to = format!("pose:{pose}");
+        let (code, out, err) = vlamotor(&["plan", "--scene", scene, "--to", &to]);
+        assert_eq!(code, 2, "plan {pose}: {err}\n{out}");
+        assert!(err.contains("--to") && !err.contains("panicked"), "{err}");
+    }
+}
+
+#[test]
 fn bad_input_is_a_usage_error_not_a_panic() {
     for args in [
         vec!["robot", "fk", "--joints", "0,nan,0,0,0,0,0"],

@@ -135,7 +135,12 @@ pub fn parse_pose(text: &str, what: &str) -> Result<Pose> {
         quaternion: [v[3], v[4], v[5], v[6]],
     }
     .to_pose()
-    .map_err(|e| miette!("{what}: {e}"))
+    .map_err(|e| {
+        miette!(
+            help = "give finite numbers and a quaternion that is not zero, e.g. 0.4,0,0.3,1,0,0,0 (any non-zero length is normalised)",
+            "{what}: {e}"
+        )
+    })
 }
 
 fn pose_json(p: &Pose) -> serde_json::Value {

@@ -8,7 +8,7 @@
 use std::path::Path;
 use std::time::Instant;
 
-use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion, Vector3};
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
 
 use super::collision::CollisionWorld;
@@ -30,23 +30,7 @@ pub struct PoseTarget {
 impl PoseTarget {
     /// The pose, or why it is not one (non-finite numbers, zero quaternion).
     pub fn to_pose(&self) -> Result<Pose, String> {
-        if self
-            .position
-            .iter()
-            .chain(&self.quaternion)
-            .any(|v| !v.is_finite())
-        {
-            return Err("position and quaternion must be finite numbers".into());
-        }
-        let [x, y, z, w] = self.quaternion;
-        let q = Quaternion::new(w, x, y, z);
-        if q.norm() < 1e-9 {
-            return Err("quaternion has zero length".into());
-        }
-        Ok(Isometry3::from_parts(
-            Translation3::from(Vector3::from(self.position)),
-            UnitQuaternion::from_quaternion(q),
-        ))
+        crate::robot::pose_from_parts(self.position, self.quaternion).map_err(|e| e.to_string())
     }
 
     /// The target for `pose`.

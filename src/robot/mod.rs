@@ -27,7 +27,7 @@ mod urdf;
 
 use std::path::Path;
 
-use nalgebra::{DVector, Isometry3};
+use nalgebra::{DVector, Isometry3, Quaternion, Translation3, UnitQuaternion, Vector3};
 
 pub use chain::{Chain, JointKind, JointLimits};
 pub use ik::{Ik, IkError, IkOptions, IkSolution};
@@ -35,6 +35,56 @@ pub use shapes::{LinkGeometry, LinkShape};
 
 /// A rigid transform (metres, unit quaternion) in the robot's base frame unless stated.
 pub type Pose = Isometry3<f64>;
+
+/// Why numbers given for a pose are not one.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+pub enum PoseError {
+    /// A position or quaternion component is NaN or infinite.
+    #[error("position and quaternion must be finite numbers")]
+    NotFinite,
+    /// The quaternion is (numerically) zero, so it names no orientation.
+    #[error("the quaternion (x, y, z, w) has zero length and names no orientation")]
+    ZeroQuaternion,
+}
+
+/// Below this length a quaternion names no orientation: normalising it would only amplify
+/// rounding noise into an arbitrary rotation.
+const MIN_QUATERNION_NORM: f64 = 1e-9;
+
+/// The unit quaternion for `[x, y, z, w]`, normalised, or why there is none.
+///
+/// Every quaternion that comes from a user (a `--pose` flag, a problem file, a record) goes
+/// through here, so a huge, tiny or non-finite one is handled the same way everywhere. The
+/// norm is taken after dividing by the largest component, so `1e200` does not overflow to
+/// infinity (which would silently normalise to zero).
+pub fn unit_quaternion(q: [f64; 4]) -> Result<UnitQuaternion<f64>, PoseError> {
+    if q.iter().any(|v| !v.is_finite()) {
+        return Err(PoseError::NotFinite);
+    }
+    let scale = q.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
+    if scale == 0.0 {
+        return Err(PoseError::ZeroQuaternion);
+    }
+    let [x, y, z, w] = q.map(|v| v / scale);
+    let scaled = Quaternion::new(w, x, y, z);
+    // The true norm is `scale * scaled.norm()`; compared that way, it cannot overflow.
+    if scaled.norm() < MIN_QUATERNION_NORM / scale {
+        return Err(PoseError::ZeroQuaternion);
+    }
+    Ok(UnitQuaternion::new_normalize(scaled))
+}
+
+/// The pose at `position` (metres) with orientation `[x, y, z, w]` (normalised), or why the
+/// numbers are not a pose: the one constructor for poses given as numbers.
+pub fn pose_from_parts(position: [f64; 3], quaternion: [f64; 4]) -> Result<Pose, PoseError> {
+    if position.iter().any(|v| !v.is_finite()) {
+        return Err(PoseError::NotFinite);
+    }
+    Ok(Pose::from_parts(
+        Translation3::from(Vector3::from(position)),
+        unit_quaternion(quaternion)?,
+    ))
+}
 
 /// One position per actuated joint, base first (radians for revolute, metres for prismatic).
 pub type JointConfig = DVector<f64>;
@@ -245,5 +295,43 @@ impl Robot {
             }
         }
         Ok(JointConfig::from_row_slice(q))
+    }
+}
+
+#[cfg(test)]
+mod pose_tests {
+    use super::*;
+
+    #[test]
+    fn a_huge_quaternion_normalises_without_overflow() {
+        let q = unit_quaternion([1e200, 1e200, 0.0, 0.0]).unwrap();
+        let h = std::f64::consts::FRAC_1_SQRT_2;
+        let c = q.coords;
+        assert!((c.x - h).abs() < 1e-12 && (c.y - h).abs() < 1e-12, "{c:?}");
+        assert!(c.z.abs() < 1e-12 && c.w.abs() < 1e-12, "{c:?}");
+    }
+
+    #[test]
+    fn a_tiny_but_real_quaternion_normalises() {
+        let q = unit_quaternion([0.0, 0.0, 0.0, 1e-6]).unwrap();
+        assert!((q.coords.w - 1.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn zero_and_non_finite_quaternions_are_refused() {
+        for q in [[0.0; 4], [0.0, 0.0, 1e-12, 0.0], [5e-324, 0.0, 0.0, 0.0]] {
+            assert_eq!(unit_quaternion(q), Err(PoseError::ZeroQuaternion), "{q:?}");
+        }
+        for q in [
+            [f64::NAN, 0.0, 0.0, 1.0],
+            [0.0, f64::INFINITY, 0.0, 1.0],
+            [0.0, 0.0, f64::NEG_INFINITY, 0.0],
+        ] {
+            assert_eq!(unit_quaternion(q), Err(PoseError::NotFinite), "{q:?}");
+        }
+        assert_eq!(
+            pose_from_parts([f64::NAN, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0]),
+            Err(PoseError::NotFinite)
+        );
     }
 }
