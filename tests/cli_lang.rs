@@ -167,6 +167,50 @@ fn fmt_is_idempotent_and_converts() {
 }
 
 #[test]
+fn fmt_conversion_does_not_replace_an_existing_file_without_force() {
+    let dir = temp_dir("fmt-force");
+    let a = dir.join("a.repair");
+    let b = dir.join("b.repair");
+    std::fs::write(&a, "task pick_up(red_cube)\n\nretry_grasp(red_cube)\n").unwrap();
+    std::fs::write(&b, "task pick_up(red_cube)\n\nrelease_object()\n").unwrap();
+    let hand_written = "{\"hand\": \"written\"}\n";
+    std::fs::write(dir.join("a.json"), hand_written).unwrap();
+    let (pa, pb) = (a.to_str().unwrap(), b.to_str().unwrap());
+    let o = vlamotor(&["fmt", "--to", "json", pa, pb]);
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("a.json") && err.contains("--force"), "{err}");
+    assert_eq!(
+        std::fs::read_to_string(dir.join("a.json")).unwrap(),
+        hand_written
+    );
+    // The same content again is no loss: a rerun of a conversion is allowed.
+    std::fs::remove_file(dir.join("a.json")).unwrap();
+    assert!(vlamotor(&["fmt", "--to", "json", pa, pb]).status.success());
+    let converted = std::fs::read_to_string(dir.join("a.json")).unwrap();
+    assert!(vlamotor(&["fmt", "--to", "json", pa, pb]).status.success());
+    assert_eq!(
+        std::fs::read_to_string(dir.join("a.json")).unwrap(),
+        converted
+    );
+    // --force replaces.
+    std::fs::write(dir.join("a.json"), hand_written).unwrap();
+    assert!(
+        vlamotor(&["fmt", "--to", "json", "--force", pa, pb])
+            .status
+            .success()
+    );
+    assert_eq!(
+        std::fs::read_to_string(dir.join("a.json")).unwrap(),
+        converted
+    );
+    // Formatting in place needs no --force.
+    std::fs::write(&a, "task  pick_up( red_cube )\nretry_grasp( red_cube )\n").unwrap();
+    assert!(vlamotor(&["fmt", pa]).status.success());
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
 fn user_skill_directory_extends_everything() {
     let dir = temp_dir("skills");
     std::fs::write(

@@ -37,6 +37,10 @@ pub struct FmtArgs {
     /// its input with the new extension.
     #[arg(long, value_enum, value_name = "FORM")]
     pub to: Option<Target>,
+    /// With `--to` and several files: replace a converted file that already exists with
+    /// different content (refused otherwise, so a hand-written `a.json` is not lost).
+    #[arg(long)]
+    pub force: bool,
     #[command(flatten)]
     pub skills: SkillsArgs,
 }
@@ -101,10 +105,31 @@ pub fn run(args: FmtArgs) -> Result<Outcome> {
             } else {
                 path.clone()
             };
+            if converting && !args.force {
+                refuse_to_replace(&out, &formatted, &name)?;
+            }
             if formatted != text || converting {
                 write_atomic(&out, formatted.as_bytes())?;
             }
         }
     }
     Ok(outcome)
+}
+
+/// Refuse to write the conversion of `input` to `out` when something else is already there:
+/// the file beside the input may be hand-written, and a conversion is not meant to destroy
+/// it. The same content is no loss, so rerunning a conversion stays possible.
+fn refuse_to_replace(out: &Path, formatted: &str, input: &str) -> Result<()> {
+    // `symlink_metadata`, so a dangling link or a folder counts as taken too.
+    if out.symlink_metadata().is_err() {
+        return Ok(());
+    }
+    if std::fs::read(out).is_ok_and(|old| old == formatted.as_bytes()) {
+        return Ok(());
+    }
+    Err(miette!(
+        help = "pass --force to replace it, or move it away first",
+        "{input}: converting would replace {}, which already exists with other content",
+        out.display()
+    ))
 }
