@@ -10,7 +10,7 @@ use vlamotor::motion::bench::PoseTarget;
 use vlamotor::robot::{Ik, IkOptions, JointConfig, Pose, Robot};
 
 use super::Format;
-use super::output::{Outcome, outln, print_json};
+use super::output::{Outcome, errln, outln, print_json};
 
 /// Subcommands of `vlamotor robot`.
 #[derive(Debug, Subcommand)]
@@ -135,7 +135,12 @@ pub fn parse_pose(text: &str, what: &str) -> Result<Pose> {
         quaternion: [v[3], v[4], v[5], v[6]],
     }
     .to_pose()
-    .map_err(|e| miette!("{what}: {e}"))
+    .map_err(|e| {
+        miette!(
+            help = "give finite numbers and a quaternion that is not zero, e.g. 0.4,0,0.3,1,0,0,0 (any non-zero length is normalised)",
+            "{what}: {e}"
+        )
+    })
 }
 
 fn pose_json(p: &Pose) -> serde_json::Value {
@@ -237,7 +242,7 @@ fn ik(args: IkArgs) -> Result<Outcome> {
                     "error": {"code": e.code(), "message": e.to_string(),
                               "residual": match &e { vlamotor::robot::IkError::Unreachable { residual } => json!(residual), _ => json!(null) }},
                 }))?,
-                Format::Human => eprintln!("error[{}]: {e}", e.code()),
+                Format::Human => errln!("error[{}]: {e}", e.code()),
             }
             Ok(Outcome::Findings)
         }
