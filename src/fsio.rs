@@ -98,7 +98,11 @@ pub fn write_atomic_with<E: From<FileError>>(
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_else(|| "out".into());
-    let tmp = dir.join(format!(".{name}.{}.tmp", std::process::id()));
+    // Unique per process and per call: two threads (or two writes of one thread) to one
+    // name never share a temporary file.
+    static NEXT: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+    let serial = NEXT.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let tmp = dir.join(format!(".{name}.{}.{serial}.tmp", std::process::id()));
     let result = (|| {
         let file =
             std::fs::File::create(&tmp).map_err(|e| io("create a temporary file beside", e))?;
@@ -107,6 +111,10 @@ pub fn write_atomic_with<E: From<FileError>>(
         let file = out.into_inner().map_err(|e| io("write", e.into_error()))?;
         file.sync_all().map_err(|e| io("sync", e))?;
         std::fs::rename(&tmp, path).map_err(|e| io("replace", e))?;
+        // The rename is durable only once the folder's entry is on disk too.
+        if let Ok(folder) = std::fs::File::open(dir) {
+            let _ = folder.sync_all();
+        }
         Ok(())
     })();
     if result.is_err() {
@@ -170,6 +178,26 @@ pub fn check_output_dir(path: &Path) -> Result<(), FileError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn concurrent_writes_to_one_name_never_share_a_temporary_file() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("out.json");
+        std::thread::scope(|s| {
+            for t in 0..8u8 {
+                let path = &path;
+                s.spawn(move || {
+                    for _ in 0..20 {
+                        write_atomic(path, &[t; 4096]).unwrap();
+                    }
+                });
+            }
+        });
+        // One writer's whole contents, never a mixture, and no temporary file left over.
+        let bytes = std::fs::read(&path).unwrap();
+        assert!(bytes.len() == 4096 && bytes.iter().all(|b| *b == bytes[0]));
+        assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
+    }
 
     #[test]
     fn outputs_are_checked_before_the_work() {
