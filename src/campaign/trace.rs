@@ -221,6 +221,18 @@ impl EpisodeTrace {
         }) {
             return Err(format!("frame {k} has a number that is not finite"));
         }
+        // Orientations are written as unit quaternions rounded to 1e-5: one far from unit
+        // length was not written by vlamotor, and would turn into NaN or a wrong turn.
+        let unit = |q: &[f64]| (q.iter().map(|v| v * v).sum::<f64>().sqrt() - 1.0).abs() < 1e-3;
+        if let Some(k) = trace
+            .frames
+            .iter()
+            .position(|f| !unit(&f.tcp[3..]) || f.objects.iter().any(|o| !unit(&o[3..])))
+        {
+            return Err(format!(
+                "frame {k} has an orientation that is not a unit quaternion"
+            ));
+        }
         if let Some(p) = trace.scene.problems().into_iter().next() {
             return Err(format!("its scene is invalid: {p}"));
         }
@@ -250,5 +262,58 @@ impl EpisodeTrace {
     pub fn to_json_string(&self) -> String {
         // Plain data with finite numbers: serialising cannot fail.
         serde_json::to_string(self).unwrap_or_default()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::campaign::episode::{
+        EpisodeOptions, Observation, Policy, PolicyOutput, run_episode,
+    };
+    use crate::scene::TaskSpec;
+
+    /// Holds still with the hand open.
+    struct Still;
+
+    impl Policy for Still {
+        fn name(&self) -> &str {
+            "still"
+        }
+        fn version(&self) -> &str {
+            "1"
+        }
+        fn reset(&mut self, _: &Scene, _: &TaskSpec) {}
+        fn act(&mut self, _: &Observation<'_>) -> Result<PolicyOutput, String> {
+            Ok(PolicyOutput {
+                action: Action::hold(1.0),
+                latent: None,
+            })
+        }
+    }
+
+    #[test]
+    fn a_trace_reads_back_and_bad_orientations_are_refused() {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("examples/pick_up/cube.scene.json");
+        let scene = Scene::from_path(&path).unwrap();
+        let options = EpisodeOptions {
+            horizon: Some(2),
+            ..EpisodeOptions::default()
+        };
+        let episode = run_episode(&scene, &mut Still, &options).unwrap();
+        let text = episode.trace.to_json_string();
+        let back = EpisodeTrace::from_json_str(&text).unwrap();
+        assert_eq!(back.frames.len(), 3);
+        let mut bad = back.clone();
+        bad.frames[1].objects[0][3..].copy_from_slice(&[0.0; 4]);
+        let err = EpisodeTrace::from_json_str(&bad.to_json_string()).unwrap_err();
+        assert!(
+            err.contains("frame 1") && err.contains("unit quaternion"),
+            "{err}"
+        );
+        let mut bad = back;
+        bad.frames[0].tcp[6] = 3.0;
+        assert!(EpisodeTrace::from_json_str(&bad.to_json_string()).is_err());
     }
 }
