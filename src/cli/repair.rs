@@ -23,7 +23,7 @@ use vlamotor::agent::planner::Planner;
 use vlamotor::agent::prompts::Prompts;
 use vlamotor::agent::repair::{
     Case, DemoMode, RepairOptions, RepairRecord, RepairStatus, abstract_case, failure_file,
-    repair_case, repair_program_file, repair_record_file,
+    read_repair_folder, repair_case, repair_program_file, repair_record_file,
 };
 use vlamotor::agent::summary::{RepairsSummary, RunsSummary, summarize_repairs, summarize_runs};
 use vlamotor::agent::vlm::{AnswerForm, VlmPlanner};
@@ -478,25 +478,12 @@ pub struct ReportArgs {
 
 /// Run `vlamotor report`.
 pub fn run_report(args: ReportArgs) -> Result<Outcome> {
-    let entries = std::fs::read_dir(&args.dir)
-        .map_err(|e| miette!("cannot read {}: {e}", args.dir.display()))?;
-    let mut repairs = Vec::new();
-    let mut runs = false;
-    for entry in entries.flatten() {
-        let path = entry.path();
-        let name = path.to_string_lossy();
-        if name.ends_with(".repair.json") {
-            let text = fsio::read_text(&path, MAX_RECORD_BYTES)?;
-            repairs.push(
-                RepairRecord::from_json_str(&text)
-                    .map_err(|e| miette!("{}: not a repair record: {e}", path.display()))?,
-            );
-        } else if name.ends_with(".run.json") {
-            runs = true;
-        }
-    }
+    let repairs = read_repair_folder(&args.dir)?;
+    let runs = std::fs::read_dir(&args.dir)
+        .map_err(|e| miette!("cannot read {}: {e}", args.dir.display()))?
+        .flatten()
+        .any(|e| e.file_name().to_string_lossy().ends_with(".run.json"));
     if !repairs.is_empty() {
-        repairs.sort_by(|a, b| a.id.cmp(&b.id));
         let summary = summarize_repairs(&repairs);
         match args.format {
             Format::Json => print_json(&summary)?,
