@@ -11,6 +11,7 @@ const LAYERS: &[(&str, u32)] = &[
     ("task", 0),
     ("rng", 0),
     ("fsio", 0),
+    ("net", 0),
     ("diag", 0),
     ("scene", 1),
     ("lang", 2),

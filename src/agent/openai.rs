@@ -14,11 +14,12 @@
 //! for records, with each image replaced by its length and [`digest_bytes`].
 
 use std::fmt;
-use std::io::Read;
 use std::time::{Duration, Instant};
 
 use base64::Engine as _;
 use serde_json::{Map, Value, json};
+
+use crate::net::{backoff, error_chain, is_timeout_io, parse_retry_after, read_bounded};
 
 /// The most bytes of a successful response body that are read; a bigger body is
 /// [`ChatError::Malformed`].
@@ -675,12 +676,12 @@ impl ChatClient {
 
     /// The wait before retry `attempt` (from 0).
     fn wait(&self, attempt: u32, retry_after: Option<Duration>) -> Duration {
-        let wait = retry_after.unwrap_or_else(|| {
-            self.config
-                .backoff
-                .saturating_mul(2u32.saturating_pow(attempt))
-        });
-        wait.min(self.config.max_backoff)
+        backoff(
+            self.config.backoff,
+            attempt,
+            self.config.max_backoff,
+            retry_after,
+        )
     }
 
     /// One HTTP request and its answer.
@@ -757,65 +758,6 @@ impl ChatClient {
         };
         error.into()
     }
-}
-
-/// Read at most `limit` bytes of `reader`; the flag tells whether it ended within them.
-fn read_bounded(reader: impl Read, limit: u64) -> std::io::Result<(Vec<u8>, bool)> {
-    let mut bytes = Vec::new();
-    reader.take(limit + 1).read_to_end(&mut bytes)?;
-    let complete = bytes.len() as u64 <= limit;
-    if !complete {
-        bytes.truncate(usize::try_from(limit).unwrap_or(usize::MAX));
-    }
-    Ok((bytes, complete))
-}
-
-fn is_timeout_io(e: &std::io::Error) -> bool {
-    if e.kind() == std::io::ErrorKind::TimedOut {
-        return true;
-    }
-    let mut source: Option<&(dyn std::error::Error + 'static)> = e.get_ref().map(|inner| {
-        let inner: &(dyn std::error::Error + 'static) = inner;
-        inner
-    });
-    while let Some(err) = source {
-        if let Some(re) = err.downcast_ref::<reqwest::Error>()
-            && re.is_timeout()
-        {
-            return true;
-        }
-        if let Some(io) = err.downcast_ref::<std::io::Error>()
-            && io.kind() == std::io::ErrorKind::TimedOut
-        {
-            return true;
-        }
-        source = err.source();
-    }
-    false
-}
-
-/// An error and its causes, `: `-separated, without repeats.
-fn error_chain(e: &dyn std::error::Error) -> String {
-    let mut text = e.to_string();
-    let mut source = e.source();
-    while let Some(cause) = source {
-        let cause_text = cause.to_string();
-        if !text.contains(&cause_text) {
-            text.push_str(": ");
-            text.push_str(&cause_text);
-        }
-        source = cause.source();
-    }
-    text
-}
-
-/// `Retry-After` in seconds (a non-negative number); HTTP dates are not honoured.
-fn parse_retry_after(value: &str, cap: Duration) -> Option<Duration> {
-    let secs: f64 = value.trim().parse().ok()?;
-    if !(secs.is_finite() && secs >= 0.0) {
-        return None;
-    }
-    Some(Duration::from_secs_f64(secs.min(cap.as_secs_f64())))
 }
 
 /// `text` with every occurrence of the key replaced.

@@ -13,7 +13,9 @@
 use nalgebra::{Translation3, UnitQuaternion, Vector3};
 use serde::Serialize;
 
+use super::camera::{CameraImages, CameraRequest, Cameras};
 use super::trace::EpisodeTrace;
+use crate::render::RenderError;
 use crate::robot::{Ik, IkOptions, JointConfig, Pose, Robot};
 use crate::scene::{Scene, TaskSpec};
 use crate::sim::tasks::{Checker, TaskReport};
@@ -79,6 +81,8 @@ pub struct Observation<'a> {
     /// The simulated world. Only privileged policies (the scripted expert) read object
     /// poses from it; a camera renders from it.
     pub world: &'a World,
+    /// The camera images, rendered when the policy asks for them ([`Policy::cameras`]).
+    pub images: Option<&'a CameraImages>,
 }
 
 /// A policy's answer at a control step.
@@ -97,6 +101,11 @@ pub trait Policy {
     /// What makes this policy's behaviour: a version for a scripted one, a checkpoint's
     /// fingerprint for a learned one. A record of another version is not resumed.
     fn version(&self) -> &str;
+    /// The camera images this policy looks at each control step; `None` (the default)
+    /// renders nothing.
+    fn cameras(&self) -> Option<CameraRequest> {
+        None
+    }
     /// Called once before an episode.
     fn reset(&mut self, scene: &Scene, task: &TaskSpec);
     /// The action at this observation.
@@ -117,6 +126,10 @@ pub enum EpisodeError {
     #[error(transparent)]
     #[diagnostic(transparent)]
     Sim(#[from] SimError),
+    /// The policy's camera images could not be rendered.
+    #[error("the camera images cannot be rendered: {0}")]
+    #[diagnostic(code(campaign::camera))]
+    Camera(#[from] RenderError),
     /// The checker refused the task.
     #[error("the task cannot be judged: {0}")]
     #[diagnostic(code(campaign::bad_task))]
@@ -289,13 +302,22 @@ pub fn run_episode(
     let mut first_latent = None;
     let mut ik_failures = 0;
     let mut gripper = 1.0;
+    let cameras = match policy.cameras() {
+        Some(request) => Some(Cameras::new(scene, &robot, &request)?),
+        None => None,
+    };
     for step in 0..horizon {
+        let images = match &cameras {
+            Some(cameras) => Some(cameras.capture(&world)?),
+            None => None,
+        };
         let observation = Observation {
             step,
             instruction: &task.instruction,
             state: proprio(&world),
             scene,
             world: &world,
+            images: images.as_ref(),
         };
         let out = policy
             .act(&observation)

@@ -9,10 +9,13 @@
 //! `campaign` sits above `sim` and `exec` in the layering: it may use every layer below,
 //! and nothing below imports it.
 
+pub mod camera;
+pub mod client;
 pub mod episode;
 pub mod expert;
 pub mod generate;
 pub mod learned;
+pub mod policies;
 pub mod pool;
 pub mod record;
 pub mod trace;

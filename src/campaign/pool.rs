@@ -10,14 +10,16 @@
 
 use std::collections::{BTreeMap, HashSet};
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::{Mutex, mpsc};
 
 use serde::Serialize;
 
 use super::episode::{EpisodeError, EpisodeOptions, Policy, default_horizon, run_episode};
 use super::generate::{IndexEntry, PoolIndex};
 use super::record::{
-    CAMPAIGN_FILE, CampaignInfo, MAX_RECORD_BYTES, RECORD_FORMAT, RunRecord, episode_file,
-    pool_digest, record_file, scene_digest,
+    CAMPAIGN_FILE, CampaignInfo, ErrorRecord, MAX_RECORD_BYTES, RECORD_FORMAT, RunRecord,
+    episode_file, error_file, pool_digest, record_file, scene_digest,
 };
 use crate::fsio::{self, FileError};
 use crate::scene::{MAX_SCENE_BYTES, Scene, SceneError};
@@ -105,15 +107,10 @@ pub enum PoolError {
         /// What was asked.
         ours: String,
     },
-    /// An episode could not run.
-    #[error("case {case}: {source}")]
-    #[diagnostic(code(pool::episode))]
-    Episode {
-        /// The case id.
-        case: String,
-        /// Why.
-        source: EpisodeError,
-    },
+    /// No policy to run, or workers that are not all the same policy.
+    #[error("a run over a pool needs one or more workers of one policy (one name and version)")]
+    #[diagnostic(code(pool::policy))]
+    NoPolicy,
 }
 
 /// One shard of a pool: `index` of `count`, both from 1.
@@ -153,6 +150,96 @@ pub fn parse_shard(text: &str) -> Result<Shard, String> {
         return Err(bad());
     }
     Ok(Shard { index, count })
+}
+
+/// `--shard`: a fixed `K/N`, or `auto` (from the job array that runs this process).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ShardArg {
+    /// `K/N`.
+    Fixed(Shard),
+    /// Read the environment ([`shard_from_env`]).
+    Auto,
+}
+
+/// Parse `K/N` or `auto`.
+pub fn parse_shard_arg(text: &str) -> Result<ShardArg, String> {
+    if text == "auto" {
+        return Ok(ShardArg::Auto);
+    }
+    parse_shard(text)
+        .map(ShardArg::Fixed)
+        .map_err(|e| format!("{e}, or `auto`"))
+}
+
+/// The shard a job array gives this process, from the environment `var` reads:
+///
+/// - Slurm (`sbatch --array=A-B`): task `SLURM_ARRAY_TASK_ID − SLURM_ARRAY_TASK_MIN` of
+///   `SLURM_ARRAY_TASK_COUNT` (`count`, when given, must agree);
+/// - Kubernetes Indexed Jobs: `JOB_COMPLETION_INDEX` of `count`, which must be given (the
+///   Job's `completions`; Kubernetes does not put it in the environment).
+pub fn shard_from_env(
+    var: impl Fn(&str) -> Option<String>,
+    count: Option<usize>,
+) -> Result<Shard, String> {
+    let number = |name: &str| -> Result<Option<usize>, String> {
+        match var(name) {
+            None => Ok(None),
+            Some(v) => v
+                .trim()
+                .parse()
+                .map(Some)
+                .map_err(|_| format!("{name}={v} is not a whole number")),
+        }
+    };
+    let shard = |index: usize, count: usize, source: &str| {
+        let shard = Shard {
+            index: index + 1,
+            count,
+        };
+        if count == 0 || count > MAX_SHARDS || index >= count {
+            return Err(format!(
+                "{source} gives task {index} of {count}: the task must be below the count \
+                 (at most {MAX_SHARDS})"
+            ));
+        }
+        Ok(shard)
+    };
+    if let Some(id) = number("SLURM_ARRAY_TASK_ID")? {
+        let min = number("SLURM_ARRAY_TASK_MIN")?.unwrap_or(0);
+        let index = id.checked_sub(min).ok_or_else(|| {
+            format!("SLURM_ARRAY_TASK_ID={id} is below SLURM_ARRAY_TASK_MIN={min}")
+        })?;
+        let slurm_count = number("SLURM_ARRAY_TASK_COUNT")?;
+        let count = match (slurm_count, count) {
+            (Some(a), Some(b)) if a != b => {
+                return Err(format!(
+                    "SLURM_ARRAY_TASK_COUNT={a} but --shard-count {b}: drop --shard-count, or \
+                     make the array as large"
+                ));
+            }
+            (Some(n), _) | (None, Some(n)) => n,
+            (None, None) => {
+                return Err(
+                    "SLURM_ARRAY_TASK_ID is set but not SLURM_ARRAY_TASK_COUNT: pass \
+                     --shard-count N"
+                        .into(),
+                );
+            }
+        };
+        return shard(index, count, "Slurm");
+    }
+    if let Some(index) = number("JOB_COMPLETION_INDEX")? {
+        let count = count.ok_or(
+            "JOB_COMPLETION_INDEX is set but the number of shards is not: pass --shard-count N \
+             (the Job's `completions`; Kubernetes does not put it in the environment)",
+        )?;
+        return shard(index, count, "Kubernetes");
+    }
+    Err(
+        "--shard auto needs a job array: neither SLURM_ARRAY_TASK_ID (Slurm) nor \
+         JOB_COMPLETION_INDEX (a Kubernetes Indexed Job) is set; give --shard K/N instead"
+            .into(),
+    )
 }
 
 /// A single file name of letters, digits, `_`, `-` and `.`, not starting with a dot.
@@ -272,6 +359,8 @@ pub struct PoolRunOptions {
     pub episode: EpisodeOptions,
     /// Stop once this many cases succeeded (collecting a fixed number of demonstrations).
     pub max_successes: Option<usize>,
+    /// Stop once this many cases in a row errored (the policy server is gone).
+    pub max_errors: Option<usize>,
     /// Run into a folder that holds another pool's or policy's records.
     pub force: bool,
 }
@@ -282,6 +371,7 @@ impl Default for PoolRunOptions {
             shard: Shard::ALL,
             episode: EpisodeOptions::default(),
             max_successes: None,
+            max_errors: None,
             force: false,
         }
     }
@@ -289,27 +379,59 @@ impl Default for PoolRunOptions {
 
 /// What [`run_pool`] reports after each case.
 #[derive(Debug, Clone, Copy)]
-pub struct CaseDone<'a> {
-    /// The record.
-    pub record: &'a RunRecord,
-    /// It was resumed from an earlier record rather than run.
-    pub resumed: bool,
+pub enum CaseDone<'a> {
+    /// The case was run and recorded.
+    Ran(&'a RunRecord),
+    /// The case was resumed from an earlier record rather than run.
+    Resumed(&'a RunRecord),
+    /// The case could not be run.
+    Errored(&'a ErrorRecord),
 }
 
 /// The records of a run over a pool.
 #[derive(Debug, Clone)]
 pub struct PoolRun {
-    /// One per case of the shard run, pool order (all of them unless stopped early).
+    /// One per case of the shard run or resumed, pool order (all of them unless stopped
+    /// early or errored).
     pub records: Vec<RunRecord>,
     /// How many were resumed.
     pub resumed: usize,
+    /// The cases that could not be run, pool order.
+    pub errored: Vec<ErrorRecord>,
+    /// Why the run stopped before the end of the shard, when it did because of errors.
+    pub stopped: Option<String>,
 }
 
-/// Run `policy` on every case of `options.shard` of `pool`, writing records (and their
-/// traces) into `out`; `on_case` is called after each case (progress).
+/// One case's outcome, from a worker.
+enum Outcome {
+    Record(RunRecord, bool),
+    Error(ErrorRecord),
+}
+
+/// What the workers share: when to stop.
+#[derive(Default)]
+struct Progress {
+    successes: usize,
+    errors_in_a_row: usize,
+    stopped: Option<String>,
+    fatal: bool,
+}
+
+/// Run the policies on every case of `options.shard` of `pool`, writing records (and their
+/// traces) into `out`; `on_case` is called after each case (progress), in the order the
+/// cases finish.
+///
+/// `policies` holds one policy per worker: with more than one, episodes run in parallel
+/// (one server connection per worker for a client). They must be the same policy (name and
+/// version). Episodes are independent and deterministic per case, so the records do not
+/// depend on how many workers ran them.
+///
+/// A case that cannot be run — its policy failed to answer, its scene does not read or
+/// cannot be simulated — is written as an [`ErrorRecord`] and the run goes on; only a
+/// record that cannot be written stops it with an error.
 pub fn run_pool(
     pool: &Pool,
-    policy: &mut dyn Policy,
+    policies: &mut [Box<dyn Policy + Send>],
     out: &Path,
     options: &PoolRunOptions,
     on_case: &mut dyn FnMut(CaseDone<'_>),
@@ -321,6 +443,16 @@ pub fn run_pool(
             dir: pool.dir.clone(),
         });
     }
+    let (name, version) = match policies.first() {
+        Some(p) => (p.name().to_string(), p.version().to_string()),
+        None => return Err(PoolError::NoPolicy),
+    };
+    if policies
+        .iter()
+        .any(|p| p.name() != name || p.version() != version)
+    {
+        return Err(PoolError::NoPolicy);
+    }
     std::fs::create_dir_all(out).map_err(|source| FileError::Io {
         action: "create the folder",
         path: out.to_path_buf(),
@@ -330,45 +462,187 @@ pub fn run_pool(
         format: RECORD_FORMAT,
         pool: pool.dir.display().to_string(),
         pool_cases: pool.index.cases.len(),
-        policy: policy.name().to_string(),
-        policy_version: policy.version().to_string(),
+        policy: name,
+        policy_version: version,
         pool_digest: Some(pool_digest(&pool.index)),
     };
     if !options.force {
         check_owner(out, &info)?;
     }
     let info_text = serde_json::to_string_pretty(&info).unwrap_or_default();
-    // Written with the first record, so a pool refused halfway leaves the folder untouched.
-    let mut info_written = false;
+    let campaign = Campaign {
+        pool,
+        out,
+        options,
+        info_text,
+        info_written: std::sync::Once::new(),
+        next: AtomicUsize::new(0),
+        progress: Mutex::new(Progress::default()),
+    };
     let mut records = Vec::with_capacity(cases.len());
+    let mut errored = Vec::new();
     let mut resumed = 0;
-    let mut successes = 0;
-    for case in cases {
-        if options.max_successes.is_some_and(|m| successes >= m) {
-            break;
+    let mut fatal = None;
+    std::thread::scope(|scope| {
+        let (sender, receiver) = mpsc::channel();
+        for policy in policies.iter_mut() {
+            let sender = sender.clone();
+            let campaign = &campaign;
+            let cases = &cases;
+            scope.spawn(move || campaign.work(cases, policy.as_mut(), &sender));
         }
-        let path = out.join(record_file(&case.id));
-        let scene = pool.scene(case)?;
-        let horizon = options
+        drop(sender);
+        for (i, outcome) in receiver {
+            match outcome {
+                Ok(Outcome::Record(record, was_resumed)) => {
+                    resumed += usize::from(was_resumed);
+                    on_case(if was_resumed {
+                        CaseDone::Resumed(&record)
+                    } else {
+                        CaseDone::Ran(&record)
+                    });
+                    records.push((i, record));
+                }
+                Ok(Outcome::Error(error)) => {
+                    on_case(CaseDone::Errored(&error));
+                    errored.push((i, error));
+                }
+                Err(e) => {
+                    fatal.get_or_insert(e);
+                }
+            }
+        }
+    });
+    if let Some(e) = fatal {
+        return Err(e);
+    }
+    records.sort_by_key(|(i, _)| *i);
+    errored.sort_by_key(|(i, _)| *i);
+    let stopped = campaign.progress.into_inner().map_or(None, |p| p.stopped);
+    Ok(PoolRun {
+        records: records.into_iter().map(|(_, r)| r).collect(),
+        resumed,
+        errored: errored.into_iter().map(|(_, e)| e).collect(),
+        stopped,
+    })
+}
+
+/// A run over a pool, shared by its workers.
+struct Campaign<'a> {
+    pool: &'a Pool,
+    out: &'a Path,
+    options: &'a PoolRunOptions,
+    info_text: String,
+    // Written with the first record, so a pool refused halfway leaves the folder untouched.
+    info_written: std::sync::Once,
+    next: AtomicUsize,
+    progress: Mutex<Progress>,
+}
+
+impl Campaign<'_> {
+    /// Take cases until none is left or the run stops, sending each outcome.
+    fn work(
+        &self,
+        cases: &[&IndexEntry],
+        policy: &mut dyn Policy,
+        sender: &mpsc::Sender<(usize, Result<Outcome, PoolError>)>,
+    ) {
+        loop {
+            if self.should_stop() {
+                return;
+            }
+            let i = self.next.fetch_add(1, Ordering::SeqCst);
+            let Some(case) = cases.get(i) else {
+                return;
+            };
+            let outcome = self.case(case, policy);
+            self.note(&outcome, policy);
+            if sender.send((i, outcome)).is_err() {
+                return;
+            }
+        }
+    }
+
+    fn should_stop(&self) -> bool {
+        let Ok(p) = self.progress.lock() else {
+            return true;
+        };
+        p.fatal
+            || p.stopped.is_some()
+            || self.options.max_successes.is_some_and(|m| p.successes >= m)
+    }
+
+    /// Count an outcome towards the stopping rules.
+    fn note(&self, outcome: &Result<Outcome, PoolError>, policy: &dyn Policy) {
+        let Ok(mut p) = self.progress.lock() else {
+            return;
+        };
+        match outcome {
+            Ok(Outcome::Record(record, _)) => {
+                p.errors_in_a_row = 0;
+                p.successes += usize::from(record.success_final);
+            }
+            Ok(Outcome::Error(error)) => {
+                p.errors_in_a_row += 1;
+                if let Some(max) = self.options.max_errors
+                    && p.errors_in_a_row >= max
+                    && p.stopped.is_none()
+                {
+                    p.stopped = Some(format!(
+                        "stopped after {max} errored cases in a row: policy `{}` is not \
+                         answering (last: {})",
+                        policy.name(),
+                        error.reason
+                    ));
+                }
+            }
+            Err(_) => p.fatal = true,
+        }
+    }
+
+    /// Resume, run or error one case.
+    fn case(&self, case: &IndexEntry, policy: &mut dyn Policy) -> Result<Outcome, PoolError> {
+        let path = self.out.join(record_file(&case.id));
+        let error_path = self.out.join(error_file(&case.id));
+        let (name, version) = (policy.name().to_string(), policy.version().to_string());
+        let errored = |kind: &str, step: Option<usize>, reason: String| {
+            let error = ErrorRecord {
+                format: RECORD_FORMAT,
+                id: case.id.clone(),
+                scene: case.file.clone(),
+                task: case.task,
+                policy: name.clone(),
+                policy_version: version.clone(),
+                kind: kind.to_string(),
+                step,
+                reason,
+                vlamotor: crate::VERSION.to_string(),
+                build: crate::BUILD_ID.to_string(),
+            };
+            self.write_info()?;
+            let text = serde_json::to_string_pretty(&error).unwrap_or_default();
+            fsio::write_atomic(&error_path, format!("{text}\n").as_bytes())?;
+            Ok::<_, PoolError>(Outcome::Error(error))
+        };
+        let scene = match self.pool.scene(case) {
+            Ok(scene) => scene,
+            Err(e) => return errored("scene", None, e.to_string()),
+        };
+        let horizon = self
+            .options
             .episode
             .horizon
             .unwrap_or_else(|| default_horizon(case.task));
-        if let Some(done) = finished(out, &path, policy, &scene.digest, horizon) {
-            resumed += 1;
-            successes += usize::from(done.success_final);
-            on_case(CaseDone {
-                record: &done,
-                resumed: true,
-            });
-            records.push(done);
-            continue;
+        if let Some(done) = finished(self.out, &path, policy, &scene.digest, horizon) {
+            return Ok(Outcome::Record(done, true));
         }
-        let episode = run_episode(&scene.scene, policy, &options.episode).map_err(|source| {
-            PoolError::Episode {
-                case: case.id.clone(),
-                source,
+        let episode = match run_episode(&scene.scene, policy, &self.options.episode) {
+            Ok(episode) => episode,
+            Err(EpisodeError::Policy { step, message }) => {
+                return errored("policy", Some(step), message);
             }
-        })?;
+            Err(e) => return errored("simulator", None, e.to_string()),
+        };
         let record = RunRecord::new(
             &case.id,
             &case.file,
@@ -376,28 +650,36 @@ pub fn run_pool(
             &case.instruction,
             &episode,
         );
-        if !info_written {
-            fsio::write_atomic(
-                &out.join(CAMPAIGN_FILE),
-                format!("{info_text}\n").as_bytes(),
-            )?;
-            info_written = true;
-        }
+        self.write_info()?;
         // The trace first: a record on disk always has its trace beside it.
         fsio::write_atomic(
-            &out.join(episode_file(&case.id)),
+            &self.out.join(episode_file(&case.id)),
             episode.trace.to_json_string().as_bytes(),
         )?;
         let text = serde_json::to_string_pretty(&record).unwrap_or_default();
         fsio::write_atomic(&path, format!("{text}\n").as_bytes())?;
-        successes += usize::from(record.success_final);
-        on_case(CaseDone {
-            record: &record,
-            resumed: false,
-        });
-        records.push(record);
+        if error_path.exists() {
+            std::fs::remove_file(&error_path).map_err(|source| FileError::Io {
+                action: "remove the case's old error record",
+                path: error_path.clone(),
+                source,
+            })?;
+        }
+        Ok(Outcome::Record(record, false))
     }
-    Ok(PoolRun { records, resumed })
+
+    /// Write `campaign.json` once, before the first record.
+    fn write_info(&self) -> Result<(), PoolError> {
+        let mut result = Ok(());
+        self.info_written.call_once(|| {
+            result = fsio::write_atomic(
+                &self.out.join(CAMPAIGN_FILE),
+                format!("{}\n", self.info_text).as_bytes(),
+            )
+            .map_err(PoolError::from);
+        });
+        result
+    }
 }
 
 /// Refuse a runs folder whose `campaign.json` names another pool or policy (a folder
@@ -476,10 +758,17 @@ pub struct PoolSummary {
     pub resumed: usize,
     /// Succeeded at the final step.
     pub success_final: usize,
+    /// Could not be run (see [`ErrorRecord`]); the next run tries them again.
+    pub errored: usize,
+    /// Why the run stopped early, when it did.
+    pub stopped: Option<String>,
     /// Per task, in task order.
     pub tasks: Vec<TaskTally>,
     /// `task: failure` → cases.
     pub failures: BTreeMap<String, usize>,
+    /// Builds that wrote the records ([`crate::BUILD_ID`]; `unknown` for records that do
+    /// not say) → records. More than one means the folder mixes builds.
+    pub builds: BTreeMap<String, usize>,
 }
 
 /// Summarise `run` of `policy` over `shard`.
@@ -516,9 +805,25 @@ pub fn summarize(policy: &str, shard: Shard, run: &PoolRun) -> PoolSummary {
         cases: records.len(),
         resumed: run.resumed,
         success_final: records.iter().filter(|r| r.success_final).count(),
+        errored: run.errored.len(),
+        stopped: run.stopped.clone(),
         tasks,
         failures,
+        builds: builds_of(records),
     }
+}
+
+/// Records per build that wrote them (`unknown` when a record does not say).
+pub fn builds_of(records: &[RunRecord]) -> BTreeMap<String, usize> {
+    let mut builds = BTreeMap::new();
+    for r in records {
+        let build = match (&r.vlamotor, &r.build) {
+            (Some(v), Some(b)) => format!("{v} ({b})"),
+            _ => "unknown".to_string(),
+        };
+        *builds.entry(build).or_insert(0) += 1;
+    }
+    builds
 }
 
 #[cfg(test)]
@@ -533,6 +838,58 @@ mod tests {
         for bad in ["0/3", "4/3", "x", "1/0", "1/100001"] {
             assert!(parse_shard(bad).is_err(), "{bad}");
         }
+    }
+
+    #[test]
+    fn auto_shards_come_from_slurm_or_kubernetes() {
+        let env = |pairs: &'static [(&'static str, &'static str)]| {
+            move |name: &str| {
+                pairs
+                    .iter()
+                    .find(|(k, _)| *k == name)
+                    .map(|(_, v)| v.to_string())
+            }
+        };
+        let slurm = env(&[
+            ("SLURM_ARRAY_TASK_ID", "5"),
+            ("SLURM_ARRAY_TASK_MIN", "4"),
+            ("SLURM_ARRAY_TASK_COUNT", "3"),
+        ]);
+        assert_eq!(
+            shard_from_env(&slurm, None),
+            Ok(Shard { index: 2, count: 3 })
+        );
+        assert_eq!(
+            shard_from_env(&slurm, Some(3)),
+            Ok(Shard { index: 2, count: 3 })
+        );
+        assert!(
+            shard_from_env(&slurm, Some(4))
+                .unwrap_err()
+                .contains("--shard-count")
+        );
+        let k8s = env(&[("JOB_COMPLETION_INDEX", "0")]);
+        assert_eq!(
+            shard_from_env(&k8s, Some(8)),
+            Ok(Shard { index: 1, count: 8 })
+        );
+        assert!(
+            shard_from_env(&k8s, None)
+                .unwrap_err()
+                .contains("completions")
+        );
+        assert!(shard_from_env(env(&[("JOB_COMPLETION_INDEX", "8")]), Some(8)).is_err());
+        assert!(shard_from_env(env(&[("JOB_COMPLETION_INDEX", "x")]), Some(8)).is_err());
+        assert!(
+            shard_from_env(env(&[]), Some(8))
+                .unwrap_err()
+                .contains("--shard K/N")
+        );
+        assert_eq!(parse_shard_arg("auto"), Ok(ShardArg::Auto));
+        assert_eq!(
+            parse_shard_arg("1/2"),
+            Ok(ShardArg::Fixed(Shard { index: 1, count: 2 }))
+        );
     }
 
     #[test]

@@ -63,6 +63,12 @@ pub struct RunRecord {
     /// records written before traces were kept.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub episode: Option<String>,
+    /// The vlamotor version that wrote the record (absent in older records).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub vlamotor: Option<String>,
+    /// The build that wrote it ([`crate::BUILD_ID`]; absent in older records).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub build: Option<String>,
 }
 
 fn first_sim_version() -> u32 {
@@ -72,6 +78,11 @@ fn first_sim_version() -> u32 {
 /// The file name of case `id`'s episode trace, beside its record.
 pub fn episode_file(id: &str) -> String {
     format!("{id}.episode.json")
+}
+
+/// The file name of case `id`'s error record.
+pub fn error_file(id: &str) -> String {
+    format!("{id}.error.json")
 }
 
 /// The file name of case `id`'s run record.
@@ -145,6 +156,8 @@ impl RunRecord {
                 .map(|p| p.map(|v| (v * 1e4).round() / 1e4))
                 .collect(),
             episode: Some(episode_file(id)),
+            vlamotor: Some(crate::VERSION.to_string()),
+            build: Some(crate::BUILD_ID.to_string()),
         }
     }
 
@@ -159,6 +172,59 @@ impl RunRecord {
         }
         Ok(record)
     }
+}
+
+/// A case that could not be run: the policy server did not serve it (refused, timed out,
+/// answered with an error or with something malformed) or the simulator refused its scene.
+/// It is not a failure of the policy: it lies beside the run records as
+/// `RUNS/<id>.error.json` ([`error_file`]), is counted as `errored`, and the next run of
+/// the campaign tries the case again (and removes this record when it succeeds).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ErrorRecord {
+    /// Must be [`RECORD_FORMAT`].
+    pub format: u32,
+    /// The case id.
+    pub id: String,
+    /// The scene file, relative to the pool directory.
+    pub scene: String,
+    /// The task.
+    pub task: TaskKind,
+    /// The policy.
+    pub policy: String,
+    /// Its version.
+    pub policy_version: String,
+    /// What went wrong: `policy` (the policy or its server), `simulator` (the scene could
+    /// not be simulated or judged) or `scene` (the scene file does not read).
+    pub kind: String,
+    /// The control step it happened at, when an episode was running.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub step: Option<usize>,
+    /// Why, in words (the server's address included).
+    pub reason: String,
+    /// The vlamotor version that wrote it.
+    pub vlamotor: String,
+    /// The build that wrote it.
+    pub build: String,
+}
+
+impl ErrorRecord {
+    /// Parse an error record, refusing other format versions.
+    pub fn from_json_str(text: &str) -> Result<ErrorRecord, String> {
+        let record: ErrorRecord = serde_json::from_str(text).map_err(|e| e.to_string())?;
+        if record.format != RECORD_FORMAT {
+            return Err(format!(
+                "record format {} is not {RECORD_FORMAT}, the one this vlamotor reads",
+                record.format
+            ));
+        }
+        Ok(record)
+    }
+}
+
+/// Every error record (`*.error.json`) in `dir`, sorted by id.
+pub fn read_error_folder(dir: &std::path::Path) -> Result<Vec<ErrorRecord>, RunFolderError> {
+    read_record_folder(dir, ".error.json", ErrorRecord::from_json_str, |r| &r.id)
 }
 
 /// What a runs folder holds: `RUNS/campaign.json`, written by `vlamotor test` before its

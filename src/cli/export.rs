@@ -8,8 +8,12 @@ use clap::{Args, ValueEnum};
 use indicatif::{ProgressBar, ProgressStyle};
 use miette::{IntoDiagnostic, Result, miette};
 
+use vlamotor::campaign::client::ClientOptions;
 use vlamotor::campaign::episode::EpisodeOptions;
-use vlamotor::campaign::pool::{Pool, PoolRunOptions, Shard, parse_shard, run_pool, summarize};
+use vlamotor::campaign::policies::PolicySpec;
+use vlamotor::campaign::pool::{
+    CaseDone, Pool, PoolRunOptions, Shard, parse_shard, run_pool, summarize,
+};
 use vlamotor::export::convert::{CAMERA_NAMES, builtin_spec};
 use vlamotor::export::dataset::{CameraSpec, KeyMap};
 use vlamotor::export::{DatasetFormat, ExportOptions, export};
@@ -17,7 +21,7 @@ use vlamotor::fsio;
 
 use super::Format;
 use super::output::{Outcome, outln, print_json};
-use super::test::{PolicyArg, make_policy};
+use super::progress::Progress;
 
 /// Largest `--keys` file read.
 const MAX_KEYS_BYTES: u64 = 1 << 20;
@@ -34,9 +38,10 @@ pub struct DemosArgs {
     /// successes are the demonstrations).
     #[arg(short, long, value_name = "DEMOS")]
     pub output: PathBuf,
-    /// Who demonstrates.
-    #[arg(long, value_enum, default_value_t = PolicyArg::Expert)]
-    pub policy: PolicyArg,
+    /// Who demonstrates: `expert`, `learned`, or a policy server (`openpi://HOST:PORT`,
+    /// `openvla+http://HOST:PORT/act`, with the default client options of `vlamotor test`).
+    #[arg(long, value_name = "POLICY", default_value = "expert", value_parser = PolicySpec::parse)]
+    pub policy: PolicySpec,
     /// Weights of the learned policy, when it demonstrates.
     #[arg(long, value_name = "FILE")]
     pub weights: Option<PathBuf>,
@@ -57,23 +62,33 @@ pub struct DemosArgs {
 /// Run `vlamotor demos`.
 pub fn run_demos(args: DemosArgs) -> Result<Outcome> {
     let pool = Pool::open(&args.pool)?;
-    let mut policy = make_policy(args.policy, args.weights.as_deref())?;
-    let bar = ProgressBar::new(pool.shard(args.shard).len() as u64);
-    bar.set_style(
-        ProgressStyle::with_template("{bar:40} {pos}/{len} episodes, {elapsed} (eta {eta})")
-            .into_diagnostic()?,
-    );
+    let policy = args
+        .policy
+        .build(args.weights.as_deref(), &ClientOptions::default())?;
+    let name = policy.name().to_string();
+    let mut progress = Progress::new(pool.shard(args.shard).len() as u64, "episodes")?;
     let options = PoolRunOptions {
         shard: args.shard,
         episode: EpisodeOptions::default(),
         max_successes: args.limit.map(|n| n as usize),
+        max_errors: Some(5),
         force: args.force,
     };
-    let run = run_pool(&pool, policy.as_mut(), &args.output, &options, &mut |_| {
-        bar.inc(1)
-    })?;
-    bar.finish_and_clear();
-    let summary = summarize(policy.name(), args.shard, &run);
+    let run = run_pool(
+        &pool,
+        &mut [policy],
+        &args.output,
+        &options,
+        &mut |done| match done {
+            CaseDone::Ran(r) | CaseDone::Resumed(r) => progress.step(&r.id, false),
+            CaseDone::Errored(e) => progress.step(&format!("{} errored: {}", e.id, e.reason), true),
+        },
+    )?;
+    progress.finish();
+    let summary = summarize(&name, args.shard, &run);
+    if let Some(why) = &summary.stopped {
+        return Err(miette!(code = "pool::stopped", "{why}"));
+    }
     match args.format {
         Format::Json => print_json(&summary)?,
         Format::Human => outln!(

@@ -11,6 +11,7 @@ pub mod generate;
 pub mod ground;
 pub mod output;
 pub mod plan;
+pub mod progress;
 pub mod render;
 pub mod repair;
 pub mod robot;

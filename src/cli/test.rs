@@ -2,26 +2,30 @@
 //!
 //! Records are `RUNS/<id>.run.json`, each written atomically as soon as its episode ends, so
 //! an interrupted campaign resumes by running the same command again (a case whose record
-//! is there, from the same policy and scene, is not run again), and `--shard K/N` splits a
-//! pool over machines whose record folders merge by copying.
+//! is there, from the same policy and scene, is not run again), and `--shard K/N` (or
+//! `auto`, inside a Slurm array or a Kubernetes Indexed Job) splits a pool over machines
+//! whose record folders merge by copying. Cases a policy server could not serve are
+//! `RUNS/<id>.error.json` and are tried again by the next run.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
+use std::time::Duration;
 
 use clap::{Args, ValueEnum};
-use indicatif::{ProgressBar, ProgressStyle};
-use miette::{IntoDiagnostic, Result, miette};
+use miette::{Result, miette};
 
+use vlamotor::campaign::client::{
+    ActionConvention, ActionFrame, ActionSpace, ClientOptions, ObsKeys,
+};
 use vlamotor::campaign::episode::{EpisodeOptions, Policy};
-use vlamotor::campaign::expert::ScriptedExpert;
-use vlamotor::campaign::learned::{LearnedPolicy, Weights, builtin_weights};
-use vlamotor::campaign::pool::{Pool, PoolRunOptions, Shard, parse_shard, run_pool, summarize};
-use vlamotor::fsio;
+use vlamotor::campaign::policies::PolicySpec;
+use vlamotor::campaign::pool::{
+    CaseDone, Pool, PoolRunOptions, PoolSummary, Shard, ShardArg, parse_shard_arg, run_pool,
+    shard_from_env, summarize,
+};
 
 use super::Format;
-use super::output::{Outcome, outln, print_json};
-
-/// Largest weights file read.
-const MAX_WEIGHTS_BYTES: u64 = 64 << 20;
+use super::output::{Outcome, errln, outln, print_json};
+use super::progress::Progress;
 
 /// Arguments of `vlamotor test`.
 #[derive(Debug, Args)]
@@ -29,18 +33,30 @@ pub struct TestArgs {
     /// The pool directory written by `vlamotor generate` (it holds `index.json`).
     #[arg(value_name = "POOL")]
     pub pool: PathBuf,
-    /// The policy to test.
-    #[arg(long, value_enum)]
-    pub policy: PolicyArg,
-    /// Weights of the learned policy (from `vlamotor train-policy`; default: the embedded ones).
-    #[arg(long, value_name = "FILE")]
-    pub weights: Option<PathBuf>,
+    /// The policy under test and how to talk to it.
+    #[command(flatten)]
+    pub policy: PolicyArgs,
     /// Where the run records go (created if missing).
     #[arg(short, long, value_name = "RUNS")]
     pub output: PathBuf,
-    /// Run only the cases of shard K of N (cases i with i mod N = K − 1), e.g. `3/8`.
-    #[arg(long, value_name = "K/N", value_parser = parse_shard, default_value = "1/1")]
-    pub shard: Shard,
+    /// Run only the cases of shard K of N (cases i with i mod N = K − 1), e.g. `3/8`; `auto`
+    /// reads the shard from a Slurm job array (`SLURM_ARRAY_TASK_ID`,
+    /// `SLURM_ARRAY_TASK_COUNT`) or a Kubernetes Indexed Job (`JOB_COMPLETION_INDEX`, with
+    /// `--shard-count`).
+    #[arg(long, value_name = "K/N|auto", value_parser = parse_shard_arg, default_value = "1/1")]
+    pub shard: ShardArg,
+    /// The number of shards, for `--shard auto` in a Kubernetes Indexed Job (its
+    /// `completions`).
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u32).range(1..=100_000))]
+    pub shard_count: Option<u32>,
+    /// Episodes run in parallel in this process (one policy, or one server connection, per
+    /// worker). The records are the same for any number.
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=64))]
+    pub jobs: u32,
+    /// Stop after this many cases in a row could not be run (the policy server is gone);
+    /// 0 never stops.
+    #[arg(long, value_name = "N", default_value_t = 5)]
+    pub max_errors: u32,
     /// Control steps per episode (default: 80 to pick up, 120 for the other tasks).
     #[arg(long, value_parser = clap::value_parser!(u32).range(1..=10_000))]
     pub horizon: Option<u32>,
@@ -52,111 +68,256 @@ pub struct TestArgs {
     pub format: Format,
 }
 
-/// `--policy` values.
+/// The policy flags `test` and `demos` share.
+#[derive(Debug, Clone, Args)]
+pub struct PolicyArgs {
+    /// The policy: `expert` (scripted, privileged: an oracle of which cases can be solved),
+    /// `learned` (the built-in policy, with latents), `openpi://HOST:PORT` (an openpi
+    /// websocket server: π0, π0.5…) or `openvla+http://HOST:PORT/act` (OpenVLA's REST
+    /// server; `https` too).
+    #[arg(long, value_name = "POLICY", value_parser = PolicySpec::parse)]
+    pub policy: PolicySpec,
+    /// Weights of the learned policy (from `vlamotor train-policy`; default: the embedded ones).
+    #[arg(long, value_name = "FILE")]
+    pub weights: Option<PathBuf>,
+    /// Server policies: seconds to wait for each answer (connecting included).
+    #[arg(long, value_name = "SECONDS", default_value_t = 30.0, value_parser = parse_seconds)]
+    pub timeout: f64,
+    /// Server policies: retries of a request that failed in a way that may pass (refused or
+    /// dropped connection, timeout, HTTP 429/5xx), with backoff.
+    #[arg(long, value_name = "N", default_value_t = 3, value_parser = clap::value_parser!(u32).range(0..=20))]
+    pub retries: u32,
+    /// Server policies: camera image size, `SIDE` or `WIDTHxHEIGHT`.
+    #[arg(long, value_name = "SIZE", default_value = "224", value_parser = parse_image_size)]
+    pub image_size: (u32, u32),
+    /// openpi: observation keys, `libero`, `droid` or a JSON file mapping image,
+    /// wrist_image, state, state_layout, joint_position, gripper_position and prompt to keys.
+    #[arg(long, value_name = "KEYS", default_value = "libero", value_parser = ObsKeys::from_arg)]
+    pub obs_keys: ObsKeys,
+    /// openpi: actions of each returned chunk executed before asking again.
+    #[arg(long, value_name = "N", default_value_t = 5, value_parser = clap::value_parser!(u32).range(1..=1000))]
+    pub replan_steps: u32,
+    /// Server policies: the gripper value that means open (1: Bridge/OpenVLA, 0 closed;
+    /// 0: 1 closed; -1: LIBERO, +1 closed).
+    #[arg(long, value_name = "V", default_value = "1", allow_hyphen_values = true, value_parser = parse_gripper_open)]
+    pub gripper_open: i8,
+    /// Server policies: the frame of delta actions.
+    #[arg(long, value_enum, default_value_t = FrameArg::Base)]
+    pub action_frame: FrameArg,
+    /// Server policies: what an action is, 7-D TCP deltas + gripper, or 7 absolute joint
+    /// positions + gripper.
+    #[arg(long, value_enum, default_value_t = SpaceArg::DeltaTcp)]
+    pub action_space: SpaceArg,
+    /// Server policies: factors on the translation and rotation of delta actions,
+    /// `T,R` (LIBERO's controller: 0.05,0.5).
+    #[arg(long, value_name = "T,R", default_value = "1,1", value_parser = parse_scale)]
+    pub action_scale: [f64; 2],
+    /// OpenVLA: the dataset whose statistics un-normalise actions (e.g. `bridge_orig`).
+    #[arg(long, value_name = "KEY")]
+    pub unnorm_key: Option<String>,
+}
+
+/// `--action-frame` values.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-pub enum PolicyArg {
-    /// The scripted expert: privileged (it reads object poses from the simulator), an
-    /// oracle that tells which generated cases can be solved at all.
-    Expert,
-    /// The built-in learned policy (embedded weights, or `--weights`), with latents.
-    Learned,
+pub enum FrameArg {
+    /// The robot base.
+    Base,
+    /// The TCP's own axes.
+    Tcp,
+}
+
+/// `--action-space` values.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum SpaceArg {
+    /// TCP translation, roll/pitch/yaw deltas, gripper.
+    DeltaTcp,
+    /// Absolute joint positions, gripper.
+    JointPositions,
+}
+
+impl PolicyArgs {
+    /// The client options these flags give.
+    pub fn client_options(&self) -> ClientOptions {
+        ClientOptions {
+            timeout: Duration::from_secs_f64(self.timeout),
+            retries: self.retries,
+            image_width: self.image_size.0,
+            image_height: self.image_size.1,
+            keys: self.obs_keys.clone(),
+            replan_steps: self.replan_steps as usize,
+            convention: ActionConvention {
+                space: match self.action_space {
+                    SpaceArg::DeltaTcp => ActionSpace::DeltaTcp,
+                    SpaceArg::JointPositions => ActionSpace::JointPositions,
+                },
+                frame: match self.action_frame {
+                    FrameArg::Base => ActionFrame::Base,
+                    FrameArg::Tcp => ActionFrame::Tcp,
+                },
+                gripper_open: self.gripper_open,
+                scale: self.action_scale,
+            },
+            unnorm_key: self.unnorm_key.clone(),
+        }
+    }
+
+    /// `workers` copies of the policy (one connection each for a server).
+    pub fn build(&self, workers: usize) -> Result<Vec<Box<dyn Policy + Send>>> {
+        let client = self.client_options();
+        (0..workers.max(1))
+            .map(|_| Ok(self.policy.build(self.weights.as_deref(), &client)?))
+            .collect()
+    }
+}
+
+fn parse_seconds(text: &str) -> Result<f64, String> {
+    match text.parse::<f64>() {
+        Ok(s) if s.is_finite() && s > 0.0 && s <= 86_400.0 => Ok(s),
+        _ => Err(format!("`{text}` is not a number of seconds in (0, 86400]")),
+    }
+}
+
+/// `SIDE` or `WIDTHxHEIGHT`, each side 1 to 1024.
+pub fn parse_image_size(text: &str) -> Result<(u32, u32), String> {
+    let bad = || format!("`{text}` is not an image size: write 224 or 320x240 (sides 1 to 1024)");
+    let side = |t: &str| match t.trim().parse::<u32>() {
+        Ok(n) if (1..=1024).contains(&n) => Ok(n),
+        _ => Err(bad()),
+    };
+    match text.split_once(['x', 'X']) {
+        Some((w, h)) => Ok((side(w)?, side(h)?)),
+        None => side(text).map(|s| (s, s)),
+    }
+}
+
+fn parse_gripper_open(text: &str) -> Result<i8, String> {
+    match text.trim() {
+        "1" => Ok(1),
+        "0" => Ok(0),
+        "-1" => Ok(-1),
+        _ => Err(format!("`{text}` is not 1, 0 or -1")),
+    }
+}
+
+fn parse_scale(text: &str) -> Result<[f64; 2], String> {
+    let bad = || format!("`{text}` is not T,R: two positive numbers, e.g. 0.05,0.5");
+    let (t, r) = text.split_once(',').ok_or_else(bad)?;
+    let value = |v: &str| match v.trim().parse::<f64>() {
+        Ok(x) if x.is_finite() && x > 0.0 => Ok(x),
+        _ => Err(bad()),
+    };
+    Ok([value(t)?, value(r)?])
+}
+
+/// The shard `--shard` and `--shard-count` name.
+pub fn resolve_shard(shard: ShardArg, count: Option<u32>) -> Result<Shard> {
+    match shard {
+        ShardArg::Fixed(s) => {
+            if count.is_some_and(|n| n as usize != s.count) {
+                return Err(miette!(
+                    "--shard-count goes with --shard auto, not with --shard K/N"
+                ));
+            }
+            Ok(s)
+        }
+        ShardArg::Auto => shard_from_env(|k| std::env::var(k).ok(), count.map(|n| n as usize))
+            .map_err(|e| miette!(code = "pool::shard", "{e}")),
+    }
 }
 
 /// Run `vlamotor test`.
 pub fn run(args: TestArgs) -> Result<Outcome> {
     let pool = Pool::open(&args.pool)?;
-    let mut policy = make_policy(args.policy, args.weights.as_deref())?;
+    let shard = resolve_shard(args.shard, args.shard_count)?;
+    let mut policies = args.policy.build(args.jobs as usize)?;
     let options = PoolRunOptions {
-        shard: args.shard,
+        shard,
         episode: EpisodeOptions {
             horizon: args.horizon.map(|h| h as usize),
             ..EpisodeOptions::default()
         },
         max_successes: None,
+        max_errors: (args.max_errors > 0).then_some(args.max_errors as usize),
         force: args.force,
     };
-    let bar = ProgressBar::new(pool.shard(args.shard).len() as u64);
-    bar.set_style(
-        ProgressStyle::with_template("{bar:40} {pos}/{len} cases, {elapsed} (eta {eta}) {msg}")
-            .into_diagnostic()?,
-    );
+    let mut progress = Progress::new(pool.shard(shard).len() as u64, "cases")?;
     let run = run_pool(
         &pool,
-        policy.as_mut(),
+        &mut policies,
         &args.output,
         &options,
-        &mut |done| {
-            if !done.resumed {
-                bar.set_message(format!(
-                    "{} {}",
-                    done.record.id,
-                    if done.record.success_final {
-                        "ok"
-                    } else {
-                        "failed"
-                    }
-                ));
-            }
-            bar.inc(1);
+        &mut |done| match done {
+            CaseDone::Ran(r) => progress.step(
+                &format!("{} {}", r.id, if r.success_final { "ok" } else { "failed" }),
+                false,
+            ),
+            CaseDone::Resumed(r) => progress.step(&format!("{} resumed", r.id), false),
+            CaseDone::Errored(e) => progress.step(&format!("{} errored: {}", e.id, e.reason), true),
         },
     )?;
-    bar.finish_and_clear();
-    let summary = summarize(policy.name(), args.shard, &run);
+    progress.finish();
+    let name = policies.first().map_or("", |p| p.name());
+    let summary = summarize(name, shard, &run);
     match args.format {
         Format::Json => print_json(&summary)?,
-        Format::Human => {
-            outln!(
-                "{} on {} cases (shard {}; {} resumed from earlier records): {} succeed at the final step",
-                summary.policy,
-                summary.cases,
-                summary.shard,
-                summary.resumed,
-                summary.success_final
-            );
-            for t in &summary.tasks {
-                outln!(
-                    "  {:<10} {:>5} cases  final {:>5}  any {:>5}",
-                    t.task,
-                    t.cases,
-                    t.success_final,
-                    t.success_any
-                );
-            }
-            for (failure, n) in &summary.failures {
-                outln!("  failed: {failure:<24} {n}");
-            }
-            outln!("records in {}", args.output.display());
-        }
+        Format::Human => print_summary(&summary, &args.output),
     }
-    Ok(if summary.success_final == summary.cases {
-        Outcome::Ok
-    } else {
-        Outcome::Findings
-    })
+    if let Some(why) = &summary.stopped {
+        return Err(miette!(
+            code = "pool::stopped",
+            help = "start the policy server (or fix what the errors say) and run the same command \
+                    again: finished cases are kept, errored ones are tried again",
+            "{why}"
+        ));
+    }
+    Ok(
+        if summary.success_final == summary.cases && summary.errored == 0 {
+            Outcome::Ok
+        } else {
+            Outcome::Findings
+        },
+    )
 }
 
-/// The policy `--policy` names (`--weights` for the learned one).
-pub fn make_policy(which: PolicyArg, weights: Option<&Path>) -> Result<Box<dyn Policy>> {
-    Ok(match which {
-        PolicyArg::Expert => Box::new(ScriptedExpert::default()),
-        PolicyArg::Learned => {
-            let (weights, origin) = match weights {
-                Some(path) => (read_weights(path)?, path.display().to_string()),
-                None => (
-                    builtin_weights().map_err(|e| miette!("the embedded policy weights: {e}"))?,
-                    "the embedded weights".to_string(),
-                ),
-            };
-            Box::new(
-                LearnedPolicy::new(weights)
-                    .map_err(|e| miette!("{origin}: bad policy weights: {e}"))?,
-            )
-        }
-    })
-}
-
-/// Read a weights file written by `vlamotor train-policy`.
-pub fn read_weights(path: &Path) -> Result<Weights> {
-    let text = fsio::read_text(path, MAX_WEIGHTS_BYTES)?;
-    serde_json::from_str(&text).map_err(|e| miette!("{}: not policy weights: {e}", path.display()))
+fn print_summary(summary: &PoolSummary, output: &std::path::Path) {
+    outln!(
+        "{} on {} cases (shard {}; {} resumed from earlier records): {} succeed at the final step",
+        summary.policy,
+        summary.cases,
+        summary.shard,
+        summary.resumed,
+        summary.success_final
+    );
+    for t in &summary.tasks {
+        outln!(
+            "  {:<10} {:>5} cases  final {:>5}  any {:>5}",
+            t.task,
+            t.cases,
+            t.success_final,
+            t.success_any
+        );
+    }
+    for (failure, n) in &summary.failures {
+        outln!("  failed: {failure:<24} {n}");
+    }
+    if summary.errored > 0 {
+        outln!(
+            "  errored: {} cases could not be run (not failures; the next run tries them again)",
+            summary.errored
+        );
+    }
+    if summary.builds.len() > 1 {
+        errln!(
+            "warning: {} holds records of {} builds of vlamotor: {}",
+            output.display(),
+            summary.builds.len(),
+            summary
+                .builds
+                .iter()
+                .map(|(b, n)| format!("{b} × {n}"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        );
+    }
+    outln!("records in {}", output.display());
 }

@@ -24,7 +24,7 @@ use vlamotor::fsio;
 
 use super::Format;
 use super::output::{Outcome, errln, outln, print_json};
-use super::test::read_weights;
+use vlamotor::campaign::policies::read_weights;
 
 /// Arguments of `vlamotor train-policy`.
 #[derive(Debug, Args)]

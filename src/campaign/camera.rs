@@ -1,0 +1,130 @@
+//! Camera observations for policies that look: at every control step the scene camera
+//! (and, when asked, a wrist camera) is rendered from the live simulation.
+//!
+//! The scene camera is the case's own: `generate` writes the case's camera jitter and
+//! lighting factor into the scene, so a perturbed case is seen perturbed. The wrist camera
+//! rides on the hand ([`WristMount::panda_default`]). Policies that do not look (the
+//! scripted expert, the state-based learned policy) ask for nothing and cost nothing.
+
+use crate::exec::frames::{Filmer, Moment, Viewpoint};
+use crate::render::{
+    CameraView, MAX_IMAGE_SIDE, PinholeCamera, RenderError, RenderOptions, RgbImage, WristMount,
+};
+use crate::robot::Robot;
+use crate::scene::Scene;
+use crate::sim::World;
+
+/// The image side policies take unless they ask for another (OpenVLA's and π0's inputs).
+pub const DEFAULT_IMAGE_SIDE: u32 = 224;
+
+/// What a policy wants to see at each control step.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct CameraRequest {
+    /// Image width, pixels.
+    pub width: u32,
+    /// Image height, pixels.
+    pub height: u32,
+    /// Also render the wrist camera.
+    pub wrist: bool,
+}
+
+impl Default for CameraRequest {
+    fn default() -> Self {
+        CameraRequest {
+            width: DEFAULT_IMAGE_SIDE,
+            height: DEFAULT_IMAGE_SIDE,
+            wrist: true,
+        }
+    }
+}
+
+impl CameraRequest {
+    /// Refuse sizes the renderer refuses, before an episode starts.
+    pub fn validate(&self) -> Result<(), RenderError> {
+        if self.width == 0 || self.height == 0 {
+            return Err(RenderError::EmptyImage {
+                width: self.width,
+                height: self.height,
+            });
+        }
+        if self.width > MAX_IMAGE_SIDE || self.height > MAX_IMAGE_SIDE {
+            return Err(RenderError::ImageTooLarge {
+                width: self.width,
+                height: self.height,
+                max: MAX_IMAGE_SIDE,
+            });
+        }
+        Ok(())
+    }
+}
+
+/// The images of one control step.
+#[derive(Debug, Clone)]
+pub struct CameraImages {
+    /// The scene camera.
+    pub scene: RgbImage,
+    /// The wrist camera, when asked for.
+    pub wrist: Option<RgbImage>,
+}
+
+/// Renders a scene's cameras from a live world.
+#[derive(Debug, Clone)]
+pub struct Cameras<'a> {
+    scene_filmer: Filmer<'a>,
+    wrist_filmer: Option<Filmer<'a>>,
+}
+
+impl<'a> Cameras<'a> {
+    /// The cameras `request` asks for on `scene`, whose robot is `robot`.
+    pub fn new(
+        scene: &'a Scene,
+        robot: &Robot,
+        request: &CameraRequest,
+    ) -> Result<Cameras<'a>, RenderError> {
+        request.validate()?;
+        let front = PinholeCamera::view(CameraView::Scene, scene, request.width, request.height)?;
+        // One thread per image: an episode is one of many running side by side, and a
+        // 224 × 224 frame is a few milliseconds on one core.
+        let options = RenderOptions {
+            threads: 1,
+            ..RenderOptions::default()
+        };
+        let scene_filmer = Filmer::new(
+            scene,
+            Some(robot.clone()),
+            Viewpoint::Fixed(front),
+            options.clone(),
+        );
+        let wrist_filmer = request.wrist.then(|| {
+            Filmer::new(
+                scene,
+                Some(robot.clone()),
+                Viewpoint::Wrist(WristMount::panda_default(request.width, request.height)),
+                options,
+            )
+        });
+        Ok(Cameras {
+            scene_filmer,
+            wrist_filmer,
+        })
+    }
+
+    /// The images of `world` as it is now.
+    pub fn capture(&self, world: &World) -> Result<CameraImages, RenderError> {
+        let moment = Moment::from_state(&world.snapshot());
+        // Build the posed world once: both cameras look at the same instant.
+        let drawn = self.scene_filmer.world(&moment)?;
+        let scene_camera = self.scene_filmer.camera(&moment)?;
+        let scene = drawn
+            .render(&scene_camera, self.scene_filmer.options())?
+            .rgb;
+        let wrist = match &self.wrist_filmer {
+            Some(filmer) => {
+                let camera = filmer.camera(&moment)?;
+                Some(drawn.render(&camera, filmer.options())?.rgb)
+            }
+            None => None,
+        };
+        Ok(CameraImages { scene, wrist })
+    }
+}
