@@ -488,3 +488,101 @@ fn a_runs_folder_belongs_to_one_pool_and_one_policy() {
             .all(|r| r.policy == "learned")
     );
 }
+
+/// The files of a runs folder, by name, with their bytes.
+fn folder_bytes(dir: &Path) -> std::collections::BTreeMap<String, Vec<u8>> {
+    std::fs::read_dir(dir)
+        .unwrap()
+        .flatten()
+        .map(|e| {
+            (
+                e.file_name().to_string_lossy().into_owned(),
+                std::fs::read(e.path()).unwrap(),
+            )
+        })
+        .collect()
+}
+
+#[test]
+fn parallel_workers_write_the_same_records_as_one() {
+    let dir = temp_dir("jobs");
+    let pool = dir.join("pool").display().to_string();
+    let out = vlamotor(&[
+        "generate", "--task", "all", "--count", "2", "--seed", "21", "-o", &pool,
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let mut folders = Vec::new();
+    for jobs in ["1", "2", "3"] {
+        let runs = dir.join(format!("runs-{jobs}")).display().to_string();
+        let v = test_expert(&pool, &runs, "25", &["--jobs", jobs]);
+        assert_eq!(v["cases"], 8);
+        folders.push(folder_bytes(Path::new(&runs)));
+    }
+    assert_eq!(
+        folders[0].len(),
+        1 + 2 * 8,
+        "campaign.json, then a record and trace per case"
+    );
+    assert!(
+        folders[0] == folders[1],
+        "--jobs 2 wrote other records than --jobs 1"
+    );
+    assert!(
+        folders[0] == folders[2],
+        "--jobs 3 wrote other records than --jobs 1"
+    );
+}
+
+#[test]
+fn shard_auto_reads_the_job_array_from_the_environment() {
+    let dir = temp_dir("shard-auto");
+    let pool = dir.join("pool").display().to_string();
+    let out = vlamotor(&[
+        "generate", "--task", "pick_up", "--count", "4", "--seed", "3", "-o", &pool,
+    ]);
+    assert!(out.status.success());
+    let run = |env: &[(&str, &str)], extra: &[&str]| {
+        let runs = dir.join("runs").display().to_string();
+        let mut cmd = std::process::Command::new(env!("CARGO_BIN_EXE_vlamotor"));
+        cmd.args(["test", &pool, "--policy", "expert", "-o", &runs])
+            .args(["--horizon", "2", "--shard", "auto", "--format", "json"])
+            .args(extra)
+            .env_remove("SLURM_ARRAY_TASK_ID")
+            .env_remove("SLURM_ARRAY_TASK_COUNT")
+            .env_remove("SLURM_ARRAY_TASK_MIN")
+            .env_remove("JOB_COMPLETION_INDEX")
+            .env("NO_COLOR", "1");
+        for (k, v) in env {
+            cmd.env(k, v);
+        }
+        cmd.output().unwrap()
+    };
+    let slurm = run(
+        &[
+            ("SLURM_ARRAY_TASK_ID", "1"),
+            ("SLURM_ARRAY_TASK_COUNT", "2"),
+        ],
+        &[],
+    );
+    let v: serde_json::Value = serde_json::from_slice(&slurm.stdout).unwrap();
+    assert_eq!(
+        (v["shard"].clone(), v["cases"].clone()),
+        ("2/2".into(), 2.into())
+    );
+    let k8s = run(&[("JOB_COMPLETION_INDEX", "3")], &["--shard-count", "4"]);
+    let v: serde_json::Value = serde_json::from_slice(&k8s.stdout).unwrap();
+    assert_eq!(
+        (v["shard"].clone(), v["cases"].clone()),
+        ("4/4".into(), 1.into())
+    );
+    let missing = run(&[("JOB_COMPLETION_INDEX", "0")], &[]);
+    assert_eq!(missing.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&missing.stderr).contains("completions"));
+    let none = run(&[], &[]);
+    assert_eq!(none.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&none.stderr).contains("SLURM_ARRAY_TASK_ID"));
+}

@@ -7,7 +7,8 @@ use std::collections::BTreeMap;
 use serde::Serialize;
 
 use super::repair::{RepairRecord, RepairStatus};
-use crate::campaign::record::RunRecord;
+use crate::campaign::pool::builds_of;
+use crate::campaign::record::{ErrorRecord, RunRecord};
 
 /// Per task, in a folder of run records.
 #[derive(Debug, Clone, Default, PartialEq, Eq, Serialize)]
@@ -29,19 +30,37 @@ pub struct RunsSummary {
     pub passed: usize,
     /// Failed.
     pub failed: usize,
-    /// Could not be run (a policy server that did not answer); none for built-in policies.
+    /// Could not be run (a policy server that did not answer, a scene the simulator
+    /// refused): error records without a run record; the next `test` tries them again.
     pub errored: usize,
     /// Per task.
     pub by_task: BTreeMap<String, TaskRuns>,
     /// Per first failing predicate, `task: predicate`.
     pub by_failure: BTreeMap<String, usize>,
+    /// Builds of vlamotor that wrote the records → records; more than one means the
+    /// folder mixes builds.
+    pub builds: BTreeMap<String, usize>,
 }
 
-/// Summarise run records; `cases` is the campaign's size when known.
-pub fn summarize_runs(records: &[RunRecord], cases: Option<usize>) -> RunsSummary {
+/// Summarise run records and error records; `cases` is the campaign's size when known.
+pub fn summarize_runs(
+    records: &[RunRecord],
+    errors: &[ErrorRecord],
+    cases: Option<usize>,
+) -> RunsSummary {
+    let done: std::collections::BTreeSet<&str> = records.iter().map(|r| r.id.as_str()).collect();
+    // An error record beside a run record is stale (the case ran later): not errored.
+    let errored = errors
+        .iter()
+        .filter(|e| !done.contains(e.id.as_str()))
+        .count();
     let mut s = RunsSummary {
-        cases: cases.unwrap_or(records.len()).max(records.len()),
+        cases: cases
+            .unwrap_or(records.len() + errored)
+            .max(records.len() + errored),
         done: records.len(),
+        errored,
+        builds: builds_of(records),
         ..RunsSummary::default()
     };
     for r in records {

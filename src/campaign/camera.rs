@@ -89,12 +89,8 @@ impl<'a> Cameras<'a> {
             threads: 1,
             ..RenderOptions::default()
         };
-        let scene_filmer = Filmer::new(
-            scene,
-            Some(robot.clone()),
-            Viewpoint::Fixed(front),
-            options.clone(),
-        );
+        let scene_filmer =
+            Filmer::new(scene, Some(robot.clone()), Viewpoint::Fixed(front), options);
         let wrist_filmer = request.wrist.then(|| {
             Filmer::new(
                 scene,

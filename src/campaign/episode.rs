@@ -106,6 +106,11 @@ pub trait Policy {
     fn cameras(&self) -> Option<CameraRequest> {
         None
     }
+    /// Whether the next [`Policy::act`] looks at the images (a client executing an action
+    /// chunk does not until the chunk is spent); rendering is skipped when it does not.
+    fn needs_images(&self) -> bool {
+        true
+    }
     /// Called once before an episode.
     fn reset(&mut self, scene: &Scene, task: &TaskSpec);
     /// The action at this observation.
@@ -308,8 +313,8 @@ pub fn run_episode(
     };
     for step in 0..horizon {
         let images = match &cameras {
-            Some(cameras) => Some(cameras.capture(&world)?),
-            None => None,
+            Some(cameras) if policy.needs_images() => Some(cameras.capture(&world)?),
+            _ => None,
         };
         let observation = Observation {
             step,

@@ -109,15 +109,17 @@ impl PolicySpec {
                     None => (
                         builtin_weights().map_err(|problem| PolicyBuildError::Weights {
                             origin: "the embedded weights".into(),
-                            problem,
+                            problem: format!("bad policy weights: {problem}"),
                         })?,
                         "the embedded weights".to_string(),
                     ),
                 };
-                Box::new(
-                    LearnedPolicy::new(weights)
-                        .map_err(|problem| PolicyBuildError::Weights { origin, problem })?,
-                )
+                Box::new(LearnedPolicy::new(weights).map_err(|problem| {
+                    PolicyBuildError::Weights {
+                        origin,
+                        problem: format!("bad policy weights: {problem}"),
+                    }
+                })?)
             }
             PolicySpec::OpenPi { host, port } => {
                 Box::new(OpenPiPolicy::connect(host, *port, client.clone())?)
@@ -148,7 +150,7 @@ pub enum PolicyBuildError {
     #[diagnostic(transparent)]
     File(#[from] fsio::FileError),
     /// The weights are not usable.
-    #[error("{origin}: bad policy weights: {problem}")]
+    #[error("{origin}: {problem}")]
     #[diagnostic(
         code(policy::weights),
         help("give a file written by `vlamotor train-policy`")

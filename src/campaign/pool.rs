@@ -403,6 +403,8 @@ pub struct PoolRun {
 }
 
 /// One case's outcome, from a worker.
+// One value per case, moved once through a channel: boxing would buy nothing.
+#[allow(clippy::large_enum_variant)]
 enum Outcome {
     Record(RunRecord, bool),
     Error(ErrorRecord),
@@ -624,10 +626,10 @@ impl Campaign<'_> {
             fsio::write_atomic(&error_path, format!("{text}\n").as_bytes())?;
             Ok::<_, PoolError>(Outcome::Error(error))
         };
-        let scene = match self.pool.scene(case) {
-            Ok(scene) => scene,
-            Err(e) => return errored("scene", None, e.to_string()),
-        };
+        // A scene that does not read or is not its index's case means the pool itself is
+        // broken (or tampered with): that stops the run, unlike a scene that reads but
+        // cannot be simulated.
+        let scene = self.pool.scene(case)?;
         let horizon = self
             .options
             .episode
@@ -856,25 +858,25 @@ mod tests {
             ("SLURM_ARRAY_TASK_COUNT", "3"),
         ]);
         assert_eq!(
-            shard_from_env(&slurm, None),
+            shard_from_env(slurm, None),
             Ok(Shard { index: 2, count: 3 })
         );
         assert_eq!(
-            shard_from_env(&slurm, Some(3)),
+            shard_from_env(slurm, Some(3)),
             Ok(Shard { index: 2, count: 3 })
         );
         assert!(
-            shard_from_env(&slurm, Some(4))
+            shard_from_env(slurm, Some(4))
                 .unwrap_err()
                 .contains("--shard-count")
         );
         let k8s = env(&[("JOB_COMPLETION_INDEX", "0")]);
         assert_eq!(
-            shard_from_env(&k8s, Some(8)),
+            shard_from_env(k8s, Some(8)),
             Ok(Shard { index: 1, count: 8 })
         );
         assert!(
-            shard_from_env(&k8s, None)
+            shard_from_env(k8s, None)
                 .unwrap_err()
                 .contains("completions")
         );

@@ -194,8 +194,8 @@ pub struct ErrorRecord {
     pub policy: String,
     /// Its version.
     pub policy_version: String,
-    /// What went wrong: `policy` (the policy or its server), `simulator` (the scene could
-    /// not be simulated or judged) or `scene` (the scene file does not read).
+    /// What went wrong: `policy` (the policy or its server) or `simulator` (the scene could
+    /// not be simulated, rendered or judged).
     pub kind: String,
     /// The control step it happened at, when an episode was running.
     #[serde(default, skip_serializing_if = "Option::is_none")]

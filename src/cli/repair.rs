@@ -28,7 +28,7 @@ use vlamotor::agent::repair::{
 use vlamotor::agent::summary::{RepairsSummary, RunsSummary, summarize_repairs, summarize_runs};
 use vlamotor::agent::vlm::{AnswerForm, VlmPlanner};
 use vlamotor::campaign::record::{
-    CAMPAIGN_FILE, CampaignInfo, MAX_RECORD_BYTES, RunRecord, read_run_folder,
+    CAMPAIGN_FILE, CampaignInfo, MAX_RECORD_BYTES, RunRecord, read_error_folder, read_run_folder,
 };
 use vlamotor::campaign::trace::EpisodeTrace;
 use vlamotor::fsio;
@@ -482,7 +482,11 @@ pub fn run_report(args: ReportArgs) -> Result<Outcome> {
     let runs = std::fs::read_dir(&args.dir)
         .map_err(|e| miette!("cannot read {}: {e}", args.dir.display()))?
         .flatten()
-        .any(|e| e.file_name().to_string_lossy().ends_with(".run.json"));
+        .any(|e| {
+            let name = e.file_name();
+            let name = name.to_string_lossy();
+            name.ends_with(".run.json") || name.ends_with(".error.json")
+        });
     if !repairs.is_empty() {
         let summary = summarize_repairs(&repairs);
         match args.format {
@@ -505,7 +509,9 @@ pub fn run_report(args: ReportArgs) -> Result<Outcome> {
     let info: Option<CampaignInfo> = fsio::read_text(&args.dir.join(CAMPAIGN_FILE), 1 << 20)
         .ok()
         .and_then(|t| serde_json::from_str(&t).ok());
-    let summary: RunsSummary = summarize_runs(&records, info.as_ref().map(|i| i.pool_cases));
+    let errors = read_error_folder(&args.dir)?;
+    let summary: RunsSummary =
+        summarize_runs(&records, &errors, info.as_ref().map(|i| i.pool_cases));
     match args.format {
         Format::Json => print_json(&summary)?,
         Format::Human => {
@@ -524,6 +530,18 @@ pub fn run_report(args: ReportArgs) -> Result<Outcome> {
             }
             for (failure, n) in &summary.by_failure {
                 outln!("  failed: {failure:<24} {n}");
+            }
+            if summary.builds.len() > 1 {
+                outln!(
+                    "  warning: records of {} builds of vlamotor: {}",
+                    summary.builds.len(),
+                    summary
+                        .builds
+                        .iter()
+                        .map(|(b, n)| format!("{b} × {n}"))
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                );
             }
         }
     }

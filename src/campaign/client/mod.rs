@@ -475,6 +475,94 @@ mod tests {
         assert!(c.validate().is_err());
     }
 
+    /// `f` on an observation of the Panda in its ready pose, TCP pointing down.
+    fn at_ready<T>(f: impl FnOnce(&Observation<'_>) -> T) -> T {
+        let scene = crate::scene::Scene::with_objects(vec![]);
+        let robot = crate::robot::Robot::panda();
+        let world = crate::sim::World::new(&scene, &robot, Default::default()).unwrap();
+        let observation = Observation {
+            step: 0,
+            instruction: "",
+            state: crate::campaign::episode::proprio(&world),
+            scene: &scene,
+            world: &world,
+            images: None,
+        };
+        f(&observation)
+    }
+
+    fn close(a: &[f64], b: &[f64]) -> bool {
+        a.iter().zip(b).all(|(x, y)| (x - y).abs() < 1e-6)
+    }
+
+    #[test]
+    fn delta_actions_in_the_tcp_frame_are_turned_into_the_base_frame() {
+        at_ready(|obs| {
+            let base = ActionConvention::default();
+            let a = base
+                .to_action(&[0.01, 0.0, 0.02, 0.0, 0.0, 0.1, 1.0], obs)
+                .unwrap();
+            assert!(close(&a.delta, &[0.01, 0.0, 0.02, 0.0, 0.0, 0.1]), "{a:?}");
+            // The ready TCP points down: its z is the base's −z, so "forward" along the
+            // tool is down, and a turn about the tool axis is a turn about −z.
+            let tool = ActionConvention {
+                frame: ActionFrame::Tcp,
+                ..base
+            };
+            let a = tool
+                .to_action(&[0.0, 0.0, 0.02, 0.0, 0.0, 0.1, 1.0], obs)
+                .unwrap();
+            assert!(close(&a.delta[..3], &[0.0, 0.0, -0.02]), "{a:?}");
+            assert!((a.delta[5] + 0.1).abs() < 1e-6, "{a:?}");
+            // LIBERO: [-1, 1] scaled to 5 cm and 0.5 rad, gripper -1 open.
+            let libero = ActionConvention {
+                gripper_open: -1,
+                scale: [0.05, 0.5],
+                ..base
+            };
+            let a = libero
+                .to_action(&[1.0, 0.0, 0.0, 0.0, 0.0, 0.2, -1.0], obs)
+                .unwrap();
+            assert!(close(&a.delta, &[0.05, 0.0, 0.0, 0.0, 0.0, 0.1]), "{a:?}");
+            assert_eq!(a.gripper, 1.0);
+            assert!(
+                base.to_action(&[0.0; 6], obs)
+                    .unwrap_err()
+                    .contains("needs 7")
+            );
+            assert!(
+                base.to_action(&[f64::NAN; 7], obs)
+                    .unwrap_err()
+                    .contains("finite")
+            );
+        });
+    }
+
+    #[test]
+    fn joint_targets_become_the_tcp_motion_they_cause() {
+        at_ready(|obs| {
+            let joints = ActionConvention {
+                space: ActionSpace::JointPositions,
+                ..ActionConvention::default()
+            };
+            let mut q: Vec<f64> = obs.world.arm_joints().to_vec();
+            q.push(0.0);
+            let still = joints.to_action(&q, obs).unwrap();
+            assert!(close(&still.delta, &[0.0; 6]), "{still:?}");
+            assert_eq!(still.gripper, 0.0);
+            // Turning the first joint swings the hand about the base's z axis.
+            q[0] += 0.1;
+            let swing = joints.to_action(&q, obs).unwrap();
+            assert!((swing.delta[5] - 0.1).abs() < 1e-6, "{swing:?}");
+            let tcp = obs.world.ee_pose().translation.vector;
+            let radius = tcp.x.hypot(tcp.y);
+            let moved = swing.delta[0].hypot(swing.delta[1]);
+            assert!((moved - 2.0 * radius * 0.05f64.sin()).abs() < 1e-6);
+            q[0] = 100.0;
+            assert!(joints.to_action(&q, obs).unwrap_err().contains("refused"));
+        });
+    }
+
     #[test]
     fn retries_stop_at_errors_that_will_not_go_away() {
         let mut calls = 0;

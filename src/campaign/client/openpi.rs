@@ -278,7 +278,7 @@ impl OpenPiPolicy {
     }
 
     /// The action chunk and latent of a reply.
-    fn read_reply(&self, reply: &Value) -> Result<(Vec<Vec<f64>>, Option<Vec<f32>>), ClientError> {
+    fn read_reply(&self, reply: &Value) -> Result<Chunk, ClientError> {
         let actions = map_get(reply, "actions")
             .ok_or_else(|| self.malformed("the reply has no `actions`"))?;
         let array =
@@ -308,6 +308,9 @@ impl OpenPiPolicy {
     }
 }
 
+/// The actions of a reply's chunk, and its latent when it has one.
+type Chunk = (Vec<Vec<f64>>, Option<Vec<f32>>);
+
 enum Frame {
     Binary(Vec<u8>),
     Text(String),
@@ -326,6 +329,10 @@ impl Policy for OpenPiPolicy {
         let keys = &self.options.keys;
         (keys.image.is_some() || keys.wrist_image.is_some())
             .then(|| self.options.camera(keys.wrist_image.is_some()))
+    }
+
+    fn needs_images(&self) -> bool {
+        self.plan.is_empty()
     }
 
     fn reset(&mut self, _scene: &Scene, task: &TaskSpec) {
