@@ -270,6 +270,13 @@ fn server_errors_are_errored_cases_not_failures_and_are_retried() {
         let _server = Server::openpi(port, &dir.join("error.jsonl"), &["--mode", "error"]);
         let out = test(&pool, &runs, &policy, &[]);
         assert_eq!(out.status.code(), Some(1), "{}", stderr(&out));
+        // Not a terminal: progress comes as plain lines, one for each errored case.
+        let log = stderr(&out);
+        assert!(
+            log.contains("[1/2 cases, ") && log.contains("[2/2 cases, "),
+            "{log}"
+        );
+        assert!(log.contains("pick_up_00000 errored: openpi://"), "{log}");
         let summary = json(&out);
         assert_eq!(summary["errored"], 2);
         assert_eq!(summary["cases"], 0, "no run records for errored cases");

@@ -83,12 +83,10 @@ impl<'a> Cameras<'a> {
     ) -> Result<Cameras<'a>, RenderError> {
         request.validate()?;
         let front = PinholeCamera::view(CameraView::Scene, scene, request.width, request.height)?;
-        // One thread per image: an episode is one of many running side by side, and a
-        // 224 × 224 frame is a few milliseconds on one core.
-        let options = RenderOptions {
-            threads: 1,
-            ..RenderOptions::default()
-        };
+        // Every core on each image (the renderer splits an image into bands): the two
+        // cameras cost very different times, so splitting each image balances better than
+        // giving each camera a core.
+        let options = RenderOptions::default();
         let scene_filmer =
             Filmer::new(scene, Some(robot.clone()), Viewpoint::Fixed(front), options);
         let wrist_filmer = request.wrist.then(|| {

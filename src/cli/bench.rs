@@ -1,6 +1,6 @@
 //! `vlamotor bench ...`: IK and planning benchmarks on problem files, render frame times,
-//! test selection on synthetic latents (`bench_select`) and whole runs in physics
-//! (`bench_run`).
+//! test selection on synthetic latents (`bench_select`), whole runs in physics
+//! (`bench_run`), and policy clients and campaigns (`bench_policy`).
 
 use std::path::{Path, PathBuf};
 
@@ -30,6 +30,10 @@ pub enum BenchCommand {
     Select(super::bench_select::BenchSelectArgs),
     /// Check, ground and simulate a program end to end: wall time per run, real-time factor.
     Run(super::bench_run::BenchRunArgs),
+    /// A policy client's overhead per control step: render, encode, round trip, decode.
+    Client(super::bench_policy::BenchClientArgs),
+    /// Episodes per second over a pool, for each number of parallel workers.
+    Episodes(super::bench_policy::BenchEpisodesArgs),
 }
 
 /// Arguments of `bench ik`.
@@ -198,5 +202,7 @@ pub fn run(command: BenchCommand) -> Result<Outcome> {
         BenchCommand::Render(args) => super::render::bench(args),
         BenchCommand::Select(args) => super::bench_select::run(args),
         BenchCommand::Run(args) => super::bench_run::run(args),
+        BenchCommand::Client(args) => super::bench_policy::run_client(args),
+        BenchCommand::Episodes(args) => super::bench_policy::run_episodes(args),
     }
 }

@@ -1,6 +1,7 @@
 //! Argument definitions shared by all subcommands, and one module per command group.
 
 pub mod bench;
+pub mod bench_policy;
 pub mod bench_run;
 pub mod bench_select;
 pub mod check;

@@ -14,7 +14,7 @@ use clap::{Args, ValueEnum};
 use miette::{Result, miette};
 
 use vlamotor::campaign::client::{
-    ActionConvention, ActionFrame, ActionSpace, ClientOptions, ObsKeys,
+    ActionConvention, ActionFrame, ActionSpace, ClientOptions, ObsKeys, RotationForm,
 };
 use vlamotor::campaign::episode::{EpisodeOptions, Policy};
 use vlamotor::campaign::policies::PolicySpec;
@@ -104,6 +104,10 @@ pub struct PolicyArgs {
     /// Server policies: the frame of delta actions.
     #[arg(long, value_enum, default_value_t = FrameArg::Base)]
     pub action_frame: FrameArg,
+    /// Server policies: how delta actions write the turn, roll/pitch/yaw (Bridge, OpenVLA)
+    /// or a rotation vector (robosuite, LIBERO).
+    #[arg(long, value_enum, default_value_t = RotationArg::Rpy)]
+    pub action_rotation: RotationArg,
     /// Server policies: what an action is, 7-D TCP deltas + gripper, or 7 absolute joint
     /// positions + gripper.
     #[arg(long, value_enum, default_value_t = SpaceArg::DeltaTcp)]
@@ -124,6 +128,15 @@ pub enum FrameArg {
     Base,
     /// The TCP's own axes.
     Tcp,
+}
+
+/// `--action-rotation` values.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum RotationArg {
+    /// Roll, pitch, yaw.
+    Rpy,
+    /// Axis times angle.
+    AxisAngle,
 }
 
 /// `--action-space` values.
@@ -153,6 +166,10 @@ impl PolicyArgs {
                 frame: match self.action_frame {
                     FrameArg::Base => ActionFrame::Base,
                     FrameArg::Tcp => ActionFrame::Tcp,
+                },
+                rotation: match self.action_rotation {
+                    RotationArg::Rpy => RotationForm::Rpy,
+                    RotationArg::AxisAngle => RotationForm::AxisAngle,
                 },
                 gripper_open: self.gripper_open,
                 scale: self.action_scale,

@@ -87,6 +87,10 @@ struct Setup<'a> {
     items: &'a [Item],
     world: &'a World,
     rects: Vec<(u16, Rect)>,
+    /// Bounding spheres (centre relative to the eye, radius) of the solids that straddle
+    /// the camera plane, by item: their screen rectangle is the whole image, so each tile
+    /// tests them against its own frustum instead.
+    straddling: Vec<Option<(Vector3<f64>, f64)>>,
     width: usize,
     eye: Vector3<f64>,
     /// Ray direction of pixel (0, 0)'s centre, and its change per pixel along x and y.
@@ -128,6 +132,7 @@ impl World {
             items: &self.items,
             world: self,
             rects: screen_rects(&self.items, camera),
+            straddling: straddling_spheres(&self.items, camera),
             width,
             eye: camera.eye.coords,
             base,
@@ -262,7 +267,51 @@ fn screen_rects(items: &[Item], camera: &PinholeCamera) -> Vec<(u16, Rect)> {
     out
 }
 
+/// The bounding spheres of the solids whose bounding box straddles the camera plane
+/// (centre relative to the eye), by item; `None` for the others.
+fn straddling_spheres(items: &[Item], camera: &PinholeCamera) -> Vec<Option<(Vector3<f64>, f64)>> {
+    let axis = camera.rotation.matrix().column(2).into_owned();
+    items
+        .iter()
+        .map(|item| {
+            let corners = item.solid.bound_corners().map(|c| c - camera.eye.coords);
+            let behind = corners.iter().filter(|c| c.dot(&axis) <= 1e-6).count();
+            (behind > 0 && behind < 8).then(|| {
+                let centre = corners.iter().sum::<Vector3<f64>>() / 8.0;
+                let radius = corners
+                    .iter()
+                    .map(|c| (c - centre).norm())
+                    .fold(0.0, f64::max);
+                (centre, radius)
+            })
+        })
+        .collect()
+}
+
 impl Setup<'_> {
+    /// Whether a sphere (centre relative to the eye) can show in the pixels `x0..x1` ×
+    /// `y0..y1`: it must not lie wholly outside one of the four planes through the eye and
+    /// the block's edges.
+    fn sphere_meets_block(
+        &self,
+        (centre, radius): (Vector3<f64>, f64),
+        (x0, x1, y0, y1): (usize, usize, usize, usize),
+    ) -> bool {
+        // Rays through the block's corners (pixel edges, half a pixel off the centres).
+        let ray = |x: f64, y: f64| self.base + self.step_x * (x - 0.5) + self.step_y * (y - 0.5);
+        let (x0, x1, y0, y1) = (x0 as f64, x1 as f64, y0 as f64, y1 as f64);
+        let corners = [ray(x0, y0), ray(x1, y0), ray(x1, y1), ray(x0, y1)];
+        let middle: Vector3<f64> = corners.iter().sum();
+        (0..4).all(|k| {
+            let mut normal = corners[k].cross(&corners[(k + 1) % 4]);
+            if normal.dot(&middle) < 0.0 {
+                normal = -normal;
+            }
+            let n = normal.norm();
+            n == 0.0 || normal.dot(&centre) / n >= -radius
+        })
+    }
+
     /// Render one band of tile rows.
     fn band(&self, band: Band) {
         let rows = band.depth.len() / self.width;
@@ -271,11 +320,13 @@ impl Setup<'_> {
             let tx1 = (tx0 + TILE).min(self.width);
             let (ty0, ty1) = (band.y0, band.y0 + rows);
             candidates.clear();
-            candidates.extend(self.rects.iter().copied().filter(|(_, r)| {
+            candidates.extend(self.rects.iter().copied().filter(|(i, r)| {
                 (r.x0 as usize) < tx1
                     && (r.x1 as usize) > tx0
                     && (r.y0 as usize) < ty1
                     && (r.y1 as usize) > ty0
+                    && self.straddling[*i as usize]
+                        .is_none_or(|s| self.sphere_meets_block(s, (tx0, tx1, ty0, ty1)))
             }));
             for y in ty0..ty1 {
                 let row_dir = self.base + self.step_y * y as f64;

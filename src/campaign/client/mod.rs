@@ -227,6 +227,17 @@ pub enum ActionFrame {
     Tcp,
 }
 
+/// How a delta action writes its turn.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum RotationForm {
+    /// Roll, pitch and yaw deltas (Bridge, OpenVLA).
+    #[default]
+    Rpy,
+    /// A rotation vector, axis times angle (robosuite's and LIBERO's controller).
+    AxisAngle,
+}
+
 /// How a policy's raw action maps onto this robot's [`Action`].
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct ActionConvention {
@@ -234,6 +245,8 @@ pub struct ActionConvention {
     pub space: ActionSpace,
     /// The frame of deltas.
     pub frame: ActionFrame,
+    /// How deltas write the turn.
+    pub rotation: RotationForm,
     /// The gripper value that means open: 1 (Bridge, OpenVLA: 0 is closed), 0 (1 is
     /// closed) or −1 (LIBERO: +1 is closed).
     pub gripper_open: i8,
@@ -247,6 +260,7 @@ impl Default for ActionConvention {
         ActionConvention {
             space: ActionSpace::DeltaTcp,
             frame: ActionFrame::Base,
+            rotation: RotationForm::Rpy,
             gripper_open: 1,
             scale: [1.0, 1.0],
         }
@@ -303,11 +317,17 @@ impl ActionConvention {
         let (translation, turn) = match self.space {
             ActionSpace::DeltaTcp => {
                 let t = Vector3::new(raw[0], raw[1], raw[2]) * self.scale[0];
-                let r = UnitQuaternion::from_euler_angles(
+                let (a, b, c) = (
                     raw[3] * self.scale[1],
                     raw[4] * self.scale[1],
                     raw[5] * self.scale[1],
                 );
+                let r = match self.rotation {
+                    RotationForm::Rpy => UnitQuaternion::from_euler_angles(a, b, c),
+                    RotationForm::AxisAngle => {
+                        UnitQuaternion::from_scaled_axis(Vector3::new(a, b, c))
+                    }
+                };
                 match self.frame {
                     ActionFrame::Base => (t, r),
                     // A turn about the TCP's axes is, in the base frame, the same turn
