@@ -9,14 +9,8 @@
 // in every `Result` would only add noise.
 #![allow(clippy::result_large_err)]
 
-/// This vlamotor's version.
-pub const VERSION: &str = env!("CARGO_PKG_VERSION");
-
-/// The build: the commit it was built from (`-dirty` when the tree differed from it), or
-/// `unknown` outside a git checkout. Records carry it, so a folder mixing builds is noticed.
-pub const BUILD_ID: &str = env!("VLAMOTOR_BUILD_ID");
-
 pub mod agent;
+pub mod build_info;
 pub mod campaign;
 pub mod check;
 pub mod diag;

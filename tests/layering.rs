@@ -12,6 +12,7 @@ const LAYERS: &[(&str, u32)] = &[
     ("rng", 0),
     ("fsio", 0),
     ("net", 0),
+    ("build_info", 0),
     ("diag", 0),
     ("scene", 1),
     ("lang", 2),

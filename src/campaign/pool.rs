@@ -618,8 +618,8 @@ impl Campaign<'_> {
                 kind: kind.to_string(),
                 step,
                 reason,
-                vlamotor: crate::VERSION.to_string(),
-                build: crate::BUILD_ID.to_string(),
+                vlamotor: crate::build_info::VERSION.to_string(),
+                build: crate::build_info::BUILD_ID.to_string(),
             };
             self.write_info()?;
             let text = serde_json::to_string_pretty(&error).unwrap_or_default();
@@ -768,7 +768,7 @@ pub struct PoolSummary {
     pub tasks: Vec<TaskTally>,
     /// `task: failure` → cases.
     pub failures: BTreeMap<String, usize>,
-    /// Builds that wrote the records ([`crate::BUILD_ID`]; `unknown` for records that do
+    /// Builds that wrote the records ([`crate::build_info::BUILD_ID`]; `unknown` for records that do
     /// not say) → records. More than one means the folder mixes builds.
     pub builds: BTreeMap<String, usize>,
 }

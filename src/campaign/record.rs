@@ -66,7 +66,7 @@ pub struct RunRecord {
     /// The vlamotor version that wrote the record (absent in older records).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub vlamotor: Option<String>,
-    /// The build that wrote it ([`crate::BUILD_ID`]; absent in older records).
+    /// The build that wrote it ([`crate::build_info::BUILD_ID`]; absent in older records).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub build: Option<String>,
 }
@@ -156,8 +156,8 @@ impl RunRecord {
                 .map(|p| p.map(|v| (v * 1e4).round() / 1e4))
                 .collect(),
             episode: Some(episode_file(id)),
-            vlamotor: Some(crate::VERSION.to_string()),
-            build: Some(crate::BUILD_ID.to_string()),
+            vlamotor: Some(crate::build_info::VERSION.to_string()),
+            build: Some(crate::build_info::BUILD_ID.to_string()),
         }
     }
 

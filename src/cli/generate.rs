@@ -22,6 +22,7 @@ use vlamotor::task::TaskKind;
 
 use super::Format;
 use super::output::{Outcome, outln, print_json};
+use super::progress::Progress;
 
 /// Arguments of `vlamotor generate`.
 #[derive(Debug, Args)]
@@ -156,17 +157,11 @@ pub fn run(args: GenerateArgs) -> Result<Outcome> {
     }
     let mut cases = Vec::with_capacity(request.tasks.len() * request.count);
     let (mut written, mut unchanged) = (0, 0);
-    let bar = indicatif::ProgressBar::new((request.tasks.len() * request.count) as u64);
-    bar.set_style(
-        indicatif::ProgressStyle::with_template(
-            "{bar:40} {pos}/{len} scenes, {elapsed} (eta {eta})",
-        )
-        .map_err(|e| miette!("{e}"))?,
-    );
+    let mut progress = Progress::new((request.tasks.len() * request.count) as u64, "scenes")?;
     for &task in &request.tasks {
         for k in 0..request.count {
-            bar.inc(1);
             let case = generate_case(task, k, request.seed, request.profile)?;
+            progress.step(&case.id, false);
             if write_if_changed(&dir.join(case.file_name()), &case.to_file_bytes())? {
                 written += 1;
             } else {
@@ -175,7 +170,7 @@ pub fn run(args: GenerateArgs) -> Result<Outcome> {
             cases.push(case.entry());
         }
     }
-    bar.finish_and_clear();
+    progress.finish();
     // Files of the replaced pool that the new one does not have would pass for cases.
     let mut removed = 0;
     if let Some(old) = &previous

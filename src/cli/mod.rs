@@ -28,7 +28,12 @@ use clap::{Parser, Subcommand, ValueEnum};
 
 /// Test, select, repair and export for Vision-Language-Action robot policies.
 #[derive(Debug, Parser)]
-#[command(name = "vlamotor", version, about, long_about = None)]
+#[command(
+    name = "vlamotor",
+    version = concat!(env!("CARGO_PKG_VERSION"), " (build ", env!("VLAMOTOR_BUILD_ID"), ")"),
+    about,
+    long_about = None
+)]
 pub struct Cli {
     /// The command to run.
     #[command(subcommand)]

@@ -85,3 +85,16 @@ pub fn print_json<T: serde::Serialize + ?Sized>(value: &T) -> Result<()> {
     outln!("{text}");
     Ok(())
 }
+
+/// A warning when records of more than one vlamotor build lie in one folder (`builds`:
+/// build → records), `None` when they are of one.
+pub fn mixed_builds(builds: &std::collections::BTreeMap<String, usize>) -> Option<String> {
+    (builds.len() > 1).then(|| {
+        let list: Vec<String> = builds.iter().map(|(b, n)| format!("{b} × {n}")).collect();
+        format!(
+            "records of {} builds of vlamotor: {}",
+            builds.len(),
+            list.join(", ")
+        )
+    })
+}

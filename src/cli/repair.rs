@@ -13,7 +13,6 @@ use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 use clap::{Args, ValueEnum};
-use indicatif::{ProgressBar, ProgressStyle};
 use miette::{IntoDiagnostic, Result, miette};
 
 use vlamotor::agent::abstraction::Abstraction;
@@ -35,7 +34,8 @@ use vlamotor::fsio;
 
 use super::Format;
 use super::common::SkillsArgs;
-use super::output::{Outcome, outln, print_json};
+use super::output::{Outcome, mixed_builds, outln, print_json};
+use super::progress::Progress;
 use vlamotor::campaign::pool::{Shard, is_plain_name, parse_shard};
 
 /// Largest `--ids` file read.
@@ -300,19 +300,15 @@ pub fn run(args: RepairArgs) -> Result<Outcome> {
             "the built-in planner has no model to write an abstraction"
         ));
     }
-    let bar = ProgressBar::new(failures.len() as u64);
-    bar.set_style(
-        ProgressStyle::with_template("{bar:40} {pos}/{len} failures, {elapsed} (eta {eta}) {msg}")
-            .into_diagnostic()?,
-    );
+    let mut progress = Progress::new(failures.len() as u64, "failures")?;
     let name = planner.name();
     let mut done = Vec::with_capacity(failures.len());
     let mut resumed = 0;
     for record in &failures {
         if let Some(r) = finished(&args.output, record, &name) {
             resumed += 1;
+            progress.step(&format!("{} resumed", r.id), false);
             done.push(r);
-            bar.inc(1);
             continue;
         }
         let trace = read_trace(&args.runs, record)?;
@@ -349,11 +345,13 @@ pub fn run(args: RepairArgs) -> Result<Outcome> {
             &args.output.join(repair_record_file(&record.id)),
             format!("{text}\n").as_bytes(),
         )?;
-        bar.set_message(format!("{} {}", record.id, out.record.status.as_str()));
+        progress.step(
+            &format!("{} {}", record.id, out.record.status.as_str()),
+            out.record.status == RepairStatus::Errored,
+        );
         done.push(out.record);
-        bar.inc(1);
     }
-    bar.finish_and_clear();
+    progress.finish();
     let summary = summarize_repairs(&done);
     match args.format {
         Format::Json => print_json(&serde_json::json!({
@@ -531,17 +529,8 @@ pub fn run_report(args: ReportArgs) -> Result<Outcome> {
             for (failure, n) in &summary.by_failure {
                 outln!("  failed: {failure:<24} {n}");
             }
-            if summary.builds.len() > 1 {
-                outln!(
-                    "  warning: records of {} builds of vlamotor: {}",
-                    summary.builds.len(),
-                    summary
-                        .builds
-                        .iter()
-                        .map(|(b, n)| format!("{b} × {n}"))
-                        .collect::<Vec<_>>()
-                        .join(", ")
-                );
+            if let Some(warning) = mixed_builds(&summary.builds) {
+                outln!("  warning: {warning}");
             }
         }
     }

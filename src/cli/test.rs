@@ -24,7 +24,7 @@ use vlamotor::campaign::pool::{
 };
 
 use super::Format;
-use super::output::{Outcome, errln, outln, print_json};
+use super::output::{Outcome, errln, mixed_builds, outln, print_json};
 use super::progress::Progress;
 
 /// Arguments of `vlamotor test`.
@@ -323,18 +323,8 @@ fn print_summary(summary: &PoolSummary, output: &std::path::Path) {
             summary.errored
         );
     }
-    if summary.builds.len() > 1 {
-        errln!(
-            "warning: {} holds records of {} builds of vlamotor: {}",
-            output.display(),
-            summary.builds.len(),
-            summary
-                .builds
-                .iter()
-                .map(|(b, n)| format!("{b} × {n}"))
-                .collect::<Vec<_>>()
-                .join(", ")
-        );
+    if let Some(warning) = mixed_builds(&summary.builds) {
+        errln!("warning: {}: {warning}", output.display());
     }
     outln!("records in {}", output.display());
 }

@@ -6,7 +6,6 @@
 use std::path::{Path, PathBuf};
 
 use clap::Args;
-use indicatif::{ProgressBar, ProgressStyle};
 use miette::{IntoDiagnostic, Result, miette};
 use serde_json::json;
 
@@ -24,6 +23,7 @@ use vlamotor::fsio;
 
 use super::Format;
 use super::output::{Outcome, errln, outln, print_json};
+use super::progress::Progress;
 use vlamotor::campaign::policies::read_weights;
 
 /// Arguments of `vlamotor train-policy`.
@@ -92,11 +92,7 @@ pub fn training_log_file(weights: &Path) -> PathBuf {
 /// The expert's successful episodes on `pool`, as training samples.
 fn expert_episodes(pool_dir: &Path) -> Result<(Vec<Vec<Sample>>, usize)> {
     let pool = Pool::open(pool_dir)?;
-    let bar = ProgressBar::new(pool.index.cases.len() as u64);
-    bar.set_style(
-        ProgressStyle::with_template("{bar:40} {pos}/{len} demonstrations, {elapsed} (eta {eta})")
-            .into_diagnostic()?,
-    );
+    let mut progress = Progress::new(pool.index.cases.len() as u64, "demonstrations")?;
     let spec = builtin_spec("training", 10.0, Vec::new(), KeyMap::lerobot());
     let mut episodes = Vec::new();
     for case in &pool.index.cases {
@@ -107,7 +103,7 @@ fn expert_episodes(pool_dir: &Path) -> Result<(Vec<Vec<Sample>>, usize)> {
             &EpisodeOptions::default(),
         )
         .map_err(|e| miette!("case {}: {e}", case.id))?;
-        bar.inc(1);
+        progress.step(&case.id, false);
         // A failed demonstration would teach the failure.
         if !episode.report.success_final {
             continue;
@@ -126,7 +122,7 @@ fn expert_episodes(pool_dir: &Path) -> Result<(Vec<Vec<Sample>>, usize)> {
         };
         episodes.push(samples(&dataset_episode(&source, None, &spec)?)?);
     }
-    bar.finish_and_clear();
+    progress.finish();
     Ok((episodes, pool.index.cases.len()))
 }
 
