@@ -141,6 +141,33 @@ impl Solid {
         }
     }
 
+    /// The largest `n · x` over the solid's points `x` (its support function), for a unit
+    /// `n`: the solid lies wholly on the negative side of the plane `n · x = d` when this
+    /// is below `d`. Exact for every solid here (they are convex).
+    pub fn support(&self, n: Vector3<f64>) -> f64 {
+        match *self {
+            Solid::Box {
+                center,
+                world_to_local,
+                half,
+            } => {
+                let local = world_to_local * n;
+                n.dot(&center) + local.abs().dot(&half)
+            }
+            Solid::Cylinder {
+                center,
+                world_to_local,
+                radius,
+                half_height,
+            } => {
+                let local = world_to_local * n;
+                n.dot(&center) + local.z.abs() * half_height + radius * local.xy().norm()
+            }
+            Solid::Sphere { center, radius } => n.dot(&center) + radius,
+            Solid::Capsule { a, b, radius } => n.dot(&a).max(n.dot(&b)) + radius,
+        }
+    }
+
     /// Eight corners of a box that encloses the solid, for screen-space and light-space
     /// culling (the projection of a convex set lies in the hull of its box's projection).
     pub fn bound_corners(&self) -> [Vector3<f64>; 8] {
@@ -407,6 +434,79 @@ fn intersect_capsule(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_support_function_bounds_every_solid_tightly() {
+        let solids = [
+            Solid::yawed_box(
+                Vector3::new(0.1, 0.2, 0.3),
+                0.7,
+                Vector3::new(0.05, 0.02, 0.1),
+            ),
+            Solid::Cylinder {
+                center: Vector3::new(-0.2, 0.0, 0.1),
+                world_to_local: Matrix3::identity(),
+                radius: 0.03,
+                half_height: 0.06,
+            },
+            Solid::Sphere {
+                center: Vector3::new(0.0, 0.4, 0.0),
+                radius: 0.04,
+            },
+            Solid::Capsule {
+                a: Vector3::new(0.0, 0.0, 0.0),
+                b: Vector3::new(0.1, -0.1, 0.2),
+                radius: 0.02,
+            },
+        ];
+        for (k, solid) in solids.iter().enumerate() {
+            for d in [
+                Vector3::new(1.0, 0.0, 0.0),
+                Vector3::new(0.3, -0.8, 0.5),
+                Vector3::new(-0.2, 0.1, -1.0),
+            ] {
+                let n = d.normalize();
+                let h = solid.support(n);
+                let origin = n * 10.0;
+                let (u, v) = {
+                    let helper = if n.x.abs() < 0.9 {
+                        Vector3::x()
+                    } else {
+                        Vector3::y()
+                    };
+                    let u = n.cross(&helper).normalize();
+                    (u, n.cross(&u))
+                };
+                // Rays parallel to −n over a grid: the highest hit along n approaches the
+                // support. A coarse pass finds where, a fine one around it measures it.
+                let scan = |centre: (f64, f64), half: i32, step: f64| {
+                    let mut best = (f64::NEG_INFINITY, centre);
+                    for i in -half..=half {
+                        for j in -half..=half {
+                            let a = centre.0 + f64::from(i) * step;
+                            let b = centre.1 + f64::from(j) * step;
+                            let o = origin + u * a + v * b;
+                            let ray = Ray { origin: o, dir: -n };
+                            if let Some(hit) = solid.intersect(&ray, f64::INFINITY) {
+                                let height = (o - n * hit.t).dot(&n);
+                                if height > best.0 {
+                                    best = (height, (a, b));
+                                }
+                            }
+                        }
+                    }
+                    best
+                };
+                let (_, at) = scan((0.0, 0.0), 60, 0.01);
+                let (best, _) = scan(at, 40, 0.0005);
+                assert!(
+                    h >= best - 1e-9,
+                    "solid {k}: support {h} below a hit {best}"
+                );
+                assert!(h - best < 1e-3, "solid {k}: support {h} far above {best}");
+            }
+        }
+    }
 
     fn ray(o: [f64; 3], d: [f64; 3]) -> Ray {
         Ray {

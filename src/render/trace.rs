@@ -87,10 +87,6 @@ struct Setup<'a> {
     items: &'a [Item],
     world: &'a World,
     rects: Vec<(u16, Rect)>,
-    /// Bounding spheres (centre relative to the eye, radius) of the solids that straddle
-    /// the camera plane, by item: their screen rectangle is the whole image, so each tile
-    /// tests them against its own frustum instead.
-    straddling: Vec<Option<(Vector3<f64>, f64)>>,
     width: usize,
     eye: Vector3<f64>,
     /// Ray direction of pixel (0, 0)'s centre, and its change per pixel along x and y.
@@ -132,7 +128,6 @@ impl World {
             items: &self.items,
             world: self,
             rects: screen_rects(&self.items, camera),
-            straddling: straddling_spheres(&self.items, camera),
             width,
             eye: camera.eye.coords,
             base,
@@ -267,48 +262,33 @@ fn screen_rects(items: &[Item], camera: &PinholeCamera) -> Vec<(u16, Rect)> {
     out
 }
 
-/// The bounding spheres of the solids whose bounding box straddles the camera plane
-/// (centre relative to the eye), by item; `None` for the others.
-fn straddling_spheres(items: &[Item], camera: &PinholeCamera) -> Vec<Option<(Vector3<f64>, f64)>> {
-    let axis = camera.rotation.matrix().column(2).into_owned();
-    items
-        .iter()
-        .map(|item| {
-            let corners = item.solid.bound_corners().map(|c| c - camera.eye.coords);
-            let behind = corners.iter().filter(|c| c.dot(&axis) <= 1e-6).count();
-            (behind > 0 && behind < 8).then(|| {
-                let centre = corners.iter().sum::<Vector3<f64>>() / 8.0;
-                let radius = corners
-                    .iter()
-                    .map(|c| (c - centre).norm())
-                    .fold(0.0, f64::max);
-                (centre, radius)
-            })
-        })
-        .collect()
-}
-
 impl Setup<'_> {
-    /// Whether a sphere (centre relative to the eye) can show in the pixels `x0..x1` ×
-    /// `y0..y1`: it must not lie wholly outside one of the four planes through the eye and
-    /// the block's edges.
-    fn sphere_meets_block(
+    /// The four planes through the eye and the edges of the pixels `x0..x1` × `y0..y1`,
+    /// as inward unit normals and offsets: a solid shows in the block only if, for each,
+    /// its support along the normal reaches the offset.
+    fn block_planes(
         &self,
-        (centre, radius): (Vector3<f64>, f64),
         (x0, x1, y0, y1): (usize, usize, usize, usize),
-    ) -> bool {
+    ) -> [(Vector3<f64>, f64); 4] {
         // Rays through the block's corners (pixel edges, half a pixel off the centres).
         let ray = |x: f64, y: f64| self.base + self.step_x * (x - 0.5) + self.step_y * (y - 0.5);
         let (x0, x1, y0, y1) = (x0 as f64, x1 as f64, y0 as f64, y1 as f64);
         let corners = [ray(x0, y0), ray(x1, y0), ray(x1, y1), ray(x0, y1)];
         let middle: Vector3<f64> = corners.iter().sum();
-        (0..4).all(|k| {
-            let mut normal = corners[k].cross(&corners[(k + 1) % 4]);
-            if normal.dot(&middle) < 0.0 {
-                normal = -normal;
-            }
+        std::array::from_fn(|k| {
+            let normal = corners[k].cross(&corners[(k + 1) % 4]);
             let n = normal.norm();
-            n == 0.0 || normal.dot(&centre) / n >= -radius
+            if n == 0.0 {
+                // A degenerate block culls nothing.
+                return (Vector3::zeros(), f64::NEG_INFINITY);
+            }
+            // Inward: towards the block's middle ray.
+            let inward = if normal.dot(&middle) < 0.0 {
+                -normal
+            } else {
+                normal
+            } / n;
+            (inward, inward.dot(&self.eye))
         })
     }
 
@@ -319,14 +299,20 @@ impl Setup<'_> {
         for tx0 in (0..self.width).step_by(TILE) {
             let tx1 = (tx0 + TILE).min(self.width);
             let (ty0, ty1) = (band.y0, band.y0 + rows);
+            let planes = self.block_planes((tx0, tx1, ty0, ty1));
             candidates.clear();
             candidates.extend(self.rects.iter().copied().filter(|(i, r)| {
                 (r.x0 as usize) < tx1
                     && (r.x1 as usize) > tx0
                     && (r.y0 as usize) < ty1
                     && (r.y1 as usize) > ty0
-                    && self.straddling[*i as usize]
-                        .is_none_or(|s| self.sphere_meets_block(s, (tx0, tx1, ty0, ty1)))
+                    // The rectangle bounds the solid's box; the block's frustum tests the
+                    // solid itself (tighter for slanted capsules and cylinders, and the
+                    // only test for solids straddling the camera plane, whose rectangle is
+                    // the whole image).
+                    && planes
+                        .iter()
+                        .all(|(n, d)| self.items[*i as usize].solid.support(*n) >= *d)
             }));
             for y in ty0..ty1 {
                 let row_dir = self.base + self.step_y * y as f64;
