@@ -264,3 +264,83 @@ fn explain_every_code() {
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("out-of-range"));
 }
+
+#[test]
+fn explain_every_runtime_error_signal() {
+    let list = stdout(&vlamotor(&["explain"]));
+    for kind in vlamotor::exec::ErrorKind::ALL {
+        let o = vlamotor(&["explain", kind.as_str()]);
+        assert!(o.status.success(), "{kind}");
+        let text = stdout(&o);
+        assert!(text.starts_with(kind.as_str()), "{text}");
+        assert!(text.contains("runtime error signal"), "{text}");
+        assert!(
+            list.contains(kind.as_str()),
+            "`explain` does not list {kind}"
+        );
+    }
+    let o = vlamotor(&["explain", "grasp-mised"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("grasp-missed"));
+}
+
+#[test]
+fn skills_say_what_covers_means() {
+    // The flagship put_on repair uses `change_gripper_width`, which covers only pick_up:
+    // the listing must say why that is right, in both renderings.
+    let human = stdout(&vlamotor(&["skills"]));
+    let line = human
+        .lines()
+        .skip_while(|l| !l.starts_with("change_gripper_width"))
+        .nth(1)
+        .unwrap_or_default()
+        .to_string();
+    assert!(line.contains("covers pick_up (so every task)"), "{line}");
+    let words = human.split_whitespace().collect::<Vec<_>>().join(" ");
+    assert!(words.contains("begins by picking its object up"), "{human}");
+    let o = vlamotor(&["skills", "--format", "json"]);
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert!(
+        v["covers_doc"]
+            .as_str()
+            .is_some_and(|d| d.contains("not-applicable")),
+        "{v:#}"
+    );
+    for skill in v["skills"].as_array().unwrap() {
+        let applies: Vec<&str> = skill["applies_to"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .filter_map(|t| t.as_str())
+            .collect();
+        let covers: Vec<&str> = skill["covers"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .filter_map(|t| t.as_str())
+            .collect();
+        // What a skill covers it applies to; pick_up (or all) means every task.
+        for c in &covers {
+            assert!(*c == "all" || applies.contains(c), "{skill:#}");
+        }
+        if covers.contains(&"pick_up") || covers.contains(&"all") {
+            assert_eq!(
+                applies,
+                ["pick_up", "move_to", "put_on", "put_into"],
+                "{skill:#}"
+            );
+        }
+    }
+    let cgw = v["skills"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|s| s["name"] == "change_gripper_width")
+        .unwrap();
+    assert!(
+        cgw["applies_to"]
+            .as_array()
+            .unwrap()
+            .contains(&serde_json::json!("put_on"))
+    );
+}

@@ -102,6 +102,18 @@ fn ok_cases_check_and_round_trip() {
     });
 }
 
+/// The re-prompt goes to a model, which writes programs and cannot pass command-line
+/// flags: advice in flags (`--holding`, `--strict`) belongs to `operator_help`.
+fn assert_no_flags(prompt: &str) {
+    let flag = prompt.match_indices("--").find(|(at, _)| {
+        prompt[at + 2..]
+            .chars()
+            .next()
+            .is_some_and(|c| c.is_ascii_lowercase())
+    });
+    assert!(flag.is_none(), "the re-prompt mentions a flag:\n{prompt}");
+}
+
 fn render(report: &CheckReport, source: Source<'_>) -> String {
     let human = render_human(
         &report.diagnostics,
@@ -113,6 +125,7 @@ fn render(report: &CheckReport, source: Source<'_>) -> String {
     );
     let json = serde_json::to_string_pretty(&report.to_json(Some(source))).unwrap();
     let prompt = render_prompt(&report.diagnostics, Some(source));
+    assert_no_flags(&prompt);
     format!("{human}\n--- json\n{json}\n--- prompt\n{prompt}")
 }
 
@@ -153,6 +166,16 @@ fn vlm_cases_snapshot() {
             strict: false,
         };
         let verdict = vlm_check(&raw, &registry, &options);
+        // Under `--strict` the lenient repairs become errors, whose help reaches the model.
+        let strict = vlm_check(
+            &raw,
+            &registry,
+            &VlmOptions {
+                strict: true,
+                ..options
+            },
+        );
+        assert_no_flags(&render_prompt(&strict.report.diagnostics, None));
         let form = format!("form: {:?}\n", verdict.form);
         insta::assert_snapshot!(
             form + &render(
@@ -164,4 +187,38 @@ fn vlm_cases_snapshot() {
             )
         );
     });
+}
+
+#[test]
+fn prompts_speak_the_models_terms_and_people_still_get_the_flag() {
+    let registry = Registry::builtin();
+    let scene = scene();
+    let text = "release_object()\n";
+    for holding in [None, Some("ghost_can")] {
+        let options = CheckOptions {
+            scene: Some(&scene),
+            holding,
+            ..CheckOptions::default()
+        };
+        let report = vlamotor::check::check_text(text, Form::Dsl, &registry, &options);
+        let source = Source {
+            name: "p.repair",
+            text,
+        };
+        let prompt = render_prompt(&report.diagnostics, Some(source));
+        assert_no_flags(&prompt);
+        let human = render_human(&report.diagnostics, Some(source), HumanOptions::default());
+        assert!(human.contains("--holding"), "{human}");
+        let json = serde_json::to_value(report.to_json(Some(source))).unwrap();
+        assert!(
+            json["diagnostics"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .any(|d| d["operator_help"]
+                    .as_str()
+                    .is_some_and(|h| h.contains("--holding"))),
+            "{json:#}"
+        );
+    }
 }

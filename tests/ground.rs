@@ -144,6 +144,8 @@ fn failures_come_back_as_error_signals() {
         e.message
     );
     assert!(e.message.contains("6.6 cm wide"), "{}", e.message);
+    // The opening as it was when the fingers came down, not after they closed.
+    assert!(e.message.contains("open 4.0 cm"), "{}", e.message);
     // A target out of reach has no IK solution.
     let t = ground(
         "adjust_end_effector_pose(dx: 20 cm, dz: 20 cm)\nadjust_end_effector_pose(dx: 20 cm)\nadjust_end_effector_pose(dx: 20 cm)\nadjust_end_effector_pose(dx: 20 cm)\n",

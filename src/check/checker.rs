@@ -138,9 +138,10 @@ pub fn check_program(
         checker.diagnostics.push(
             Diagnostic::new(
                 Code::UnknownObject,
-                format!("--holding `{h}` is not an object of the scene"),
+                format!("the object held at the start, `{h}`, is not an object of the scene"),
             )
-            .suggest(did_you_mean(h, objs.iter().map(String::as_str))),
+            .suggest(did_you_mean(h, objs.iter().map(String::as_str)))
+            .operator_help("`--holding` names the object held at the start"),
         );
     }
     let mut steps = Vec::new();
@@ -449,13 +450,19 @@ impl Checker<'_> {
                     Some((n, skill)) => format!("step {n} (`{skill}`)"),
                     None => "the start state".to_string(),
                 };
+                // `--holding` changes the start state only: no help once a step has released.
+                let not_holding =
+                    matches!(unmet, Unmet::NotHolding(_)) && state.hand_changed_by.is_none();
                 let (message, help) = match unmet {
                     Unmet::HandNotEmpty(held) => (
                         format!("{call} needs an empty hand, but {by} left it holding `{held}`"),
                         "release first: `release_object()`".to_string(),
                     ),
                     Unmet::NotHolding(wanted) => {
-                        let what = wanted.map_or("something".to_string(), |w| format!("`{w}`"));
+                        let what = wanted
+                            .as_ref()
+                            .map_or("something".to_string(), |w| format!("`{w}`"));
+                        let it = wanted.map_or("the object".to_string(), |w| format!("`{w}`"));
                         let grasp = self.grasping_skill();
                         let since = if state.hand_changed_by.is_some() {
                             format!("and {by} released it")
@@ -464,9 +471,13 @@ impl Checker<'_> {
                         };
                         (
                             format!("{call} needs the hand to hold {what}, {since}"),
+                            // The program's author can only add steps: the start
+                            // state is the operator's to change (`operator_help`).
                             match grasp {
-                                Some(g) => format!("grasp first, e.g. `{g}(...)`, or pass --holding OBJECT if the hand already holds it"),
-                                None => "grasp first, or pass --holding OBJECT if the hand already holds it".to_string(),
+                                Some(g) => format!(
+                                    "add a step before it that grasps {it}, e.g. `{g}(...)`"
+                                ),
+                                None => format!("add a step before it that grasps {it}"),
                             },
                         )
                     }
@@ -479,26 +490,33 @@ impl Checker<'_> {
                         format!("add `relocalize_object({x})` before it"),
                     ),
                 };
-                self.diagnostics.push(
-                    Diagnostic::new(Code::Precondition, message)
-                        .at_opt(
-                            step.skill
-                                .location
-                                .clone()
-                                .or_else(|| step.location.clone()),
-                        )
-                        .expected(match (&atom.arg, bind_atom(atom, &bind)) {
-                            (AtomArg::Param(_), Some(o)) => {
-                                format!("{}({o})", atom.predicate.as_str())
-                            }
-                            _ => atom.to_string(),
-                        })
-                        .found(match &state.hand {
-                            Hand::Empty => "hand_empty".to_string(),
-                            Hand::Holding(x) => format!("holding({x})"),
-                        })
-                        .help(help),
-                );
+                let diagnostic = Diagnostic::new(Code::Precondition, message)
+                    .at_opt(
+                        step.skill
+                            .location
+                            .clone()
+                            .or_else(|| step.location.clone()),
+                    )
+                    .expected(match (&atom.arg, bind_atom(atom, &bind)) {
+                        (AtomArg::Param(_), Some(o)) => {
+                            format!("{}({o})", atom.predicate.as_str())
+                        }
+                        _ => atom.to_string(),
+                    })
+                    .found(match &state.hand {
+                        Hand::Empty => "hand_empty".to_string(),
+                        Hand::Holding(x) => format!("holding({x})"),
+                    })
+                    .help(help);
+                let diagnostic = if not_holding {
+                    diagnostic.operator_help(
+                        "if the hand already holds the object when the program starts, \
+                         check with `--holding OBJECT`",
+                    )
+                } else {
+                    diagnostic
+                };
+                self.diagnostics.push(diagnostic);
             }
         }
         for atom in &def.ensures {

@@ -73,7 +73,10 @@ pub fn vlm_check(raw: &str, registry: &Registry, options: &VlmOptions<'_>) -> Vl
                 .at_opt(location)
                 .found(fix.kind.as_str().to_string());
             if options.strict {
-                d = d.help("--strict: the answer must be the program only, in valid JSON or DSL");
+                // The help goes into the re-prompt, where a flag means nothing.
+                d = d
+                    .help("answer with the program only, as valid JSON or Repair lines")
+                    .operator_help("`--strict` makes every lenient repair an error");
             }
             d
         })

@@ -7,8 +7,10 @@ use miette::{Result, miette};
 use serde_json::json;
 
 use vlamotor::check::schema::{Profile, program_schema};
-use vlamotor::diag::Code;
-use vlamotor::skills::Registry;
+use vlamotor::diag::{Code, ErrorKind};
+use vlamotor::skills::def::COVERS_DOC;
+use vlamotor::skills::{Covers, Registry};
+use vlamotor::task::TaskKind;
 
 use super::Format;
 use super::common::{SkillsArgs, load_scene};
@@ -33,12 +35,14 @@ pub fn list(args: SkillsListArgs) -> Result<Outcome> {
             for def in registry.iter() {
                 outln!("{}", def.signature());
                 outln!(
-                    "    {} · covers {} · {}",
+                    "    {} · covers {}{} · {}",
                     def.category.as_str(),
                     def.covers.names().join(", "),
+                    implied_tasks(&def.covers),
                     def.summary()
                 );
             }
+            outln!("\n{}", textwrap(COVERS_DOC, 90));
         }
     }
     Ok(if errors {
@@ -48,7 +52,23 @@ pub fn list(args: SkillsListArgs) -> Result<Outcome> {
     })
 }
 
-/// The registry as JSON: name, category, parameters (types, units, ranges, defaults), covers, doc.
+/// The tasks a `covers` list implies beyond its own names, for the human listing: `covers
+/// pick_up` reads ` (so every task)`, `covers pick_up, move_to` the same; nothing when the
+/// list already says everything.
+fn implied_tasks(covers: &Covers) -> &'static str {
+    let named = match covers {
+        Covers::All => return "",
+        Covers::Tasks(t) => t.len(),
+    };
+    if covers.applicable_tasks().len() == TaskKind::ALL.len() && named < TaskKind::ALL.len() {
+        " (so every task)"
+    } else {
+        ""
+    }
+}
+
+/// The registry as JSON: name, category, parameters (types, units, ranges, defaults), covers
+/// and the tasks it implies (`applies_to`), doc; `covers_doc` says what covers means.
 fn registry_json(registry: &Registry) -> serde_json::Value {
     let skills: Vec<_> = registry
         .iter()
@@ -73,6 +93,12 @@ fn registry_json(registry: &Registry) -> serde_json::Value {
                 "category": def.category.as_str(),
                 "parameters": params,
                 "covers": def.covers.names(),
+                "applies_to": def
+                    .covers
+                    .applicable_tasks()
+                    .iter()
+                    .map(|t| t.as_str())
+                    .collect::<Vec<_>>(),
                 "requires": def.requires.iter().map(|a| a.to_string()).collect::<Vec<_>>(),
                 "ensures": def.ensures.iter().map(|a| a.to_string()).collect::<Vec<_>>(),
                 "doc": def.doc,
@@ -80,7 +106,7 @@ fn registry_json(registry: &Registry) -> serde_json::Value {
             })
         })
         .collect();
-    json!({"skills": skills})
+    json!({"skills": skills, "covers_doc": COVERS_DOC})
 }
 
 /// Schema profiles on the command line.
@@ -128,36 +154,47 @@ pub fn schema(args: SchemaArgs) -> Result<Outcome> {
 /// Arguments of `vlamotor explain`.
 #[derive(Debug, Args)]
 pub struct ExplainArgs {
-    /// A diagnostic code such as `out-of-range`; omit to list them all.
+    /// A diagnostic code such as `out-of-range`, or a runtime error signal such as
+    /// `grasp-missed`; omit to list them all.
     pub code: Option<String>,
 }
 
 /// Run `vlamotor explain`.
 pub fn explain(args: ExplainArgs) -> Result<Outcome> {
+    let first_sentence = |text: &'static str| text.split(". ").next().unwrap_or("");
     match args.code {
         None => {
+            outln!("Diagnostic codes (check, vlm-check):");
             for code in Code::ALL {
-                outln!(
-                    "{:20} {}",
-                    code.as_str(),
-                    code.explain().split(". ").next().unwrap_or("")
-                );
+                outln!("  {:22} {}", code.as_str(), first_sentence(code.explain()));
+            }
+            outln!("\nRuntime error signals (run, test, repair):");
+            for kind in ErrorKind::ALL {
+                // Every paragraph opens with "A runtime error signal:"; the list says so once.
+                let text = first_sentence(kind.explain());
+                let text = text
+                    .strip_prefix("A runtime error signal: ")
+                    .unwrap_or(text);
+                outln!("  {:22} {}", kind.as_str(), text);
             }
         }
         Some(text) => {
-            let code: Code = text.parse().map_err(|_| {
-                let names: Vec<&str> = Code::ALL.iter().map(|c| c.as_str()).collect();
-                let hint = vlamotor::diag::did_you_mean(&text, names.iter().copied());
+            let paragraph = vlamotor::diag::explain(&text).ok_or_else(|| {
+                let names = Code::ALL
+                    .iter()
+                    .map(|c| c.as_str())
+                    .chain(ErrorKind::ALL.iter().map(|k| k.as_str()));
+                let hint = vlamotor::diag::did_you_mean(&text, names);
                 miette!(
                     help = if hint.is_empty() {
-                        "`vlamotor explain` lists every code".to_string()
+                        "`vlamotor explain` lists every code and error signal".to_string()
                     } else {
                         format!("did you mean `{}`?", hint.join("`, `"))
                     },
-                    "`{text}` is not a diagnostic code"
+                    "`{text}` is neither a diagnostic code nor a runtime error signal"
                 )
             })?;
-            outln!("{}\n\n{}", code.as_str(), textwrap(code.explain(), 90));
+            outln!("{}\n\n{}", text, textwrap(paragraph, 90));
         }
     }
     Ok(Outcome::Ok)

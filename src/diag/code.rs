@@ -199,6 +199,146 @@ impl Serialize for Code {
     }
 }
 
+/// What went wrong at run time: the kind of a run's error signal (`vlamotor run`, the
+/// repair loop). Defined here, beside the diagnostic codes, so that every stable spelling
+/// and its `explain` paragraph live in one place; `exec::feedback` re-exports it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ErrorKind {
+    /// No joint configuration reaches a target pose.
+    IkUnreachable,
+    /// No collision-free motion was found.
+    NoPath,
+    /// The arm would hit (or hit) something.
+    Collision,
+    /// The fingers closed without holding the object.
+    GraspMissed,
+    /// The object slid in the grasp.
+    GraspSlipped,
+    /// The object fell out of the gripper.
+    ObjectDropped,
+    /// The object was released away from the target region.
+    PlacementMisaligned,
+    /// The task's success checker is not satisfied at the end.
+    TaskNotMet,
+    /// A step needs something the world does not offer (an object to place while holding nothing…).
+    InvalidState,
+}
+
+impl ErrorKind {
+    /// Every kind, in documentation order.
+    pub const ALL: [ErrorKind; 9] = [
+        ErrorKind::IkUnreachable,
+        ErrorKind::NoPath,
+        ErrorKind::Collision,
+        ErrorKind::GraspMissed,
+        ErrorKind::GraspSlipped,
+        ErrorKind::ObjectDropped,
+        ErrorKind::PlacementMisaligned,
+        ErrorKind::TaskNotMet,
+        ErrorKind::InvalidState,
+    ];
+
+    /// The stable spelling.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            ErrorKind::IkUnreachable => "ik-unreachable",
+            ErrorKind::NoPath => "no-path",
+            ErrorKind::Collision => "collision",
+            ErrorKind::GraspMissed => "grasp-missed",
+            ErrorKind::GraspSlipped => "grasp-slipped",
+            ErrorKind::ObjectDropped => "object-dropped",
+            ErrorKind::PlacementMisaligned => "placement-misaligned",
+            ErrorKind::TaskNotMet => "task-not-met",
+            ErrorKind::InvalidState => "invalid-state",
+        }
+    }
+
+    /// One paragraph for `vlamotor explain KIND`.
+    pub fn explain(self) -> &'static str {
+        match self {
+            ErrorKind::IkUnreachable => {
+                "A runtime error signal: no joint configuration of the arm reaches a pose a step asks for. \
+                 The closed-form solver's branches and seeded restarts were all tried; the message gives \
+                 the residual. The target is out of reach or needs an impossible wrist orientation: move it \
+                 closer, make offsets and clearances smaller, or approach from another side."
+            }
+            ErrorKind::NoPath => {
+                "A runtime error signal: the motion planner found no collision-free motion to a reachable \
+                 pose. A straight Cartesian line and then RRT-Connect were tried within their budget. Something blocks every way there, often the held object or a neighbour: add \
+                 a waypoint, raise the clearance, or approach from another side."
+            }
+            ErrorKind::Collision => {
+                "A runtime error signal: a link of the arm other than the fingers touched an object, or \
+                 planning found that the motion would. Fingers may touch what they grasp, and a held \
+                 object may touch its target. Raise the clearance of the approach or pre-place, or add a \
+                 waypoint around the obstacle."
+            }
+            ErrorKind::GraspMissed => {
+                "A runtime error signal: the fingers closed but do not hold the object with both pads. \
+                 The message says why: the gripper was opened narrower than the object (the fingers \
+                 landed on it), the fingers closed on nothing or beside it, or only one finger touches it. \
+                 The hand holds nothing afterwards. Open the gripper wider than the object, recenter the \
+                 grasp point, or relocalize the object first."
+            }
+            ErrorKind::GraspSlipped => {
+                "A runtime error signal: the held object slid in the grasp. It moved more than 1 cm \
+                 against the hand while being carried, so it is no longer where the hand holds it. Grasp lower or \
+                 more centrally, stabilize the grasp before moving, or move more slowly."
+            }
+            ErrorKind::ObjectDropped => {
+                "A runtime error signal: the object fell out of the gripper. It left the fingers while \
+                 the hand carried it and is more than 3 cm from where it should be; the hand holds nothing \
+                 afterwards. Grasp it \
+                 again where it lies (relocalize it first), lower and more centrally."
+            }
+            ErrorKind::PlacementMisaligned => {
+                "A runtime error signal: the object was put down away from the target. Every step ran \
+                 and the object was released, but it rests off the plate, outside the basket or not near \
+                 the target; the state deviation's target offset says by how much in x, y and z. Correct the place offset \
+                 by that amount. A program that never grasps the object reports task-not-met instead."
+            }
+            ErrorKind::TaskNotMet => {
+                "A runtime error signal: every step ran, but the task is not done at the end. The message \
+                 lists the success checker's predicates that fail (for example `grasped` or `lifted` for \
+                 pick_up, or a put_on whose object was never picked up). Add the steps the task still needs."
+            }
+            ErrorKind::InvalidState => {
+                "A runtime error signal: a step asks for something the world does not offer. Examples: \
+                 an object that is not there, a pose that cannot be computed, or a skill that expands too \
+                 deeply. The message names the step's problem; check the objects and \
+                 the order of the steps."
+            }
+        }
+    }
+}
+
+impl fmt::Display for ErrorKind {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+impl FromStr for ErrorKind {
+    type Err = UnknownCode;
+
+    fn from_str(s: &str) -> Result<ErrorKind, UnknownCode> {
+        ErrorKind::ALL
+            .into_iter()
+            .find(|k| k.as_str() == s)
+            .ok_or_else(|| UnknownCode(s.to_string()))
+    }
+}
+
+/// The paragraph `vlamotor explain NAME` prints: for a diagnostic code or a runtime error
+/// signal's kind (the two sets of spellings do not overlap).
+pub fn explain(name: &str) -> Option<&'static str> {
+    name.parse::<Code>()
+        .map(Code::explain)
+        .or_else(|_| name.parse::<ErrorKind>().map(ErrorKind::explain))
+        .ok()
+}
+
 /// The text is not a diagnostic code.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 #[error("`{0}` is not a diagnostic code")]
@@ -226,6 +366,22 @@ mod tests {
             assert!(seen.insert(code.as_str()));
             assert_eq!(code.as_str().parse::<Code>(), Ok(code));
             assert!(code.explain().len() > 80);
+            assert_eq!(explain(code.as_str()), Some(code.explain()));
         }
+        for kind in ErrorKind::ALL {
+            assert!(
+                seen.insert(kind.as_str()),
+                "{kind} is also a diagnostic code"
+            );
+            assert_eq!(kind.as_str().parse::<ErrorKind>(), Ok(kind));
+            assert!(kind.explain().len() > 80);
+            assert_eq!(explain(kind.as_str()), Some(kind.explain()));
+            // The serialised spelling (run reports, repair records) is the explained one.
+            assert_eq!(
+                serde_json::to_value(kind).ok(),
+                Some(serde_json::Value::from(kind.as_str()))
+            );
+        }
+        assert_eq!(explain("no-such-code"), None);
     }
 }

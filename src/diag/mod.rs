@@ -9,7 +9,7 @@ mod code;
 pub mod render;
 mod suggest;
 
-pub use code::Code;
+pub use code::{Code, ErrorKind, UnknownCode, explain};
 pub use suggest::{did_you_mean, edit_distance};
 
 use serde::Serialize;
@@ -89,8 +89,13 @@ pub struct Diagnostic {
     pub found: Option<String>,
     /// Ranked replacements, best first ("did you mean").
     pub suggestions: Vec<String>,
-    /// What to do about it.
+    /// What to do about it, in the terms of whoever wrote the program (a person or a
+    /// model): edits to the program, never command-line flags, because the re-prompt
+    /// passes it to a model that can only rewrite its answer.
     pub help: Option<String>,
+    /// What the person or pipeline running vlamotor can do instead (a flag to pass, an
+    /// option to change). Shown to people and tools; the re-prompt leaves it out.
+    pub operator_help: Option<String>,
 }
 
 impl Diagnostic {
@@ -105,6 +110,7 @@ impl Diagnostic {
             found: None,
             suggestions: Vec::new(),
             help: None,
+            operator_help: None,
         }
     }
 
@@ -135,6 +141,12 @@ impl Diagnostic {
     /// Set the help line.
     pub fn help(mut self, help: impl Into<String>) -> Diagnostic {
         self.help = Some(help.into());
+        self
+    }
+
+    /// Set the advice for whoever runs vlamotor (see [`Diagnostic::operator_help`]).
+    pub fn operator_help(mut self, help: impl Into<String>) -> Diagnostic {
+        self.operator_help = Some(help.into());
         self
     }
 

@@ -37,8 +37,11 @@ pub struct JsonDiagnostic {
     pub found: Option<String>,
     /// Ranked suggestions.
     pub suggestions: Vec<String>,
-    /// What to do.
+    /// What to do, in the program author's terms.
     pub help: Option<String>,
+    /// What whoever runs vlamotor can do instead (a flag); absent when there is nothing.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub operator_help: Option<String>,
 }
 
 /// Convert one diagnostic to its JSON shape, resolving spans to line/column in `source`.
@@ -62,6 +65,7 @@ pub fn to_json(diagnostic: &Diagnostic, source: Option<Source<'_>>) -> JsonDiagn
         found: diagnostic.found.clone(),
         suggestions: diagnostic.suggestions.clone(),
         help: diagnostic.help.clone(),
+        operator_help: diagnostic.operator_help.clone(),
     }
 }
 
@@ -138,6 +142,12 @@ fn to_miette(diagnostic: &Diagnostic, source: Option<Source<'_>>) -> miette::Rep
             None => format!("did you mean one of {list}?"),
         });
     }
+    // People see both helps: the edit to the program and, after it, the flag.
+    help = match (help, &diagnostic.operator_help) {
+        (Some(h), Some(o)) => Some(format!("{h}; {o}")),
+        (None, Some(o)) => Some(o.clone()),
+        (h, None) => h,
+    };
     if let Some(h) = help {
         m = m.with_help(h);
     }

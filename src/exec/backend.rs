@@ -157,12 +157,14 @@ impl Backend for KinematicBackend {
         };
         let width = grasp_width(&truth, approach);
         if self.width + 1e-4 < width {
+            // The opening is reported as it was, before the fingers closed on top.
+            let before = self.width;
             self.width = 0.0;
             return Err(RuntimeIssue {
                 kind: ErrorKind::GraspMissed,
                 message: format!(
                     "the gripper was open {:.1} cm but `{}` is {:.1} cm wide: the fingers landed on it",
-                    self.width * 100.0,
+                    before * 100.0,
                     truth.id,
                     width * 100.0
                 ),

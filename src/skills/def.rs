@@ -64,6 +64,15 @@ impl Category {
     }
 }
 
+/// What a skill's `covers` line means, for listings (`vlamotor skills`, human and JSON).
+///
+/// Kept beside [`Covers::applies_to`], the rule it describes, so the two cannot drift.
+pub const COVERS_DOC: &str = "`covers` names the tasks a skill is meant for; using it in a \
+program of another task is a `not-applicable` warning. Every task (pick_up, move_to, put_on, \
+put_into) begins by picking its object up, so a skill that covers pick_up serves all four: \
+`change_gripper_width` covers pick_up and belongs in a put_on repair too. `covers all` is \
+every task outright.";
+
 /// Which task primitives a skill applies to.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum Covers {
@@ -83,6 +92,15 @@ impl Covers {
             Covers::All => true,
             Covers::Tasks(tasks) => tasks.contains(&task) || tasks.contains(&TaskKind::PickUp),
         }
+    }
+
+    /// The tasks the skill may be used in, in [`TaskKind::ALL`] order: what `covers`
+    /// means once `pick_up`'s place at the start of every task is taken into account.
+    pub fn applicable_tasks(&self) -> Vec<TaskKind> {
+        TaskKind::ALL
+            .into_iter()
+            .filter(|&t| self.applies_to(t))
+            .collect()
     }
 
     /// Names for listings: `["all"]` or the task names.
