@@ -222,3 +222,104 @@ fn prompts_speak_the_models_terms_and_people_still_get_the_flag() {
         );
     }
 }
+
+/// A lenient repair that loses what the model wrote never ends in `ok`, in either form,
+/// strict or not, and the error quotes what was lost; one that loses nothing stays a warning.
+#[test]
+fn lossy_repairs_never_end_in_ok() {
+    let registry = Registry::builtin();
+    let scene = scene();
+    // (answer, text the diagnostics must quote)
+    let lossy = [
+        // JSON cut off in the middle of a step.
+        (
+            "{\"steps\": [{\"skill\": \"relocalize_object\", \"arguments\": {\"object\": \"coke_can\"}},\n {\"skill\": \"retry_grasp\", \"arguments\": {\"obj",
+            "\"retry_grasp\"",
+        ),
+        // JSON cut off between two steps.
+        (
+            "{\"steps\": [{\"skill\": \"relocalize_object\", \"arguments\": {\"object\": \"coke_can\"}},",
+            "cut off",
+        ),
+        // A step object beside the program.
+        (
+            "{\"steps\": [{\"skill\": \"retry_grasp\", \"arguments\": {\"object\": \"coke_can\"}}]}\nand also\n{\"skill\": \"release_object\", \"arguments\": {}}",
+            "release_object",
+        ),
+        // Repair text cut off in the last call.
+        (
+            "relocalize_object(coke_can)\nretry_grasp(coke_ca",
+            "retry_grasp(coke_ca",
+        ),
+        // A line that looks like a call but does not parse, inside the program.
+        (
+            // (kept in the program, so the syntax error points at it)
+            "Plan:\nrelocalize_object(coke_can)\nretry_grasp(coke_can, lift: 10 cm\nrelease_object()\n",
+            "[syntax] unexpected end of line (line 3",
+        ),
+        // Call lines separated from the program by prose.
+        (
+            "relocalize_object(coke_can)\nmove_to_pregrasp(coke_can)\nthen:\nretry_grasp(coke_can)\n",
+            "`retry_grasp(coke_can)`",
+        ),
+        (
+            "move_to_pregrasp(coke_can)\nretry_grasp(coke_can)\nand finally\nrelease_object(",
+            "release_object(",
+        ),
+        // Empty programs, both forms.
+        ("{\"steps\": []}", "no steps"),
+        ("```json\n{\"steps\": [],}\n```", "no steps"),
+        ("task pick_up(red_cube)\n", "no steps"),
+        ("", "empty"),
+    ];
+    for (raw, quoted) in lossy {
+        for strict in [false, true] {
+            let options = VlmOptions {
+                check: CheckOptions {
+                    scene: Some(&scene),
+                    ..CheckOptions::default()
+                },
+                strict,
+            };
+            let verdict = vlm_check(raw, &registry, &options);
+            assert!(!verdict.report.ok(), "ok for:\n{raw}");
+            let source = Source {
+                name: "answer.txt",
+                text: &verdict.source_text,
+            };
+            let prompt = render_prompt(&verdict.report.diagnostics, Some(source));
+            let human = render_human(
+                &verdict.report.diagnostics,
+                Some(source),
+                HumanOptions::default(),
+            );
+            assert!(prompt.contains(quoted), "{raw}\n---\n{prompt}");
+            assert!(
+                human.contains(quoted) || human.contains("not parse") || human.contains("expected"),
+                "{raw}\n---\n{human}"
+            );
+        }
+    }
+    // Lossless repairs (fences, trailing commas, quotes, prose around) stay warnings.
+    let lossless = [
+        "```json\n{\"steps\": [{\"skill\": \"retry_grasp\", \"arguments\": {\"object\": \"coke_can\"},},]}\n```",
+        "Here: {'steps': [{'skill': 'retry_grasp', 'arguments': {'object': 'coke_can'}}]} Bye.",
+        "The plan:\n\nretry_grasp(coke_can)\nrelease_object()\n\nThat is all.",
+    ];
+    for raw in lossless {
+        let options = VlmOptions {
+            check: CheckOptions {
+                scene: Some(&scene),
+                ..CheckOptions::default()
+            },
+            strict: false,
+        };
+        let verdict = vlm_check(raw, &registry, &options);
+        assert!(
+            verdict.report.ok(),
+            "{raw}\n{:#?}",
+            verdict.report.diagnostics
+        );
+        assert!(!verdict.report.diagnostics.is_empty());
+    }
+}

@@ -155,6 +155,16 @@ pub fn check_program(
     if program.form == Form::Json {
         checker.check_step_order(program);
     }
+    if program.steps.is_empty() {
+        // One rule for both forms: `{"steps": []}`, a header alone and an empty file are
+        // all a program that does nothing, which no task is repaired by (the schema's
+        // `minItems: 1` says the same to a model under structured outputs).
+        checker.diagnostics.push(
+            Diagnostic::new(Code::EmptyProgram, "the program has no steps")
+                .expected("at least one skill call")
+                .help("write the repair's steps, one skill call each"),
+        );
+    }
     let mut diagnostics = checker.diagnostics;
     sort_by_location(&mut diagnostics);
     let ok = !has_errors(&diagnostics) && steps.len() == program.steps.len();

@@ -40,7 +40,8 @@ pub fn vlm_check(raw: &str, registry: &Registry, options: &VlmOptions<'_>) -> Vl
         Err(error) => {
             let code = match error {
                 ExtractError::TooLarge { .. } | ExtractError::TooDeep { .. } => Code::InputLimit,
-                ExtractError::Empty => Code::Syntax,
+                // An empty answer is an empty program, whichever form was asked for.
+                ExtractError::Empty => Code::EmptyProgram,
                 _ => Code::Json,
             };
             // The extractor's messages already say what to ask the model for.
@@ -72,7 +73,19 @@ pub fn vlm_check(raw: &str, registry: &Registry, options: &VlmOptions<'_>) -> Vl
                 .with_severity(severity)
                 .at_opt(location)
                 .found(fix.kind.as_str().to_string());
-            if options.strict {
+            if fix.kind.is_lossy() {
+                // Text the model wrote is not in the program: never `ok`, strict or not.
+                // The message quotes what was lost; the help asks for it back.
+                d = d.with_severity(Severity::Error).help(match fix.kind {
+                    lenient::FixKind::Truncated => {
+                        "answer again with the complete program, every step to the end"
+                    }
+                    _ => {
+                        "put every skill call in the program, one per line, with no prose \
+                         between them"
+                    }
+                });
+            } else if options.strict {
                 // The help goes into the re-prompt, where a flag means nothing.
                 d = d
                     .help("answer with the program only, as valid JSON or Repair lines")

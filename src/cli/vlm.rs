@@ -33,7 +33,8 @@ pub struct VlmCheckArgs {
     pub file: PathBuf,
     #[command(flatten)]
     pub context: ContextArgs,
-    /// Treat lenient repairs (fences, prose, trailing commas…) as errors.
+    /// Treat lenient repairs (fences, prose, trailing commas…) as errors; repairs that lose
+    /// text (a cut-off step, a skill call left out) are errors without it.
     #[arg(long)]
     pub strict: bool,
     /// Output format.

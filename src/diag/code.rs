@@ -44,11 +44,13 @@ pub enum Code {
     InvalidDeclaration,
     /// Input larger or deeper than vlamotor accepts.
     InputLimit,
+    /// A program without a single step (either form).
+    EmptyProgram,
 }
 
 impl Code {
     /// Every code, in documentation order.
-    pub const ALL: [Code; 17] = [
+    pub const ALL: [Code; 18] = [
         Code::Syntax,
         Code::Json,
         Code::Schema,
@@ -66,6 +68,7 @@ impl Code {
         Code::LenientFix,
         Code::InvalidDeclaration,
         Code::InputLimit,
+        Code::EmptyProgram,
     ];
 
     /// The stable spelling.
@@ -88,6 +91,7 @@ impl Code {
             Code::LenientFix => "lenient-fix",
             Code::InvalidDeclaration => "invalid-declaration",
             Code::InputLimit => "input-limit",
+            Code::EmptyProgram => "empty-program",
         }
     }
 
@@ -171,13 +175,22 @@ impl Code {
             Code::LenientFix => {
                 "`vlm-check` had to repair the model's text before it could read it: a markdown fence or prose \
                  stripped, a trailing comma or comment removed, single or smart quotes replaced, keys quoted, \
-                 truncated output closed. Each repair is one warning; `--strict` makes them errors so a pipeline can \
-                 insist on clean output."
+                 truncated output closed. A repair that loses nothing of the program is a warning; `--strict` makes \
+                 them errors so a pipeline can insist on clean output. A repair that loses what the model wrote is \
+                 always an error and quotes the lost text: an answer cut off (the unfinished last step or call is \
+                 dropped, found `truncated`), or a skill call or step left out because prose separates it from the \
+                 program (found `dropped-call`). The rule is the same for JSON and Repair text."
             }
             Code::InvalidDeclaration => {
                 "A skill declaration is malformed: a duplicate parameter, an unknown parameter type, category or \
                  covered task, a default outside its range or of the wrong type, a state atom that names no parameter, \
                  or a body that calls skills recursively. The declaration is skipped; the others still load."
+            }
+            Code::EmptyProgram => {
+                "The program has no steps: an empty `.repair` file or model answer, one with only comments \
+                 or a task header, or JSON with an empty `steps` array. The rule is the same for both forms, and \
+                 the JSON schema says it too (`minItems: 1`). A repair that does nothing cannot fix a failure; \
+                 ask for the steps."
             }
             Code::InputLimit => {
                 "The input is larger or more deeply nested than vlamotor accepts (1 MiB of text, 64 levels of \

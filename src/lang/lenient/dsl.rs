@@ -17,6 +17,11 @@ pub(super) enum Line {
     /// A skill call `ident(…)` or a header `task kind(…)`, possibly after a list marker
     /// (`1.`, `-`): kept verbatim so the parser can point at the marker.
     Call,
+    /// A line that opens like a call (`ident(` or `task kind(`) but does not close like one:
+    /// cut off (`retry_grasp(coke_can`), or with text after the call. It belongs to the
+    /// program, so the parser says what is wrong with it; prose it is not, because dropping
+    /// it would lose a step without a word.
+    BrokenCall,
     /// Anything else: prose.
     Other,
 }
@@ -109,7 +114,7 @@ pub(super) fn classify(line: &str) -> Line {
     if code.ends_with(')') {
         Line::Call
     } else {
-        Line::Other
+        Line::BrokenCall
     }
 }
 
@@ -118,38 +123,48 @@ pub(super) fn has_program_line(text: &str) -> bool {
     text.lines().any(|l| classify(l) == Line::Call)
 }
 
+/// How many dropped call lines a [`Block`] keeps one by one; the rest are only counted
+/// (the fixes that report them are capped anyway).
+const MAX_DROPPED_LISTED: usize = super::MAX_FIXES_PER_KIND + 1;
+
 /// A block of consecutive program lines chosen from prose.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq, Eq)]
 pub(super) struct Block {
     /// First non-space character of the block's first line.
     pub start: usize,
     /// End of the last non-blank line, trailing spaces excluded.
     pub end: usize,
-    /// Skill calls in the block.
+    /// Skill calls in the block (broken ones included).
     pub calls: usize,
-    /// Skill calls outside the block (in other blocks), which were ignored.
-    pub ignored_calls: usize,
+    /// Lines outside the block that look like skill calls (whole or broken), which are not
+    /// part of the program: `(start, end)` of each, trimmed, the first
+    /// [`MAX_DROPPED_LISTED`] of them.
+    pub dropped: Vec<(usize, usize)>,
+    /// How many such lines there are in all.
+    pub dropped_count: usize,
 }
 
-/// Finds the maximal runs of program-like lines (calls, comments, and blank lines between
-/// them) in `raw[start..end]` and keeps the run with the most skill calls; among equals the
-/// last (a model that corrects itself writes the correction last).
+/// Finds the maximal runs of program-like lines (calls whole or broken, comments, and blank
+/// lines between them) in `raw[start..end]` and keeps the run with the most skill calls;
+/// among equals the last (a model that corrects itself writes the correction last).
 pub(super) fn find_block(raw: &str, start: usize, end: usize) -> Option<Block> {
     let mut best: Option<Block> = None;
-    let mut total_calls = 0usize;
+    // Every call-like line, to say afterwards which ones the chosen block leaves out.
+    let mut calls_at: Vec<(usize, usize)> = Vec::new();
     // The run being built: (start, end, calls).
     let mut run: Option<(usize, usize, usize)> = None;
     let mut pos = start;
     let close = |run: &mut Option<(usize, usize, usize)>, best: &mut Option<Block>| {
         if let Some((s, e, calls)) = run.take()
             && calls > 0
-            && best.is_none_or(|b| calls >= b.calls)
+            && best.as_ref().is_none_or(|b| calls >= b.calls)
         {
             *best = Some(Block {
                 start: s,
                 end: e,
                 calls,
-                ignored_calls: 0,
+                dropped: Vec::new(),
+                dropped_count: 0,
             });
         }
     };
@@ -162,12 +177,14 @@ pub(super) fn find_block(raw: &str, start: usize, end: usize) -> Option<Block> {
         match classify(line) {
             Line::Blank => {}
             Line::Other => close(&mut run, &mut best),
-            kind @ (Line::Comment | Line::Call) => {
+            kind @ (Line::Comment | Line::Call | Line::BrokenCall) => {
                 let lead = line.len() - line.trim_start_matches(is_space).len();
                 let trail = line.len() - line.trim_end_matches(is_space).len();
                 let (s, e) = (pos + lead, line_end - trail);
-                let is_call = usize::from(kind == Line::Call);
-                total_calls += is_call;
+                let is_call = usize::from(kind != Line::Comment);
+                if is_call == 1 {
+                    calls_at.push((s, e));
+                }
                 run = Some(match run {
                     Some((rs, _, c)) => (rs, e, c + is_call),
                     None => (s, e, is_call),
@@ -177,9 +194,16 @@ pub(super) fn find_block(raw: &str, start: usize, end: usize) -> Option<Block> {
         pos = line_end + 1;
     }
     close(&mut run, &mut best);
-    best.map(|b| Block {
-        ignored_calls: total_calls - b.calls,
-        ..b
+    best.map(|b| {
+        let outside: Vec<(usize, usize)> = calls_at
+            .into_iter()
+            .filter(|&(s, _)| s < b.start || s >= b.end)
+            .collect();
+        Block {
+            dropped_count: outside.len(),
+            dropped: outside.into_iter().take(MAX_DROPPED_LISTED).collect(),
+            ..b
+        }
     })
 }
 

@@ -2,8 +2,8 @@
 //! the program, and the packing of the result (see the documentation of [`super`]).
 
 use super::{
-    ExtractError, Extracted, FixKind, Fixes, Form, MAX_NESTING, OffsetMap, dsl, lex, line_col,
-    region, repair, trim,
+    ExtractError, Extracted, FixKind, Fixes, Form, LOST_CHARS, MAX_NESTING, OffsetMap, dsl, lex,
+    line_col, region, repair, snippet, trim,
 };
 
 /// Whether there is text after the closing fence that starts at `close_at`.
@@ -79,12 +79,14 @@ fn plausibly_strict(bytes: &[u8]) -> bool {
     }
 }
 
-/// Steps 4 to 6 on the chosen text `raw[cs..ce]` (trimmed, non-empty).
+/// Steps 4 to 6 on the chosen text `raw[cs..ce]` (trimmed, non-empty); `open_end` when
+/// that text ends where the answer does (no closing fence after it), so it may be cut off.
 pub(super) fn program(
     raw: &str,
     cs: usize,
     ce: usize,
     fenced: bool,
+    open_end: bool,
     prefer_dsl: bool,
     mut fixes: Fixes,
 ) -> Result<Extracted, ExtractError> {
@@ -126,13 +128,13 @@ pub(super) fn program(
             // `[Repaired plan]` followed by skill calls: a bracketed title, not JSON.
             let mut dsl_fixes = fixes.clone();
             dsl_fixes.restore(mark);
-            if let Some(found) = dsl_program(raw, cs, ce, fenced, &mut dsl_fixes) {
+            if let Some(found) = dsl_program(raw, cs, ce, fenced, open_end, &mut dsl_fixes) {
                 return Ok(found);
             }
         }
         return finish_json(raw, first, cs, ce, fixes);
     }
-    if prefer_dsl && let Some(found) = dsl_program(raw, cs, ce, fenced, &mut fixes) {
+    if prefer_dsl && let Some(found) = dsl_program(raw, cs, ce, fenced, open_end, &mut fixes) {
         // A block tagged `repair` with skill calls is Repair text, whatever its strings hold.
         return Ok(found);
     }
@@ -144,7 +146,7 @@ pub(super) fn program(
     if let Some(r) = program_region(raw, &regions, ce)? {
         return json_program(raw, r, cs, ce, fixes);
     }
-    if let Some(found) = dsl_program(raw, cs, ce, fenced, &mut fixes) {
+    if let Some(found) = dsl_program(raw, cs, ce, fenced, open_end, &mut fixes) {
         return Ok(found);
     }
     if let Some(r) = regions.last_jsonish {
@@ -243,6 +245,8 @@ fn finish_json(
 ) -> Result<Extracted, ExtractError> {
     let r = fixed.region;
     note_prose(&mut fixes, cs, ce, r.start, r.end, "JSON program");
+    note_dropped_json(raw, cs, r.start, &mut fixes)?;
+    note_dropped_json(raw, r.end, ce, &mut fixes)?;
     if let Err(e) = serde_json::from_str::<serde::de::IgnoredAny>(&fixed.text) {
         let at = fixed
             .map
@@ -268,6 +272,56 @@ fn finish_json(
     })
 }
 
+/// Records a lossy [`FixKind::DroppedCall`] for every region of `raw[start..end]` (text
+/// beside the program that was kept) that looks like program content: opens like JSON and
+/// holds a `skill` or `steps` key. The same rule as for Repair lines: a step the model
+/// wrote outside the part kept is lost, and the re-prompt quotes it.
+fn note_dropped_json(
+    raw: &str,
+    start: usize,
+    end: usize,
+    fixes: &mut Fixes,
+) -> Result<(), ExtractError> {
+    let mut pos = start;
+    let bytes = raw.as_bytes();
+    // One linear pass, as in `region::scan_regions`: the search resumes behind each region.
+    while pos < end {
+        let Some(at) = bytes
+            .get(pos..end)
+            .and_then(|b| b.iter().position(|&c| c == b'{' || c == b'['))
+            .map(|k| pos + k)
+        else {
+            break;
+        };
+        let r = region::scan_region(raw, at, end)?;
+        // Like a Repair line, it must stand on its own line (after a list marker at most):
+        // a step quoted in the middle of a sentence is prose.
+        let line_start = raw
+            .get(..at)
+            .and_then(|b| b.rfind('\n'))
+            .map_or(0, |k| k + 1);
+        let own_line = raw.get(line_start..at).is_some_and(region::separator_line);
+        if r.jsonish && r.markers > 0 && own_line {
+            let text = raw.get(r.start..r.end).unwrap_or("");
+            let (line, _) = line_col(raw, r.start);
+            fixes.push_lossy(
+                FixKind::DroppedCall,
+                r.start,
+                || snippet(text, LOST_CHARS),
+                || {
+                    format!(
+                        "left out `{}` (line {line}), which looks like part of a program but \
+                         is separated from the program by prose",
+                        snippet(text, LOST_CHARS)
+                    )
+                },
+            );
+        }
+        pos = r.end.max(at + 1);
+    }
+    Ok(())
+}
+
 /// Byte offset of serde_json's 1-based line and column (its column counts bytes, and points
 /// at the offending byte, or just past the end for "EOF while parsing").
 fn text_offset_of(text: &str, line: usize, column: usize) -> usize {
@@ -285,11 +339,71 @@ fn text_offset_of(text: &str, line: usize, column: usize) -> usize {
     at
 }
 
+/// The one rule for answers cut off, in Repair text: when the program's last line is an
+/// unfinished call and the answer ends there (`at_end`), that call is dropped whole, as a
+/// JSON step cut anywhere is, and the [`FixKind::Truncated`] fix quotes it. Returns the new
+/// end of the program text.
+fn drop_cut_call(raw: &str, start: usize, end: usize, at_end: bool, fixes: &mut Fixes) -> usize {
+    if !at_end {
+        return end;
+    }
+    let text = raw.get(start..end).unwrap_or("");
+    let line_start = text.rfind('\n').map_or(start, |k| start + k + 1);
+    let line = raw.get(line_start..end).unwrap_or("");
+    if dsl::classify(line) != dsl::Line::BrokenCall || code_closes(line) {
+        return end;
+    }
+    let (n, _) = line_col(raw, line_start);
+    let kept = raw.get(start..line_start).unwrap_or("");
+    let new_end = start + kept.trim_end_matches(lex::is_space).len();
+    let line = line.trim_matches(lex::is_space);
+    fixes.push_lossy(
+        FixKind::Truncated,
+        line_start,
+        || snippet(line, LOST_CHARS),
+        || {
+            format!(
+                "the answer was cut off: dropped the unfinished last call (line {n}), `{}`",
+                snippet(line, LOST_CHARS)
+            )
+        },
+    );
+    new_end
+}
+
+/// Whether a broken call line has all its parentheses closed: then it is not cut off but
+/// has text after the call (`retry_grasp(can) now`), which the parser should point at.
+fn code_closes(line: &str) -> bool {
+    let mut depth = 0i64;
+    let mut in_str = false;
+    let mut escaped = false;
+    for c in line.chars() {
+        if in_str {
+            if escaped {
+                escaped = false;
+            } else if c == '\\' {
+                escaped = true;
+            } else if c == '"' {
+                in_str = false;
+            }
+            continue;
+        }
+        match c {
+            '"' => in_str = true,
+            '(' => depth += 1,
+            ')' => depth -= 1,
+            _ => {}
+        }
+    }
+    depth <= 0 && !in_str
+}
+
 fn dsl_program(
     raw: &str,
     cs: usize,
     ce: usize,
     fenced: bool,
+    open_end: bool,
     fixes: &mut Fixes,
 ) -> Option<Extracted> {
     let (start, end) = if fenced {
@@ -300,18 +414,27 @@ fn dsl_program(
     } else {
         let block = dsl::find_block(raw, cs, ce)?;
         note_prose(fixes, cs, ce, block.start, block.end, "Repair lines");
-        if block.ignored_calls > 0 {
-            let n = block.ignored_calls;
-            let at = if block.start > cs { cs } else { block.end };
-            fixes.push(FixKind::Prose, at, || {
+        // Call lines outside the block are steps the model wrote that the program lacks:
+        // each is a lossy repair, quoted so that the re-prompt can ask for it back.
+        let more = block.dropped_count.saturating_sub(block.dropped.len());
+        for &(s, e) in block.dropped.iter().chain(
+            // Unlisted lines still count (the fixes summarise them), at the last position.
+            std::iter::repeat_n(block.dropped.last().unwrap_or(&(cs, cs)), more),
+        ) {
+            let line = raw.get(s..e).unwrap_or("");
+            let (n, _) = line_col(raw, s);
+            let lost = || snippet(line, LOST_CHARS);
+            fixes.push_lossy(FixKind::DroppedCall, s, lost, || {
                 format!(
-                    "ignored {n} other skill call line{} separated from the program by prose",
-                    if n == 1 { "" } else { "s" }
+                    "left out line {n}, `{}`, which looks like a skill call but is separated \
+                     from the program by prose",
+                    snippet(line, LOST_CHARS)
                 )
             });
         }
         (block.start, block.end)
     };
+    let end = drop_cut_call(raw, start, end, open_end && end >= ce, fixes);
     let (text, map) = match dsl::normalize_quotes(raw, start, end, fixes) {
         Some(changed) => changed,
         None => (

@@ -40,7 +40,11 @@
 //!    - otherwise DSL, when some line is a skill call `ident(…)` (or `task kind(…)`, or a
 //!      listed call `1. ident(…)`). Outside a fence, the maximal run of program-like lines
 //!      (calls, comments, blank lines between) with the most calls is kept, the last of
-//!      equals; inside a fence, the whole block is kept verbatim;
+//!      equals; inside a fence, the whole block is kept verbatim. A line that opens like a
+//!      call but does not close like one (`retry_grasp(can, lift: 10 cm`) is program-like
+//!      too: kept, the parser says what is wrong with it. Call lines outside the kept run are
+//!      each a [`FixKind::DroppedCall`] fix, and so is a JSON region holding a marker that
+//!      stands on its own line beside the JSON program kept;
 //!    - otherwise the last region that opens like JSON, even without a marker (the checker
 //!      then says which keys are wrong);
 //!    - otherwise [`ExtractError::NoProgram`].
@@ -62,6 +66,8 @@
 //!    whole and never executed half); with no array open, an unfinished last member of the
 //!    innermost object (a key without value, a cut string or number) is dropped; then the
 //!    open brackets are closed in reverse order. This is one [`FixKind::Truncated`] fix.
+//!    Repair text follows the same rule: when the answer ends inside a call (its last line
+//!    an unclosed call, no closing fence after it), that call is dropped whole.
 //!
 //!    The result must parse with serde_json; if it does not, the error is
 //!    [`ExtractError::NoProgram`] with serde_json's message and the line and column in the
@@ -69,6 +75,11 @@
 //! 6. **DSL** text is not rewritten except typographic quotes, made ASCII outside comments
 //!    ([`FixKind::SmartQuotes`]). Tabs and CRLF stay. Without such a fix the text is a
 //!    verbatim slice of the answer starting at [`Extracted::offset`].
+//!
+//! **Lossy and lossless.** [`FixKind::Truncated`] and [`FixKind::DroppedCall`] lose text
+//! the model wrote ([`FixKind::is_lossy`]); their fixes carry it in [`LenientFix::lost`],
+//! and `vlm-check` makes them errors. Every other fix only changes how the program is
+//! written.
 //!
 //! Fuzzy skill names are not repaired here: the checker suggests them ("did you mean …").
 //!
@@ -171,12 +182,16 @@ pub enum FixKind {
     /// Replaced a non-ASCII space (no-break space, zero-width space…) with a plain space.
     Whitespace,
     /// Closed a cut-off answer: dropped the unfinished last element, closed open brackets.
+    /// Lossy: what the answer would have said after the cut is gone.
     Truncated,
+    /// Left out a line that looks like a skill call, outside the lines kept as the program.
+    /// Lossy: a step the model wrote is not in the program.
+    DroppedCall,
 }
 
 impl FixKind {
     /// Every kind, in declaration order.
-    pub const ALL: [FixKind; 18] = [
+    pub const ALL: [FixKind; 19] = [
         FixKind::CodeFence,
         FixKind::Prose,
         FixKind::TrailingComma,
@@ -195,6 +210,7 @@ impl FixKind {
         FixKind::UnbalancedBracket,
         FixKind::Whitespace,
         FixKind::Truncated,
+        FixKind::DroppedCall,
     ];
 
     /// The stable kebab-case name, as in `--format json` output.
@@ -218,7 +234,17 @@ impl FixKind {
             FixKind::UnbalancedBracket => "unbalanced-bracket",
             FixKind::Whitespace => "whitespace",
             FixKind::Truncated => "truncated",
+            FixKind::DroppedCall => "dropped-call",
         }
+    }
+
+    /// Whether a repair of this kind loses content the model wrote (a cut-off step, a
+    /// skill-call line left out). The rest only change how the program is written
+    /// (fences, commas, quotes, prose around it) and lose nothing of it. `vlm-check` makes
+    /// lossy repairs errors, whatever `--strict` says: a program that silently lacks a step
+    /// must never be `ok`.
+    pub fn is_lossy(self) -> bool {
+        matches!(self, FixKind::Truncated | FixKind::DroppedCall)
     }
 
     fn index(self) -> usize {
@@ -242,7 +268,15 @@ pub struct LenientFix {
     /// Byte offset in the original answer where the fix applies (best effort; always at most
     /// the answer's length, and on a character boundary).
     pub offset: usize,
+    /// For a lossy repair ([`FixKind::is_lossy`]), the text it dropped, as written in the
+    /// answer (shortened to one line of at most [`LOST_CHARS`] characters): quoted back
+    /// to the model so that it can restore it. Empty when the lost text is what the answer
+    /// would have said after it was cut off.
+    pub lost: Option<String>,
 }
+
+/// How many characters of dropped text a lossy fix quotes.
+pub const LOST_CHARS: usize = 120;
 
 impl fmt::Display for LenientFix {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
@@ -392,6 +426,18 @@ struct Fixes {
 impl Fixes {
     /// Records a fix; `message` is only built when the fix is listed.
     fn push(&mut self, kind: FixKind, offset: usize, message: impl FnOnce() -> String) {
+        self.push_lossy(kind, offset, String::new, message);
+    }
+
+    /// Records a fix with the text it dropped (kept only for a lossy kind); `lost` and
+    /// `message` are only built when the fix is listed.
+    fn push_lossy(
+        &mut self,
+        kind: FixKind,
+        offset: usize,
+        lost: impl FnOnce() -> String,
+        message: impl FnOnce() -> String,
+    ) {
         let i = kind.index();
         let Some(count) = self.counts.get_mut(i) else {
             return;
@@ -402,6 +448,7 @@ impl Fixes {
                 kind,
                 message: message(),
                 offset,
+                lost: kind.is_lossy().then(lost),
             });
         } else if *count == MAX_FIXES_PER_KIND + 1
             && let Some(first) = self.first_unlisted.get_mut(i)
@@ -460,6 +507,8 @@ impl Fixes {
                         if more == 1 { "" } else { "s" }
                     ),
                     offset: self.first_unlisted.get(i).copied().unwrap_or(0),
+                    // Still lossy: the summary stands for text that was dropped.
+                    lost: kind.is_lossy().then(String::new),
                 });
             }
         }
@@ -588,7 +637,8 @@ pub fn extract(raw: &str) -> Result<Extracted, ExtractError> {
             map: OffsetMap::starting_at(cs, raw.len()),
         });
     }
-    let found = ladder::program(raw, cs, ce, fenced, prefer_dsl, fixes);
+    let open_end = chosen.is_none_or(|b| !b.closed);
+    let found = ladder::program(raw, cs, ce, fenced, open_end, prefer_dsl, fixes);
     if !fenced && !blocks.is_empty() && matches!(found, Err(ExtractError::NoProgram { .. })) {
         // Every code block was empty, and nothing outside them is a program either.
         return Err(ExtractError::NoProgram {

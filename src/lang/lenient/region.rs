@@ -41,7 +41,7 @@ impl Region {
 
 /// Whether a line between two step objects is only a separator: empty, commas, or a list
 /// marker (`-`, `*`, `+`, `•`, `1.`, `2)`), as in a bulleted or numbered list of steps.
-fn separator_line(line: &str) -> bool {
+pub(super) fn separator_line(line: &str) -> bool {
     let t = line.trim().trim_matches(',').trim();
     let digits = t.bytes().take_while(u8::is_ascii_digit).count();
     t.is_empty()

@@ -9,7 +9,7 @@
 
 use super::lex::{CommentStyle, Lexer, Quote, Tok, Token};
 use super::region::{Region, Shape, closer_of, is_word, opener_of};
-use super::{ExtractError, FixKind, Fixes, MAX_NESTING, OffsetMap, line_col, snippet};
+use super::{ExtractError, FixKind, Fixes, LOST_CHARS, MAX_NESTING, OffsetMap, line_col, snippet};
 
 /// Parser state of one open container.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -621,15 +621,29 @@ impl Fixer<'_, '_> {
         // Repairs inside the dropped element are moot: the user never sees that text.
         self.fixes.forget_from(at);
         let raw = self.raw;
-        self.fixes.push(FixKind::Truncated, at, || {
-            let mut msg = String::from("the answer looks cut off at the end: ");
-            if let Some((pos, what)) = dropped {
-                let (line, _) = line_col(raw, pos);
-                msg.push_str(&format!(
-                    "dropped the unfinished last {what} (from line {line}) and "
-                ));
+        let end = self.end;
+        // What was dropped, as the model wrote it, for the re-prompt to quote.
+        let lost = move || {
+            dropped
+                .and_then(|(pos, _)| raw.get(pos..end))
+                .map_or(String::new(), |t| snippet(t.trim(), LOST_CHARS))
+        };
+        self.fixes.push_lossy(FixKind::Truncated, at, lost, || {
+            let mut msg = String::from("the answer was cut off: ");
+            match dropped {
+                Some((pos, what)) => {
+                    let (line, _) = line_col(raw, pos);
+                    let text = raw.get(pos..end).unwrap_or("").trim();
+                    msg.push_str(&format!(
+                        "dropped the unfinished last {what} (from line {line}), `{}`, and \
+                         closed `{closers}`",
+                        snippet(text, LOST_CHARS)
+                    ));
+                }
+                None => msg.push_str(&format!(
+                    "closed `{closers}`; whatever was to follow is missing"
+                )),
             }
-            msg.push_str(&format!("closed `{closers}`"));
             msg
         });
     }

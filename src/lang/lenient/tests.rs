@@ -338,8 +338,11 @@ fn dsl_keeps_the_block_with_the_most_calls() {
         ex.text,
         "relocalize_object(coke_can)\nretry_grasp(coke_can)"
     );
-    assert_eq!(kinds(&ex), ["prose", "prose"]);
-    assert!(ex.fixes[1].message.contains("1 other skill call line"));
+    // The call line after the prose is a step the program lacks: a lossy fix, quoted.
+    assert_eq!(kinds(&ex), ["prose", "dropped-call"]);
+    assert!(ex.fixes[1].message.contains("`release_object()`"));
+    assert_eq!(ex.fixes[1].lost.as_deref(), Some("release_object()"));
+    assert!(FixKind::DroppedCall.is_lossy());
 }
 
 #[test]
@@ -1259,11 +1262,12 @@ fn step_objects_one_per_line_are_wrapped_in_an_array() {
         k.contains(&"unbalanced-bracket") && k.contains(&"truncated"),
         "{k:?}"
     );
-    // A whole program followed by a lone step is not a run: the program wins.
+    // A whole program followed by a lone step is not a run: the program wins, and the
+    // step left out is a lossy fix that quotes it (the same rule as for Repair lines).
     let raw = format!("{PROGRAM}\n{{\"step\": 3, \"skill\": \"x\"}}");
     let (v, k) = json_of(&raw);
     assert_eq!(v, program_value());
-    assert_eq!(k, ["prose"]);
+    assert_eq!(k, ["prose", "dropped-call"]);
 }
 
 #[test]
@@ -1332,4 +1336,139 @@ fn a_bracketed_title_before_skill_calls_is_not_json() {
         "relocalize_object(coke_can)\nretry_grasp(coke_can)"
     );
     assert_eq!(kinds(&ex), ["prose"]);
+}
+
+// ---------------------------------------------------------------- lossy repairs
+
+#[test]
+fn only_truncation_and_dropped_calls_are_lossy() {
+    for kind in FixKind::ALL {
+        assert_eq!(
+            kind.is_lossy(),
+            matches!(kind, FixKind::Truncated | FixKind::DroppedCall),
+            "{kind}"
+        );
+    }
+}
+
+#[test]
+fn a_step_cut_off_is_quoted_as_lost() {
+    let raw = "{\"steps\": [{\"skill\": \"relocalize_object\", \"arguments\": {}},\n  {\"skill\": \"retry_grasp\", \"arguments\": {\"obj";
+    let ex = ok(raw);
+    let cut = ex
+        .fixes
+        .iter()
+        .find(|f| f.kind == FixKind::Truncated)
+        .unwrap();
+    assert_eq!(
+        cut.lost.as_deref(),
+        Some("{\"skill\": \"retry_grasp\", \"arguments\": {\"obj")
+    );
+    assert!(
+        cut.message.contains("`{\"skill\": \"retry_grasp\""),
+        "{}",
+        cut.message
+    );
+    // Cut between two steps: nothing half-written to quote, but still lossy.
+    let ex = ok("{\"steps\": [{\"skill\": \"relocalize_object\", \"arguments\": {}},");
+    let cut = ex
+        .fixes
+        .iter()
+        .find(|f| f.kind == FixKind::Truncated)
+        .unwrap();
+    assert_eq!(cut.lost.as_deref(), Some(""));
+    assert!(cut.message.contains("missing"), "{}", cut.message);
+    // Lossless repairs carry no lost text.
+    let ex = ok("```json\n{\"steps\": [{\"skill\": 'a', \"arguments\": {},}]}\n```");
+    assert!(ex.fixes.iter().all(|f| f.lost.is_none()), "{:?}", ex.fixes);
+}
+
+#[test]
+fn a_broken_call_line_stays_in_the_program() {
+    // Mid-program: kept, so that the parser reports it where it is.
+    let raw = "Plan:\nrelocalize_object(coke_can)\nretry_grasp(coke_can, lift: 10 cm\nrelease_object()\nDone.";
+    let ex = ok(raw);
+    assert_eq!(
+        ex.text,
+        "relocalize_object(coke_can)\nretry_grasp(coke_can, lift: 10 cm\nrelease_object()"
+    );
+    assert_eq!(kinds(&ex), ["prose"]);
+    // Cut off in the last call, at the end of the answer: dropped whole, as a JSON step
+    // cut off is, and quoted.
+    let ex = ok("relocalize_object(coke_can)\nretry_grasp(coke_ca");
+    assert_eq!(ex.text, "relocalize_object(coke_can)");
+    let cut = ex
+        .fixes
+        .iter()
+        .find(|f| f.kind == FixKind::Truncated)
+        .unwrap();
+    assert_eq!(cut.lost.as_deref(), Some("retry_grasp(coke_ca"));
+    // In a fence that was closed, the answer was not cut off: the parser reports the line.
+    let ex = ok("```repair\nrelocalize_object(coke_can)\nretry_grasp(coke_ca\n```");
+    assert!(ex.text.ends_with("retry_grasp(coke_ca"), "{}", ex.text);
+    assert_eq!(kinds(&ex), ["code-fence"]);
+    // A call with text after it is not cut off either.
+    let ex = ok("relocalize_object(coke_can)\nretry_grasp(coke_can) now");
+    assert!(
+        ex.text.ends_with("retry_grasp(coke_can) now"),
+        "{}",
+        ex.text
+    );
+    // Separated from the program by prose: left out, and quoted.
+    let raw = "relocalize_object(coke_can)\nretry_grasp(coke_can)\nand then\nrelease_object(";
+    let ex = ok(raw);
+    assert_eq!(
+        ex.text,
+        "relocalize_object(coke_can)\nretry_grasp(coke_can)"
+    );
+    let dropped = ex
+        .fixes
+        .iter()
+        .find(|f| f.kind == FixKind::DroppedCall)
+        .unwrap();
+    assert_eq!(dropped.lost.as_deref(), Some("release_object("));
+    assert!(dropped.message.contains("line 4"), "{}", dropped.message);
+}
+
+#[test]
+fn a_json_step_beside_the_program_is_lost_unless_quoted_in_a_sentence() {
+    let raw = format!("{PROGRAM}\nAlso:\n- {{\"skill\": \"release_object\", \"arguments\": {{}}}}");
+    let ex = ok(&raw);
+    assert_eq!(value(&ex), program_value());
+    let dropped = ex
+        .fixes
+        .iter()
+        .find(|f| f.kind == FixKind::DroppedCall)
+        .unwrap();
+    assert!(
+        dropped
+            .lost
+            .as_deref()
+            .is_some_and(|l| l.contains("release_object")),
+        "{dropped:?}"
+    );
+    // In the middle of a sentence it is prose, as a call in a sentence is for Repair text.
+    let raw = format!("{PROGRAM}\nNote: {{\"skill\": \"retry_grasp\"}} is not needed.");
+    assert_eq!(kinds(&ok(&raw)), ["prose"]);
+}
+
+#[test]
+fn many_dropped_lines_are_capped_and_still_lossy() {
+    let mut raw = String::from("relocalize_object(a)\nretry_grasp(a)\nrelease_object()\n");
+    for i in 0..40 {
+        raw.push_str(&format!("prose {i}\nwait_for(a{i})\n"));
+    }
+    let ex = ok(&raw);
+    let dropped: Vec<&LenientFix> = ex
+        .fixes
+        .iter()
+        .filter(|f| f.kind == FixKind::DroppedCall)
+        .collect();
+    assert_eq!(dropped.len(), MAX_FIXES_PER_KIND + 1);
+    assert!(dropped.iter().all(|f| f.lost.is_some()));
+    assert!(
+        dropped.last().unwrap().message.contains("24 more"),
+        "{:?}",
+        dropped.last()
+    );
 }
