@@ -358,3 +358,72 @@ fn a_recording_reads_back_as_mcap() {
     assert_eq!(topics["/camera/image"], 3);
     assert_eq!(topics["/steps"], 2);
 }
+
+/// The error signal and the state deviation go to the model together: for every kind a run
+/// can end with, they must not contradict each other (`Feedback::contradiction`).
+#[test]
+fn error_signals_agree_with_the_state_deviation() {
+    let plate = "examples/put_on/coke_can_on_plate.scene.json";
+    let cases: [(&str, &str, &[&str]); 8] = [
+        // The fingers land on the can: the hand must not be left holding it.
+        (
+            "task pick_up(coke_can)\nchange_gripper_width(4 cm)\nmove_to_pregrasp(coke_can)\nretry_grasp(coke_can)\n",
+            plate,
+            &["grasp-missed"],
+        ),
+        (
+            "task put_on(coke_can, blue_plate)\nchange_gripper_width(4 cm)\nmove_to_pregrasp(coke_can)\nretry_grasp(coke_can)\n",
+            plate,
+            &["grasp-missed"],
+        ),
+        // Released 15 cm short of the plate.
+        (
+            "task put_on(coke_can, blue_plate)\nmove_to_pregrasp(coke_can)\nretry_grasp(coke_can)\nmove_to_preplace(blue_plate, clearance: 2 cm)\nadjust_end_effector_pose(dx: -15 cm)\nrelease_object()\n",
+            plate,
+            &["placement-misaligned"],
+        ),
+        // Never grasps: nothing was placed, so not misaligned.
+        (
+            "task put_on(coke_can, blue_plate)\nrelocalize_object(coke_can)\n",
+            plate,
+            &["task-not-met"],
+        ),
+        (
+            "task put_on(coke_can, blue_plate)\nmove_to_pregrasp(coke_can)\n",
+            plate,
+            &["task-not-met"],
+        ),
+        // Carried to the plate but never released: still in the hand.
+        (
+            "task put_on(coke_can, blue_plate)\nmove_to_pregrasp(coke_can)\nretry_grasp(coke_can)\nmove_to_preplace(blue_plate)\n",
+            plate,
+            &["task-not-met"],
+        ),
+        (
+            "task pick_up(red_cube)\nmove_to_pregrasp(red_cube)\nretry_grasp(red_cube)\nstabilize_grasp(red_cube, settle: 2 s)\n",
+            "tests/data/run/slippery_cube.scene.json",
+            &["grasp-slipped"],
+        ),
+        (
+            "adjust_end_effector_pose(dx: 20 cm, dz: 20 cm)\nadjust_end_effector_pose(dx: 20 cm)\nadjust_end_effector_pose(dx: 20 cm)\n",
+            "examples/pick_up/cube.scene.json",
+            &["ik-unreachable", "no-path"],
+        ),
+    ];
+    for (program, scene, kinds) in cases {
+        let r = run(program, scene);
+        let f = r
+            .feedback
+            .as_ref()
+            .unwrap_or_else(|| panic!("{program}: the run should fail"));
+        assert!(
+            kinds.contains(&f.error_signal.kind.as_str()),
+            "{program}: {:?}",
+            f.error_signal
+        );
+        assert_eq!(f.contradiction(), None, "{program}: {f:?}");
+        if f.error_signal.kind.as_str() == "grasp-missed" {
+            assert!(!f.state_deviation.grasped, "{program}: {f:?}");
+        }
+    }
+}

@@ -98,6 +98,9 @@ pub struct PhysicsBackend {
     checker: Option<Checker>,
     check_grid: Grid,
     held: Option<(String, Pose)>,
+    /// Every object the hand has held during the run (assumed at the start or grasped), so
+    /// that the verdict can tell a misplaced object from one that was never picked up.
+    ever_held: Vec<String>,
     record_grid: Option<Grid>,
     /// Samples recorded so far (when recording).
     pub samples: Vec<Sample>,
@@ -119,6 +122,7 @@ impl PhysicsBackend {
             checker,
             check_grid: Grid::starting(t, CHECK_PERIOD),
             held: None,
+            ever_held: Vec::new(),
             record_grid: record_period.map(|p| Grid::starting(t, p)),
             samples: Vec::new(),
         };
@@ -140,9 +144,29 @@ impl PhysicsBackend {
         match self.object_pose(id) {
             Some(pose) => {
                 self.held = Some((id.to_string(), tcp.inv_mul(&pose)));
+                self.note_held(id);
                 true
             }
             None => false,
+        }
+    }
+
+    /// Whether the hand holds object `id` now: a grasp of it succeeded (or the run started
+    /// with it in hand), nothing since lost it (slip, drop, release), and both fingers
+    /// still touch it. Fingers that touch an object they never grasped, jammed against it
+    /// after a missed grasp, do not hold it.
+    pub fn holds(&self, id: &str) -> bool {
+        self.held.as_ref().is_some_and(|(h, _)| h == id) && self.world.grasped(id)
+    }
+
+    /// Whether the hand held object `id` at some point of the run.
+    pub fn ever_held(&self, id: &str) -> bool {
+        self.ever_held.iter().any(|h| h == id)
+    }
+
+    fn note_held(&mut self, id: &str) {
+        if !self.ever_held(id) {
+            self.ever_held.push(id.to_string());
         }
     }
 
@@ -323,7 +347,9 @@ impl Backend for PhysicsBackend {
         let width = super::geometry::grasp_width(object, super::belief::Approach::Top);
         let regrasp = self.held.as_ref().is_some_and(|(id, _)| *id == object.id);
         if before + 1e-3 < width && !regrasp {
-            // The fingers cannot have gone around it: they came down on top of it.
+            // The fingers cannot have gone around it: they came down on top of it. They may
+            // still end up touching it on both sides (jammed into a tipped can), which is
+            // not holding it: `holds` asks for a grasp that succeeded.
             self.gripper_to(0.0);
             return Err(RuntimeIssue {
                 kind: ErrorKind::GraspMissed,
@@ -368,6 +394,7 @@ impl Backend for PhysicsBackend {
                 self.held = Some((object.id.clone(), tcp.inv_mul(&pose)));
             }
         }
+        self.note_held(&object.id);
         Ok(())
     }
 

@@ -42,7 +42,8 @@ pub struct StateDeviation {
     pub ee_to_object: Option<f64>,
     /// Gripper opening, metres.
     pub gripper_width: f64,
-    /// Whether A is held by both fingers.
+    /// Whether the hand holds A: a grasp of it succeeded, nothing since lost it, and both
+    /// fingers touch it (fingers jammed against it after a missed grasp do not hold it).
     pub grasped: bool,
 }
 
@@ -53,6 +54,40 @@ pub struct Feedback {
     pub error_signal: ErrorSignal,
     /// Where the world is.
     pub state_deviation: StateDeviation,
+}
+
+impl Feedback {
+    /// How the error signal and the state deviation contradict each other, if they do.
+    ///
+    /// Both go to the model together, so they must tell one story: after `grasp-missed` or
+    /// `object-dropped` the hand holds nothing; `placement-misaligned` is about an object
+    /// that was put down (not in the hand) near a target there is an offset to. The other
+    /// kinds say nothing about the grasp. Runs keep this by construction; the tests check
+    /// every kind against it.
+    pub fn contradiction(&self) -> Option<String> {
+        let d = &self.state_deviation;
+        let kind = self.error_signal.kind;
+        match kind {
+            ErrorKind::GraspMissed | ErrorKind::ObjectDropped if d.grasped => Some(format!(
+                "`{kind}` says the hand holds nothing, but the state says the object is grasped"
+            )),
+            ErrorKind::PlacementMisaligned if d.grasped => Some(format!(
+                "`{kind}` says the object was put down, but the state says it is grasped"
+            )),
+            ErrorKind::PlacementMisaligned if d.target_offset.is_none() => Some(format!(
+                "`{kind}` says the object is off its target, but the state has no target offset"
+            )),
+            ErrorKind::IkUnreachable
+            | ErrorKind::NoPath
+            | ErrorKind::Collision
+            | ErrorKind::GraspMissed
+            | ErrorKind::GraspSlipped
+            | ErrorKind::ObjectDropped
+            | ErrorKind::PlacementMisaligned
+            | ErrorKind::TaskNotMet
+            | ErrorKind::InvalidState => None,
+        }
+    }
 }
 
 /// The report of `vlamotor run`.
@@ -256,26 +291,36 @@ pub fn run_program_timed(
     let report = backend.report().cloned();
     let success_final = report.as_ref().is_some_and(|r| r.success_final);
     let error = trace.error.clone().or_else(|| {
-        (task.is_some() && !success_final).then(|| {
-            let failed: Vec<&str> = report.as_ref().map(TaskReport::failing).unwrap_or_default();
-            let placement = failed.iter().any(|n| {
-                n.contains("offset")
-                    || n.contains("above")
-                    || n.contains("inside")
-                    || n.contains("near")
-            });
-            ErrorSignal {
-                kind: if placement {
-                    ErrorKind::PlacementMisaligned
-                } else {
-                    ErrorKind::TaskNotMet
-                },
-                step: trace.steps.len(),
-                message: format!(
-                    "every step ran but the task is not met: {} do not hold",
-                    failed.join(", ")
-                ),
-            }
+        let task = task.as_ref().filter(|_| !success_final)?;
+        let failed: Vec<&str> = report.as_ref().map(TaskReport::failing).unwrap_or_default();
+        let placement = failed.iter().any(|n| {
+            n.contains("offset")
+                || n.contains("above")
+                || n.contains("inside")
+                || n.contains("near")
+        });
+        // Misaligned means put down in the wrong place: the object must have been in the
+        // hand and be out of it now. An object never picked up, or still held, was not
+        // placed at all, and saying so is what the model needs to hear.
+        let held_before = backend.ever_held(&task.object);
+        let held_now = backend.holds(&task.object);
+        let mut message = format!(
+            "every step ran but the task is not met: {} do not hold",
+            failed.join(", ")
+        );
+        if !held_before {
+            message.push_str(&format!("; `{}` was never grasped", task.object));
+        } else if held_now {
+            message.push_str(&format!("; `{}` is still in the hand", task.object));
+        }
+        Some(ErrorSignal {
+            kind: if placement && held_before && !held_now {
+                ErrorKind::PlacementMisaligned
+            } else {
+                ErrorKind::TaskNotMet
+            },
+            step: trace.steps.len(),
+            message,
         })
     });
     let world = backend.world();
@@ -283,9 +328,10 @@ pub fn run_program_timed(
     // Counted by the world, not derived from the simulated time, so a check that the two
     // agree (steps ≈ simulated × rate) means something.
     timings.steps = world.steps().saturating_sub(start_steps);
+    let holds = task.as_ref().is_some_and(|t| backend.holds(&t.object));
     let feedback = error.map(|error_signal| Feedback {
         error_signal,
-        state_deviation: deviation(world, task.as_ref(), scene),
+        state_deviation: deviation(world, task.as_ref(), scene, holds),
     });
     let run = RunReport {
         success: feedback.is_none() && (task.is_none() || success_final),
@@ -299,7 +345,9 @@ pub fn run_program_timed(
     Ok((run, timings))
 }
 
-fn deviation(world: &World, task: Option<&TaskSpec>, scene: &Scene) -> StateDeviation {
+/// The state deviation; `holds` is whether the hand holds the task's object (see
+/// [`PhysicsBackend::holds`]), which the world's contacts alone cannot tell.
+fn deviation(world: &World, task: Option<&TaskSpec>, scene: &Scene, holds: bool) -> StateDeviation {
     let object = task.and_then(|t| world.object(&t.object));
     let ee = world.ee_pose().translation.vector;
     let target_offset = task.and_then(|t| {
@@ -326,10 +374,53 @@ fn deviation(world: &World, task: Option<&TaskSpec>, scene: &Scene) -> StateDevi
             .as_ref()
             .map(|o| round4((ee - nalgebra::Vector3::from(o.position)).norm())),
         gripper_width: round4(world.gripper_width()),
-        grasped: task.is_some_and(|t| world.grasped(&t.object)),
+        grasped: holds,
     }
 }
 
 fn round4(v: f64) -> f64 {
     (v * 1e4).round() / 1e4
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn feedback(kind: ErrorKind, grasped: bool, offset: bool) -> Feedback {
+        Feedback {
+            error_signal: ErrorSignal {
+                kind,
+                step: 1,
+                message: String::new(),
+            },
+            state_deviation: StateDeviation {
+                object_position: Some([0.5, 0.0, 0.03]),
+                target_offset: offset.then_some([0.1, 0.0, 0.0]),
+                ee_to_object: Some(0.0),
+                gripper_width: 0.04,
+                grasped,
+            },
+        }
+    }
+
+    #[test]
+    fn every_error_kind_has_a_consistency_rule() {
+        for kind in ErrorKind::ALL {
+            let (holds_nothing, placed) = match kind {
+                ErrorKind::GraspMissed | ErrorKind::ObjectDropped => (true, false),
+                ErrorKind::PlacementMisaligned => (true, true),
+                _ => (false, false),
+            };
+            for grasped in [false, true] {
+                for offset in [false, true] {
+                    let bad = (holds_nothing && grasped) || (placed && !offset);
+                    assert_eq!(
+                        feedback(kind, grasped, offset).contradiction().is_some(),
+                        bad,
+                        "{kind}, grasped {grasped}, offset {offset}"
+                    );
+                }
+            }
+        }
+    }
 }
