@@ -44,8 +44,13 @@ pub fn vlm_check(raw: &str, registry: &Registry, options: &VlmOptions<'_>) -> Vl
                 ExtractError::Empty => Code::EmptyProgram,
                 _ => Code::Json,
             };
-            // The extractor's messages already say what to ask the model for.
-            let diagnostic = Diagnostic::new(code, error.to_string());
+            // The problem, and what to do in the model's terms: the re-prompt passes the
+            // help to the model, which cannot "ask the model".
+            let (problem, help, operator) = error.advice();
+            let mut diagnostic = Diagnostic::new(code, problem).help(help);
+            if let Some(o) = operator {
+                diagnostic = diagnostic.operator_help(o);
+            }
             return VlmReport {
                 report: CheckReport {
                     diagnostics: vec![diagnostic],

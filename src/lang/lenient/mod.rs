@@ -415,6 +415,43 @@ pub enum ExtractError {
     },
 }
 
+impl ExtractError {
+    /// The problem and what to do about it, for the model and for whoever runs vlamotor:
+    /// `(problem, model_help, operator_help)`. The `Display` text talks to the operator
+    /// ("ask the model …"); a re-prompt must talk to the model ("return …") instead.
+    pub fn advice(&self) -> (String, String, Option<String>) {
+        match self {
+            ExtractError::Empty => (
+                "the answer is empty".to_string(),
+                "answer with the program, as JSON or Repair lines".to_string(),
+                None,
+            ),
+            ExtractError::TooLarge { bytes, max } => (
+                format!("the answer is {bytes} bytes, more than the limit of {max}"),
+                "a repair program is a few kilobytes: answer with the program only".to_string(),
+                Some("pass only the model's answer".to_string()),
+            ),
+            ExtractError::TooDeep { depth, max } => (
+                format!("brackets are nested {depth} deep, more than the limit of {max}"),
+                "a repair program needs about four levels: answer with the plain program"
+                    .to_string(),
+                None,
+            ),
+            ExtractError::NoProgram { reason } => {
+                // Every reason ends with "; ask the model to …" (the ladder writes them so).
+                let (problem, ask) = reason
+                    .split_once("; ask the model to ")
+                    .unwrap_or((reason.as_str(), "return the complete program"));
+                (
+                    format!("no program found: {problem}"),
+                    ask.to_string(),
+                    None,
+                )
+            }
+        }
+    }
+}
+
 /// Collects fixes, capping each kind at [`MAX_FIXES_PER_KIND`] listed entries.
 #[derive(Debug, Default, Clone)]
 struct Fixes {

@@ -1472,3 +1472,24 @@ fn many_dropped_lines_are_capped_and_still_lossy() {
         dropped.last()
     );
 }
+
+#[test]
+fn extraction_errors_advise_the_model_in_its_own_terms() {
+    let errors = [
+        extract("").unwrap_err(),
+        extract("nothing here at all").unwrap_err(),
+        extract("```json\n```").unwrap_err(),
+        extract("{ this is not json at all }").unwrap_err(),
+        extract(&"[".repeat(MAX_NESTING + 5)).unwrap_err(),
+        extract(&"x".repeat(MAX_INPUT_BYTES + 1)).unwrap_err(),
+    ];
+    for e in errors {
+        let (problem, help, _) = e.advice();
+        assert!(!problem.is_empty() && !help.is_empty(), "{e:?}");
+        assert!(!problem.contains("ask the model"), "{problem}");
+        assert!(
+            !help.contains("ask the model") && !help.contains("--"),
+            "{help}"
+        );
+    }
+}
