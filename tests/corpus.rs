@@ -102,6 +102,18 @@ fn ok_cases_check_and_round_trip() {
     });
 }
 
+/// The re-prompt goes to a model, which writes programs and cannot pass command-line
+/// flags: advice in flags (`--holding`, `--strict`) belongs to `operator_help`.
+fn assert_no_flags(prompt: &str) {
+    let flag = prompt.match_indices("--").find(|(at, _)| {
+        prompt[at + 2..]
+            .chars()
+            .next()
+            .is_some_and(|c| c.is_ascii_lowercase())
+    });
+    assert!(flag.is_none(), "the re-prompt mentions a flag:\n{prompt}");
+}
+
 fn render(report: &CheckReport, source: Source<'_>) -> String {
     let human = render_human(
         &report.diagnostics,
@@ -113,6 +125,7 @@ fn render(report: &CheckReport, source: Source<'_>) -> String {
     );
     let json = serde_json::to_string_pretty(&report.to_json(Some(source))).unwrap();
     let prompt = render_prompt(&report.diagnostics, Some(source));
+    assert_no_flags(&prompt);
     format!("{human}\n--- json\n{json}\n--- prompt\n{prompt}")
 }
 
@@ -153,6 +166,16 @@ fn vlm_cases_snapshot() {
             strict: false,
         };
         let verdict = vlm_check(&raw, &registry, &options);
+        // Under `--strict` the lenient repairs become errors, whose help reaches the model.
+        let strict = vlm_check(
+            &raw,
+            &registry,
+            &VlmOptions {
+                strict: true,
+                ..options
+            },
+        );
+        assert_no_flags(&render_prompt(&strict.report.diagnostics, None));
         let form = format!("form: {:?}\n", verdict.form);
         insta::assert_snapshot!(
             form + &render(
@@ -164,4 +187,139 @@ fn vlm_cases_snapshot() {
             )
         );
     });
+}
+
+#[test]
+fn prompts_speak_the_models_terms_and_people_still_get_the_flag() {
+    let registry = Registry::builtin();
+    let scene = scene();
+    let text = "release_object()\n";
+    for holding in [None, Some("ghost_can")] {
+        let options = CheckOptions {
+            scene: Some(&scene),
+            holding,
+            ..CheckOptions::default()
+        };
+        let report = vlamotor::check::check_text(text, Form::Dsl, &registry, &options);
+        let source = Source {
+            name: "p.repair",
+            text,
+        };
+        let prompt = render_prompt(&report.diagnostics, Some(source));
+        assert_no_flags(&prompt);
+        let human = render_human(&report.diagnostics, Some(source), HumanOptions::default());
+        assert!(human.contains("--holding"), "{human}");
+        let json = serde_json::to_value(report.to_json(Some(source))).unwrap();
+        assert!(
+            json["diagnostics"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .any(|d| d["operator_help"]
+                    .as_str()
+                    .is_some_and(|h| h.contains("--holding"))),
+            "{json:#}"
+        );
+    }
+}
+
+/// A lenient repair that loses what the model wrote never ends in `ok`, in either form,
+/// strict or not, and the error quotes what was lost; one that loses nothing stays a warning.
+#[test]
+fn lossy_repairs_never_end_in_ok() {
+    let registry = Registry::builtin();
+    let scene = scene();
+    // (answer, text the diagnostics must quote)
+    let lossy = [
+        // JSON cut off in the middle of a step.
+        (
+            "{\"steps\": [{\"skill\": \"relocalize_object\", \"arguments\": {\"object\": \"coke_can\"}},\n {\"skill\": \"retry_grasp\", \"arguments\": {\"obj",
+            "\"retry_grasp\"",
+        ),
+        // JSON cut off between two steps.
+        (
+            "{\"steps\": [{\"skill\": \"relocalize_object\", \"arguments\": {\"object\": \"coke_can\"}},",
+            "cut off",
+        ),
+        // A step object beside the program.
+        (
+            "{\"steps\": [{\"skill\": \"retry_grasp\", \"arguments\": {\"object\": \"coke_can\"}}]}\nand also\n{\"skill\": \"release_object\", \"arguments\": {}}",
+            "release_object",
+        ),
+        // Repair text cut off in the last call.
+        (
+            "relocalize_object(coke_can)\nretry_grasp(coke_ca",
+            "retry_grasp(coke_ca",
+        ),
+        // A line that looks like a call but does not parse, inside the program.
+        (
+            // (kept in the program, so the syntax error points at it)
+            "Plan:\nrelocalize_object(coke_can)\nretry_grasp(coke_can, lift: 10 cm\nrelease_object()\n",
+            "[syntax] unexpected end of line (line 3",
+        ),
+        // Call lines separated from the program by prose.
+        (
+            "relocalize_object(coke_can)\nmove_to_pregrasp(coke_can)\nthen:\nretry_grasp(coke_can)\n",
+            "`retry_grasp(coke_can)`",
+        ),
+        (
+            "move_to_pregrasp(coke_can)\nretry_grasp(coke_can)\nand finally\nrelease_object(",
+            "release_object(",
+        ),
+        // Empty programs, both forms.
+        ("{\"steps\": []}", "no steps"),
+        ("```json\n{\"steps\": [],}\n```", "no steps"),
+        ("task pick_up(red_cube)\n", "no steps"),
+        ("", "empty"),
+    ];
+    for (raw, quoted) in lossy {
+        for strict in [false, true] {
+            let options = VlmOptions {
+                check: CheckOptions {
+                    scene: Some(&scene),
+                    ..CheckOptions::default()
+                },
+                strict,
+            };
+            let verdict = vlm_check(raw, &registry, &options);
+            assert!(!verdict.report.ok(), "ok for:\n{raw}");
+            let source = Source {
+                name: "answer.txt",
+                text: &verdict.source_text,
+            };
+            let prompt = render_prompt(&verdict.report.diagnostics, Some(source));
+            let human = render_human(
+                &verdict.report.diagnostics,
+                Some(source),
+                HumanOptions::default(),
+            );
+            assert!(prompt.contains(quoted), "{raw}\n---\n{prompt}");
+            assert!(
+                human.contains(quoted) || human.contains("not parse") || human.contains("expected"),
+                "{raw}\n---\n{human}"
+            );
+        }
+    }
+    // Lossless repairs (fences, trailing commas, quotes, prose around) stay warnings.
+    let lossless = [
+        "```json\n{\"steps\": [{\"skill\": \"retry_grasp\", \"arguments\": {\"object\": \"coke_can\"},},]}\n```",
+        "Here: {'steps': [{'skill': 'retry_grasp', 'arguments': {'object': 'coke_can'}}]} Bye.",
+        "The plan:\n\nretry_grasp(coke_can)\nrelease_object()\n\nThat is all.",
+    ];
+    for raw in lossless {
+        let options = VlmOptions {
+            check: CheckOptions {
+                scene: Some(&scene),
+                ..CheckOptions::default()
+            },
+            strict: false,
+        };
+        let verdict = vlm_check(raw, &registry, &options);
+        assert!(
+            verdict.report.ok(),
+            "{raw}\n{:#?}",
+            verdict.report.diagnostics
+        );
+        assert!(!verdict.report.diagnostics.is_empty());
+    }
 }
