@@ -10,8 +10,11 @@
 //! rasterisation: every shape here has a closed-form ray intersection, so images are
 //! exact (a cylinder's silhouette is round at any size, the depth of a plane is exact to
 //! rounding), there is no tessellation to choose or cache, and a pixel's depth and id come
-//! with its colour for free. With tens of solids and screen-space tile culling (`trace`)
-//! a 224 × 224 frame costs a few milliseconds; a BVH would not pay for itself.
+//! with its colour for free. With tens of solids and tile culling (`trace`: each
+//! solid's projected box, then each 16 × 16 tile's frustum against the solid's exact support
+//! function, which also culls the solids straddling the camera plane, such as the hand a
+//! wrist camera rides on) a 224 × 224 frame costs a few milliseconds; a BVH would not pay
+//! for itself.
 //! Arithmetic is `f64` (nalgebra) throughout — on a CPU, scalar `f64` costs what `f32`
 //! does, and the depth test needs millimetres at metres — and images are stored as `u8`
 //! sRGB, `f32` metres and `u16` ids.
