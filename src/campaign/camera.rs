@@ -8,7 +8,7 @@
 
 use crate::exec::frames::{Filmer, Moment, Viewpoint};
 use crate::render::{
-    CameraView, MAX_IMAGE_SIDE, PinholeCamera, RenderError, RenderOptions, RgbImage, WristMount,
+    CameraView, PinholeCamera, RenderError, RenderOptions, RgbImage, WristMount, check_image_size,
 };
 use crate::robot::Robot;
 use crate::scene::Scene;
@@ -41,20 +41,7 @@ impl Default for CameraRequest {
 impl CameraRequest {
     /// Refuse sizes the renderer refuses, before an episode starts.
     pub fn validate(&self) -> Result<(), RenderError> {
-        if self.width == 0 || self.height == 0 {
-            return Err(RenderError::EmptyImage {
-                width: self.width,
-                height: self.height,
-            });
-        }
-        if self.width > MAX_IMAGE_SIDE || self.height > MAX_IMAGE_SIDE {
-            return Err(RenderError::ImageTooLarge {
-                width: self.width,
-                height: self.height,
-                max: MAX_IMAGE_SIDE,
-            });
-        }
-        Ok(())
+        check_image_size(self.width, self.height)
     }
 }
 

@@ -15,6 +15,22 @@ use crate::scene::{self, Table};
 /// (and would take seconds and hundreds of megabytes).
 pub const MAX_IMAGE_SIDE: u32 = 4096;
 
+/// Refuse image sizes the renderer cannot or will not draw: a zero side, or a side over
+/// [`MAX_IMAGE_SIDE`].
+pub fn check_image_size(width: u32, height: u32) -> Result<(), RenderError> {
+    if width == 0 || height == 0 {
+        return Err(RenderError::EmptyImage { width, height });
+    }
+    if width > MAX_IMAGE_SIDE || height > MAX_IMAGE_SIDE {
+        return Err(RenderError::ImageTooLarge {
+            width,
+            height,
+            max: MAX_IMAGE_SIDE,
+        });
+    }
+    Ok(())
+}
+
 /// A pinhole camera with a vertical field of view.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PinholeCamera {
@@ -213,19 +229,7 @@ impl PinholeCamera {
 
     /// Check the parameters a user controls: size, field of view, finite pose.
     pub fn validate(&self) -> Result<(), RenderError> {
-        if self.width == 0 || self.height == 0 {
-            return Err(RenderError::EmptyImage {
-                width: self.width,
-                height: self.height,
-            });
-        }
-        if self.width > MAX_IMAGE_SIDE || self.height > MAX_IMAGE_SIDE {
-            return Err(RenderError::ImageTooLarge {
-                width: self.width,
-                height: self.height,
-                max: MAX_IMAGE_SIDE,
-            });
-        }
+        check_image_size(self.width, self.height)?;
         if !(self.fov_y_deg > 0.0 && self.fov_y_deg < 180.0) {
             return Err(RenderError::FieldOfView {
                 fov_deg: self.fov_y_deg,

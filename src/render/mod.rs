@@ -43,7 +43,7 @@ mod trace;
 mod world;
 
 pub use arm::link_pose;
-pub use camera::{CameraView, MAX_IMAGE_SIDE, PinholeCamera, WristMount};
+pub use camera::{CameraView, MAX_IMAGE_SIDE, PinholeCamera, WristMount, check_image_size};
 pub use image::{DepthImage, RgbImage, SegImage, differing_fraction};
 pub use perturb::{CameraPerturbation, Perturbation, PerturbationRanges};
 pub use sheet::{SheetOptions, contact_sheet, sheet_size};

@@ -94,14 +94,7 @@ pub fn msgpack_to_array(value: &Value) -> Result<Array, String> {
             _ => return Err("the array's `dtype` is not a string".into()),
         };
         let shape = match field("shape")? {
-            Value::Array(dims) => dims
-                .iter()
-                .map(|d| {
-                    d.as_u64()
-                        .and_then(|n| usize::try_from(n).ok())
-                        .ok_or("a dimension of the array's shape is not a count")
-                })
-                .collect::<Result<Vec<usize>, _>>()?,
+            Value::Array(dims) => shape_of(dims.iter().map(Value::as_u64))?,
             _ => return Err("the array's `shape` is not a list".into()),
         };
         return decode_raw(data, dtype, shape);
@@ -146,14 +139,9 @@ pub fn json_to_array(value: &serde_json::Value) -> Result<Array, String> {
             .and_then(|d| d.as_str())
             .ok_or("the array has no `dtype` string")?;
         let shape = match value.get("shape") {
-            Some(serde_json::Value::Array(dims)) => dims
-                .iter()
-                .map(|d| {
-                    d.as_u64()
-                        .and_then(|n| usize::try_from(n).ok())
-                        .ok_or("a dimension of the array's shape is not a count")
-                })
-                .collect::<Result<Vec<usize>, _>>()?,
+            Some(serde_json::Value::Array(dims)) => {
+                shape_of(dims.iter().map(serde_json::Value::as_u64))?
+            }
             _ => return Err("the array has no `shape` list".into()),
         };
         return decode_raw(&data, dtype, shape);
@@ -163,6 +151,15 @@ pub fn json_to_array(value: &serde_json::Value) -> Result<Array, String> {
         |v| v.as_array().map(|a| a.iter().collect()),
         |v| v.as_f64(),
     )
+}
+
+/// A shape from its dimensions (`None` where one is not a non-negative integer).
+fn shape_of(dims: impl Iterator<Item = Option<u64>>) -> Result<Vec<usize>, String> {
+    dims.map(|d| {
+        d.and_then(|n| usize::try_from(n).ok())
+            .ok_or_else(|| "a dimension of the array's shape is not a count".to_string())
+    })
+    .collect()
 }
 
 /// Numbers in nested lists, all rows of one length.

@@ -106,6 +106,15 @@ impl OpenPiPolicy {
         }
     }
 
+    /// A text frame: the server's traceback (it closes the connection after it).
+    fn traceback(&self, text: &str) -> ClientError {
+        ClientError::Server {
+            server: self.server.clone(),
+            message: excerpt(text),
+            retryable: false,
+        }
+    }
+
     /// A websocket error as a client error.
     fn socket_error(&self, e: tungstenite::Error) -> ClientError {
         match e {
@@ -171,13 +180,7 @@ impl OpenPiPolicy {
             })?;
         let metadata = match self.read_frame(&mut socket)? {
             Frame::Binary(bytes) => bytes,
-            Frame::Text(text) => {
-                return Err(ClientError::Server {
-                    server: self.server.clone(),
-                    message: excerpt(&text),
-                    retryable: false,
-                });
-            }
+            Frame::Text(text) => return Err(self.traceback(&text)),
         };
         Ok((socket, metadata))
     }
@@ -220,13 +223,7 @@ impl OpenPiPolicy {
         let reply = match self.read_frame(&mut socket)? {
             Frame::Binary(bytes) => bytes,
             // The server closes after an error frame: the socket is dropped here.
-            Frame::Text(text) => {
-                return Err(ClientError::Server {
-                    server: self.server.clone(),
-                    message: excerpt(&text),
-                    retryable: false,
-                });
-            }
+            Frame::Text(text) => return Err(self.traceback(&text)),
         };
         let value = rmpv::decode::read_value_with_max_depth(&mut reply.as_slice(), MAX_DEPTH)
             .map_err(|e| self.malformed(format!("not msgpack: {e}")))?;
