@@ -83,8 +83,9 @@ impl OpenVlaPolicy {
         }
     }
 
-    fn transport(&self, e: &reqwest::Error) -> ClientError {
-        if e.is_timeout() {
+    /// A failed transfer: a timeout when `timed_out`, else an unreachable server.
+    fn transfer_failed(&self, timed_out: bool, message: String) -> ClientError {
+        if timed_out {
             ClientError::Timeout {
                 server: self.server.clone(),
                 after: self.options.timeout,
@@ -92,7 +93,7 @@ impl OpenVlaPolicy {
         } else {
             ClientError::Unreachable {
                 server: self.server.clone(),
-                message: error_chain(e),
+                message,
             }
         }
     }
@@ -122,20 +123,11 @@ impl OpenVlaPolicy {
             .header(reqwest::header::CONTENT_TYPE, "application/json")
             .body(body.to_vec())
             .send()
-            .map_err(|e| self.transport(&e))?;
+            .map_err(|e| self.transfer_failed(e.is_timeout(), error_chain(&e)))?;
         let status = response.status().as_u16();
         let (bytes, complete) = read_bounded(response, MAX_REPLY_BYTES as u64).map_err(|e| {
-            if is_timeout_io(&e) {
-                ClientError::Timeout {
-                    server: self.server.clone(),
-                    after: self.options.timeout,
-                }
-            } else {
-                ClientError::Unreachable {
-                    server: self.server.clone(),
-                    message: format!("reading the reply failed: {}", error_chain(&e)),
-                }
-            }
+            let message = format!("reading the reply failed: {}", error_chain(&e));
+            self.transfer_failed(is_timeout_io(&e), message)
         })?;
         let text = String::from_utf8_lossy(&bytes);
         if !(200..300).contains(&status) {
