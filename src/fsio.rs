@@ -175,6 +175,46 @@ pub fn check_output_dir(path: &Path) -> Result<(), FileError> {
     check_output_file(path)
 }
 
+/// Create `dir` and its missing parents.
+pub fn create_dir_all(dir: &Path) -> Result<(), FileError> {
+    std::fs::create_dir_all(dir).map_err(|source| FileError::Io {
+        action: "create the directory",
+        path: dir.to_path_buf(),
+        source,
+    })
+}
+
+/// Remove the file `path`; whether it was there.
+pub fn remove_file(path: &Path) -> Result<bool, FileError> {
+    match std::fs::remove_file(path) {
+        Ok(()) => Ok(true),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(false),
+        Err(source) => Err(FileError::Io {
+            action: "remove",
+            path: path.to_path_buf(),
+            source,
+        }),
+    }
+}
+
+/// Write `bytes` to `path` ([`write_atomic`]) unless it already holds exactly them; whether
+/// it wrote. A rerun that produces the same output touches nothing.
+pub fn write_if_changed(path: &Path, bytes: &[u8]) -> Result<bool, FileError> {
+    // Read at most one byte more than the new contents: whatever sits at the name (a huge
+    // file, a device) cannot make this read unbounded.
+    let same = std::fs::File::open(path).is_ok_and(|file| {
+        let mut old = Vec::with_capacity(bytes.len() + 1);
+        file.take(bytes.len() as u64 + 1)
+            .read_to_end(&mut old)
+            .is_ok_and(|_| old == bytes)
+    });
+    if same {
+        return Ok(false);
+    }
+    write_atomic(path, bytes)?;
+    Ok(true)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -273,6 +273,19 @@ impl IndexParams {
             tasks: request.tasks.clone(),
         }
     }
+
+    /// The parameters in words, for messages.
+    pub fn describe(&self) -> String {
+        let tasks: Vec<&str> = self.tasks.iter().map(|t| t.as_str()).collect();
+        format!(
+            "generator v{}, seed {}, profile {}, count {}, tasks {}",
+            self.generator_version,
+            self.seed,
+            self.profile,
+            self.count,
+            tasks.join(",")
+        )
+    }
 }
 
 /// One case in `index.json`.

@@ -16,7 +16,10 @@ use std::sync::{Mutex, mpsc};
 use serde::Serialize;
 
 use super::episode::{EpisodeError, EpisodeOptions, Policy, default_horizon, run_episode};
-use super::generate::{IndexEntry, PoolIndex};
+use super::generate::{
+    GenerateError, GenerateRequest, IndexEntry, IndexParams, PoolIndex, check_request,
+    generate_case,
+};
 use super::record::{
     CAMPAIGN_FILE, CampaignInfo, ErrorRecord, MAX_RECORD_BYTES, RECORD_FORMAT, RunRecord,
     episode_file, error_file, pool_digest, record_file, scene_digest,
@@ -111,6 +114,22 @@ pub enum PoolError {
     #[error("a run over a pool needs one or more workers of one policy (one name and version)")]
     #[diagnostic(code(pool::policy))]
     NoPolicy,
+    /// The folder holds a pool generated with other parameters.
+    #[error("`{path}` holds a pool generated with other parameters ({theirs}); refusing to mix two pools")]
+    #[diagnostic(
+        code(pool::foreign_pool),
+        help("use another directory, the same parameters (to resume), or --force to replace the pool")
+    )]
+    ForeignPool {
+        /// The index file.
+        path: PathBuf,
+        /// The parameters it was generated with.
+        theirs: String,
+    },
+    /// The scenes could not be generated.
+    #[error(transparent)]
+    #[diagnostic(transparent)]
+    Generate(#[from] GenerateError),
 }
 
 /// One shard of a pool: `index` of `count`, both from 1.
@@ -264,6 +283,93 @@ pub fn read_index(path: &Path) -> Result<Option<PoolIndex>, PoolError> {
             path: path.to_path_buf(),
             problem: format!("not a vlamotor pool index: {e}"),
         })
+}
+
+/// What [`write_pool`] did.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct PoolWritten {
+    /// The pool's index, as written.
+    pub index: PoolIndex,
+    /// Scene files written (new or changed).
+    pub written: usize,
+    /// Scene files that already held exactly the case.
+    pub unchanged: usize,
+    /// Scene files of a replaced pool that the new one does not have, removed.
+    pub removed: usize,
+}
+
+/// Generate the pool `request` describes into `dir`: `DIR/<task>_<k:05>.scene.json` and
+/// `DIR/index.json`, every file atomically, `on_case` called with each case id.
+///
+/// Cases are made one at a time and streamed to disk, so a pool of 100 000 never sits in
+/// memory. A rerun with the same parameters rewrites nothing that is already right (files are
+/// compared byte for byte), so an interrupted run resumes by running it again; an index made
+/// with other parameters is [`PoolError::ForeignPool`] unless `force`, which replaces it.
+pub fn write_pool(
+    dir: &Path,
+    request: &GenerateRequest,
+    force: bool,
+    on_case: &mut dyn FnMut(&str),
+) -> Result<PoolWritten, PoolError> {
+    check_request(request)?;
+    let params = IndexParams::of(request);
+    fsio::create_dir_all(dir)?;
+    let index_path = dir.join(INDEX_FILE);
+    let previous = read_index(&index_path)?;
+    let replacing = previous.as_ref().filter(|old| old.params != params);
+    if let Some(old) = replacing {
+        if !force {
+            return Err(PoolError::ForeignPool {
+                path: index_path,
+                theirs: old.params.describe(),
+            });
+        }
+        // Replacing a pool: its index goes first, so an interrupted run leaves a folder that
+        // is not a pool (and is finished by rerunning), never an old index over new cases.
+        fsio::remove_file(&index_path)?;
+    }
+    let mut cases = Vec::with_capacity(request.tasks.len() * request.count);
+    let (mut written, mut unchanged) = (0, 0);
+    for &task in &request.tasks {
+        for k in 0..request.count {
+            let case = generate_case(task, k, request.seed, request.profile)?;
+            if fsio::write_if_changed(&dir.join(case.file_name()), &case.to_file_bytes())? {
+                written += 1;
+            } else {
+                unchanged += 1;
+            }
+            on_case(&case.id);
+            cases.push(case.entry());
+        }
+    }
+    // Files of the replaced pool that the new one does not have would pass for cases.
+    let mut removed = 0;
+    if let Some(old) = replacing {
+        let keep: HashSet<&str> = cases.iter().map(|c| c.file.as_str()).collect();
+        for entry in &old.cases {
+            // Only plain file names: an index is data and must not steer deletes elsewhere.
+            if is_plain_name(&entry.file)
+                && entry.file.ends_with(".scene.json")
+                && !keep.contains(entry.file.as_str())
+                && fsio::remove_file(&dir.join(&entry.file))?
+            {
+                removed += 1;
+            }
+        }
+    }
+    let index = PoolIndex { params, cases };
+    let mut text = serde_json::to_string_pretty(&index).map_err(|e| PoolError::BadIndex {
+        path: index_path.clone(),
+        problem: format!("cannot serialise the index: {e}"),
+    })?;
+    text.push('\n');
+    fsio::write_if_changed(&index_path, text.as_bytes())?;
+    Ok(PoolWritten {
+        index,
+        written,
+        unchanged,
+        removed,
+    })
 }
 
 /// A generated pool, its index checked: ids unique, ids and file names plain (the index is
