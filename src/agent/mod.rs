@@ -7,6 +7,7 @@
 
 pub mod abstraction;
 pub mod builtin;
+pub mod folder;
 pub mod openai;
 pub mod planner;
 pub mod prompts;

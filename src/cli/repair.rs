@@ -2,44 +2,37 @@
 //! failures of a campaign, the failure abstraction of one case, and summaries of record
 //! folders.
 //!
-//! Repair records are `REPAIRS/<id>.repair.json`, written atomically after the case's
-//! program (`<id>.repair`) and demonstrations (`<id>.from-failure.episode.json`,
-//! `<id>.from-start.episode.json`), so a record on disk means a finished case: running the
-//! same command again skips them (errored cases are tried again), and a kill loses at most
-//! the case in flight.
+//! The folder loop (records, resume, atomic writes) is `agent::folder`; this module builds
+//! the planner from the flags and prints.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 use clap::{Args, ValueEnum};
-use miette::{IntoDiagnostic, Result, miette};
+use miette::{Result, miette};
 
 use vlamotor::agent::abstraction::Abstraction;
 use vlamotor::agent::builtin::BuiltinPlanner;
 use vlamotor::agent::openai::{ChatClient, ChatConfig};
 use vlamotor::agent::planner::Planner;
 use vlamotor::agent::prompts::Prompts;
+use vlamotor::agent::folder::{failures_to_repair, read_ids, read_trace, repair_failures};
 use vlamotor::agent::repair::{
-    Case, DemoMode, RepairOptions, RepairRecord, RepairStatus, abstract_case, failure_file,
-    read_repair_folder, repair_case, repair_program_file, repair_record_file,
+    Case, DemoMode, RepairOptions, RepairStatus, abstract_case, read_repair_folder,
 };
 use vlamotor::agent::summary::{RepairsSummary, RunsSummary, summarize_repairs, summarize_runs};
 use vlamotor::agent::vlm::{AnswerForm, VlmPlanner};
 use vlamotor::campaign::record::{
     CAMPAIGN_FILE, CampaignInfo, MAX_RECORD_BYTES, RunRecord, read_error_folder, read_run_folder,
 };
-use vlamotor::campaign::trace::EpisodeTrace;
 use vlamotor::fsio;
 
 use super::Format;
 use super::common::SkillsArgs;
 use super::output::{Outcome, mixed_builds, outln, print_json};
 use super::progress::Progress;
-use vlamotor::campaign::pool::{Shard, is_plain_name, parse_shard};
-
-/// Largest `--ids` file read.
-const MAX_IDS_BYTES: u64 = 64 << 20;
+use vlamotor::campaign::pool::{Shard, parse_shard};
 
 /// Arguments of `vlamotor repair`.
 #[derive(Debug, Args)]
@@ -175,115 +168,12 @@ fn planner(args: &RepairArgs) -> Result<Box<dyn Planner>> {
     Ok(Box::new(VlmPlanner::new(client, prompts, answer)))
 }
 
-/// The ids in an `--ids` file: a JSON list of strings, or `vlamotor select`'s output
-/// (`{"selected": [{"id": …}, …]}`).
-fn read_ids(path: &Path) -> Result<Vec<String>> {
-    let text = fsio::read_text(path, MAX_IDS_BYTES)?;
-    let value: serde_json::Value =
-        serde_json::from_str(&text).map_err(|e| miette!("{}: not JSON: {e}", path.display()))?;
-    let list = match &value {
-        serde_json::Value::Array(items) => items.clone(),
-        serde_json::Value::Object(o) => match o.get("selected") {
-            Some(serde_json::Value::Array(items)) => items.clone(),
-            _ => Vec::new(),
-        },
-        _ => Vec::new(),
-    };
-    let ids: Option<Vec<String>> = list
-        .iter()
-        .map(|v| match v {
-            serde_json::Value::String(s) => Some(s.clone()),
-            serde_json::Value::Object(o) => o.get("id")?.as_str().map(str::to_string),
-            _ => None,
-        })
-        .collect();
-    match ids {
-        Some(ids) if !ids.is_empty() || list.is_empty() => Ok(ids),
-        _ => Err(miette!(
-            help = "give a JSON list of case ids, or the output of `vlamotor select -o FILE`",
-            "{}: no list of case ids",
-            path.display()
-        )),
-    }
-}
-
-/// A case's trace, with a message that says what to do when it is missing.
-fn read_trace(runs: &Path, record: &RunRecord) -> Result<EpisodeTrace> {
-    let Some(file) = &record.episode else {
-        return Err(miette!(
-            help = "run `vlamotor test` again on the pool with this runs folder: records without traces are run anew",
-            "run record `{}` was written before episode traces were kept, so a repair has no state to start from",
-            record.id
-        ));
-    };
-    if !is_plain_name(file) {
-        return Err(miette!(
-            "run record `{}`: `{file}` is not a plain file name",
-            record.id
-        ));
-    }
-    EpisodeTrace::read(&runs.join(file)).map_err(|e| {
-        miette!(
-            help = "run `vlamotor test` again with this runs folder to write it",
-            "run record `{}`: its episode trace: {e}",
-            record.id
-        )
-    })
-}
-
-/// The finished record of case `id` in `dir`, if any, made by this planner for this very
-/// run record.
-fn finished(dir: &Path, record: &RunRecord, planner: &str) -> Option<RepairRecord> {
-    let text = fsio::read_text(&dir.join(repair_record_file(&record.id)), MAX_RECORD_BYTES).ok()?;
-    RepairRecord::from_json_str(&text).ok().filter(|r| {
-        r.status != RepairStatus::Errored
-            && r.planner == planner
-            && r.sim_version == vlamotor::sim::SIM_VERSION
-            && r.scene_digest == record.scene_digest
-            && r.policy_version == record.policy_version
-    })
-}
-
 /// Run `vlamotor repair`.
 pub fn run(args: RepairArgs) -> Result<Outcome> {
     let (registry, _) = args.skills.load()?;
     let mut planner = planner(&args)?;
-    let mut records = read_run_folder(&args.runs)?;
-    if records.is_empty() {
-        return Err(miette!(
-            help = "make them with `vlamotor test POOL --policy learned -o RUNS`",
-            "{} holds no run records",
-            args.runs.display()
-        ));
-    }
-    if let Some(path) = &args.ids {
-        let ids = read_ids(path)?;
-        let known: std::collections::HashSet<&str> =
-            records.iter().map(|r| r.id.as_str()).collect();
-        if let Some(missing) = ids.iter().find(|id| !known.contains(id.as_str())) {
-            return Err(miette!(
-                help = "select from the same runs folder",
-                "{}: case `{missing}` has no record in {}",
-                path.display(),
-                args.runs.display()
-            ));
-        }
-        let wanted: std::collections::HashSet<String> = ids.into_iter().collect();
-        records.retain(|r| wanted.contains(&r.id));
-    }
-    let failures: Vec<RunRecord> = records
-        .into_iter()
-        .filter(|r| !r.success_final)
-        .enumerate()
-        .filter(|(i, _)| i % args.shard.count == args.shard.index - 1)
-        .map(|(_, r)| r)
-        .collect();
-    // Every case must be repairable before any runs: an old record is refused, not skipped.
-    if let Some(old) = failures.iter().find(|r| r.episode.is_none()) {
-        read_trace(&args.runs, old)?;
-    }
-    std::fs::create_dir_all(&args.output)
-        .map_err(|e| miette!("cannot create {}: {e}", args.output.display()))?;
+    let ids = args.ids.as_deref().map(read_ids).transpose()?;
+    let failures = failures_to_repair(&args.runs, ids.as_deref(), args.shard)?;
     let options = RepairOptions {
         max_attempts: args.max_attempts as usize,
         max_fixes: args.max_fixes as usize,
@@ -301,57 +191,26 @@ pub fn run(args: RepairArgs) -> Result<Outcome> {
         ));
     }
     let mut progress = Progress::new(failures.len() as u64, "failures")?;
-    let name = planner.name();
-    let mut done = Vec::with_capacity(failures.len());
-    let mut resumed = 0;
-    for record in &failures {
-        if let Some(r) = finished(&args.output, record, &name) {
-            resumed += 1;
-            progress.step(&format!("{} resumed", r.id), false);
-            done.push(r);
-            continue;
-        }
-        let trace = read_trace(&args.runs, record)?;
-        let case = Case {
-            scene: &trace.scene,
-            record,
-            trace: &trace,
-        };
-        let out = repair_case(&case, &record.scene, planner.as_mut(), &registry, &options)?;
-        // The failed episode first, so a from-failure demonstration on disk can always be
-        // joined to it.
-        if out
-            .record
-            .demos
-            .iter()
-            .any(|d| d.origin == DemoMode::FromFailure)
-        {
-            fsio::write_atomic(
-                &args.output.join(failure_file(&record.id)),
-                trace.to_json_string().as_bytes(),
-            )?;
-        }
-        for ((_, t), demo) in out.traces.iter().zip(&out.record.demos) {
-            fsio::write_atomic(&args.output.join(&demo.file), t.to_json_string().as_bytes())?;
-        }
-        if let Some(program) = &out.record.program {
-            fsio::write_atomic(
-                &args.output.join(repair_program_file(&record.id)),
-                program.as_bytes(),
-            )?;
-        }
-        let text = serde_json::to_string_pretty(&out.record).into_diagnostic()?;
-        fsio::write_atomic(
-            &args.output.join(repair_record_file(&record.id)),
-            format!("{text}\n").as_bytes(),
-        )?;
-        progress.step(
-            &format!("{} {}", record.id, out.record.status.as_str()),
-            out.record.status == RepairStatus::Errored,
-        );
-        done.push(out.record);
-    }
+    let run = repair_failures(
+        &args.runs,
+        &failures,
+        &args.output,
+        planner.as_mut(),
+        &registry,
+        &options,
+        &mut |r, resumed| {
+            if resumed {
+                progress.step(&format!("{} resumed", r.id), false);
+            } else {
+                progress.step(
+                    &format!("{} {}", r.id, r.status.as_str()),
+                    r.status == RepairStatus::Errored,
+                );
+            }
+        },
+    )?;
     progress.finish();
+    let (name, resumed, done) = (run.planner, run.resumed, run.records);
     let summary = summarize_repairs(&done);
     match args.format {
         Format::Json => print_json(&serde_json::json!({
