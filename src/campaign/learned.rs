@@ -271,7 +271,7 @@ impl Weights {
 }
 
 /// Options of [`train`] and [`train_episodes`].
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct TrainOptions {
     /// Passes over the data.
     pub epochs: usize,
@@ -704,6 +704,59 @@ pub struct DatasetMeta {
     pub policy_version: String,
     /// Rows of both arrays.
     pub samples: usize,
+}
+
+/// The file beside trained weights that keeps how they were trained
+/// (`W.json` → `W.training.json`).
+pub fn training_log_file(weights: &std::path::Path) -> std::path::PathBuf {
+    let stem = weights
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "weights".into());
+    weights.with_file_name(format!("{stem}.training.json"))
+}
+
+/// How weights were trained: what [`write_trained`] keeps beside them.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct TrainingLog<'a> {
+    /// [`Weights::fingerprint`] of the result.
+    pub weights: String,
+    /// The weights fine-tuned from, as named (`None`: trained from scratch).
+    pub init: Option<String>,
+    /// What the episodes came from (path, kind, counts).
+    pub sources: &'a [serde_json::Value],
+    /// The options.
+    pub options: &'a TrainOptions,
+    /// The losses.
+    pub report: &'a TrainReport,
+}
+
+/// Write trained weights to `output` and their [`TrainingLog`] beside them
+/// ([`training_log_file`]), each atomically, and with `dataset` the training set for
+/// selection ([`write_dataset`]) of `episodes`.
+pub fn write_trained(
+    output: &std::path::Path,
+    weights: &Weights,
+    log: &TrainingLog<'_>,
+    dataset: Option<(&std::path::Path, &[Vec<Sample>])>,
+) -> Result<(), crate::fsio::FileError> {
+    let json = |path: &std::path::Path, value: Result<String, serde_json::Error>| {
+        value.map_err(|e| crate::fsio::FileError::Io {
+            action: "serialise",
+            path: path.to_path_buf(),
+            source: std::io::Error::other(e),
+        })
+    };
+    let text = json(output, serde_json::to_string(weights))?;
+    crate::fsio::write_atomic(output, format!("{text}\n").as_bytes())?;
+    let log_path = training_log_file(output);
+    let log_text = json(&log_path, serde_json::to_string_pretty(log))?;
+    crate::fsio::write_atomic(&log_path, format!("{log_text}\n").as_bytes())?;
+    if let Some((dir, episodes)) = dataset {
+        let flat: Vec<Sample> = episodes.iter().flatten().copied().collect();
+        write_dataset(dir, weights, &flat)?;
+    }
+    Ok(())
 }
 
 /// Write the training set as test selection reads it (`vlamotor select RUNS --train DS`):

@@ -18,6 +18,7 @@ pub mod learned;
 pub mod policies;
 pub mod pool;
 pub mod record;
+pub mod selection;
 pub mod trace;
 
 pub use generate::{

@@ -16,6 +16,7 @@ use clap::{Args, ValueEnum};
 use miette::{IntoDiagnostic, Result};
 use serde::Serialize;
 
+use vlamotor::campaign::selection::{EvaluationRequest, RunInputs, evaluate};
 use vlamotor::fsio;
 use vlamotor::select::{
     self, Actions, ArrayFile, Budget, Effective, Params, Pick, RefineStrength, Request,
@@ -260,141 +261,6 @@ fn finish(args: &SelectArgs, report: &Report) -> Result<Outcome> {
     Ok(Outcome::Ok)
 }
 
-/// What selection on run records reads: the records (sorted by id), their first latents and
-/// actions, and the training set of the policy.
-struct RunInputs {
-    records: Vec<vlamotor::campaign::record::RunRecord>,
-    latents: Vec<f32>,
-    dim: usize,
-    predictions: Vec<f32>,
-    train_file: ArrayFile,
-    train_actions: Vec<f32>,
-    action_dim: usize,
-    runs_name: String,
-    latents_path: PathBuf,
-    actions_path: PathBuf,
-}
-
-impl RunInputs {
-    fn load(runs: &Path, train: &Path) -> Result<RunInputs> {
-        use vlamotor::campaign::learned::{
-            DATASET_ACTIONS, DATASET_LATENTS, DATASET_META, DatasetMeta, target,
-        };
-        let records = vlamotor::campaign::record::read_run_folder(runs)?;
-        if records.is_empty() {
-            return Err(miette::miette!(
-                help = "make them with `vlamotor test POOL --policy learned -o RUNS`",
-                "{} holds no run records",
-                runs.display()
-            ));
-        }
-        // Latents of two policies live in two spaces: a mixture cannot be ranked.
-        if let Some(other) = records.iter().find(|r| {
-            r.policy != records[0].policy || r.policy_version != records[0].policy_version
-        }) {
-            return Err(miette::miette!(
-                help = "keep one runs folder per policy (and per pool)",
-                "{} mixes the records of policy `{}` version {} (case `{}`) and `{}` version {} (case `{}`)",
-                runs.display(),
-                records[0].policy,
-                records[0].policy_version,
-                records[0].id,
-                other.policy,
-                other.policy_version,
-                other.id
-            ));
-        }
-        let mut latents = Vec::new();
-        let mut predictions = Vec::new();
-        let mut dim = None;
-        for r in &records {
-            let (Some(latent), Some(action)) = (&r.first_latent, &r.first_action) else {
-                return Err(miette::miette!(
-                    help = "test with a policy that exposes latents (`--policy learned`)",
-                    "run record `{}` has no latent or no first action",
-                    r.id
-                ));
-            };
-            if *dim.get_or_insert(latent.len()) != latent.len() {
-                return Err(miette::miette!(
-                    "run record `{}` has a {}-D latent, the others {}-D",
-                    r.id,
-                    latent.len(),
-                    dim.unwrap_or(0)
-                ));
-            }
-            latents.extend_from_slice(latent);
-            predictions.extend_from_slice(&target(action));
-        }
-        let meta_path = train.join(DATASET_META);
-        let meta: DatasetMeta = serde_json::from_str(&fsio::read_text(&meta_path, 1 << 20)?)
-            .map_err(|e| {
-                miette::miette!(
-                    help = "write the dataset with `vlamotor train-policy POOL -o W --dataset DS`",
-                    "{}: not a dataset description: {e}",
-                    meta_path.display()
-                )
-            })?;
-        if let Some(r) = records
-            .iter()
-            .find(|r| r.policy_version != meta.policy_version)
-        {
-            return Err(miette::miette!(
-                help = "test with the weights the dataset was written with: `vlamotor test POOL --policy learned --weights W`",
-                "record `{}` is of policy version {}, but {} holds the latents of {}",
-                r.id,
-                r.policy_version,
-                train.display(),
-                meta.policy_version
-            ));
-        }
-        let latents_path = train.join(DATASET_LATENTS);
-        let actions_path = train.join(DATASET_ACTIONS);
-        let train_file = ArrayFile::open(&latents_path, None)?;
-        let (train_actions, action_dim) = ArrayFile::open(&actions_path, None)?.vectors()?;
-        let rows = train_file.shape().first().copied().unwrap_or(0);
-        if rows != meta.samples || train_actions.len() != meta.samples * action_dim {
-            return Err(miette::miette!(
-                help = "write the dataset again with `vlamotor train-policy … --dataset DS`",
-                "{} is incomplete: meta.json says {} samples, the arrays disagree",
-                train.display(),
-                meta.samples
-            ));
-        }
-        Ok(RunInputs {
-            records,
-            latents,
-            dim: dim.unwrap_or(0),
-            predictions,
-            train_file,
-            train_actions,
-            action_dim,
-            runs_name: runs.display().to_string(),
-            latents_path,
-            actions_path,
-        })
-    }
-
-    /// The training samples and the candidates, as `select` takes them.
-    fn samples(&self) -> Result<(select::Samples<'_>, select::Samples<'_>)> {
-        let actions_name = self.actions_path.to_str().unwrap_or("actions.npy");
-        let train = select::Samples {
-            features: self.train_file.features()?,
-            actions: Actions::vectors(actions_name, &self.train_actions, self.action_dim)?,
-        };
-        let per = self.predictions.len() / self.records.len().max(1);
-        let candidates = select::Samples {
-            features: select::FeatureMatrix::new(
-                &self.runs_name,
-                self.dim,
-                select::FeatureData::F32(&self.latents),
-            )?,
-            actions: Actions::vectors(&self.runs_name, &self.predictions, per)?,
-        };
-        Ok((train, candidates))
-    }
-}
-
 /// `vlamotor select RUNS --train DS`: candidates from run records, training set from DS.
 fn run_on_records(args: &SelectArgs, runs: &Path, train: &Path) -> Result<Outcome> {
     let started = Instant::now();
@@ -476,110 +342,30 @@ fn parse_strategies(text: &str) -> std::result::Result<StrategyList, String> {
     Ok(StrategyList(out))
 }
 
-/// One strategy's figures over the repeats.
-#[derive(Debug, Serialize)]
-struct EvalRow {
-    strategy: Strategy,
-    failure_rate: Stat,
-    coverage: Stat,
-    failure_kinds: Stat,
-}
-
-/// Mean and standard deviation over repeats.
-#[derive(Debug, Serialize)]
-struct Stat {
-    mean: f64,
-    std: f64,
-}
-
-impl Stat {
-    fn of(values: &[f64]) -> Stat {
-        let n = values.len().max(1) as f64;
-        let mean = values.iter().sum::<f64>() / n;
-        let var = values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n;
-        Stat {
-            mean,
-            std: var.sqrt(),
-        }
-    }
-}
-
 /// Run `vlamotor select-eval`: every strategy at the budget, scored by the pool's outcomes.
 pub fn eval(args: SelectEvalArgs) -> Result<Outcome> {
-    use vlamotor::campaign::record::{COVERAGE_VERSION, coverage_cells};
     let inputs = RunInputs::load(&args.runs, &args.train)?;
-    let (train, candidates) = inputs.samples()?;
-    let records = &inputs.records;
-    if let Some(r) = records
-        .iter()
-        .find(|r| r.steps > 0 && r.tcp_path.is_empty())
-    {
-        return Err(miette::miette!(
-            help = "run the pool again with `vlamotor test` (records now keep the TCP path)",
-            "record `{}` has no TCP path, so coverage cannot be scored",
-            r.id
-        ));
-    }
-    let cells: Vec<_> = records.iter().map(coverage_cells).collect();
-    let all_cells: std::collections::BTreeSet<_> = cells.iter().flatten().copied().collect();
+    let evaluation = evaluate(
+        &inputs,
+        &EvaluationRequest {
+            strategies: args.strategies.0.clone(),
+            budget: args.budget,
+            repeats: args.repeats,
+            params: args.params.params(),
+            threads: args.threads,
+        },
+    )?;
+    let (records, budget, rows) = (&inputs.records, evaluation.budget, &evaluation.strategies);
     let pool_failures = records.iter().filter(|r| !r.success_final).count();
-    let mut rows = Vec::new();
-    let mut budget = 0;
-    for &strategy in &args.strategies.0 {
-        let (mut rates, mut covers, mut kinds) = (Vec::new(), Vec::new(), Vec::new());
-        for seed in 0..u64::from(args.repeats) {
-            let request = Request {
-                strategy,
-                budget: args.budget,
-                params: args.params.params(),
-                seed,
-                threads: args.threads,
-            };
-            let selection = select::select(&train, &candidates, &request)?;
-            budget = selection.budget;
-            let picked: Vec<usize> = selection.picks.iter().map(|p| p.index).collect();
-            let failed = picked
-                .iter()
-                .filter(|&&i| !records[i].success_final)
-                .count();
-            rates.push(failed as f64 / picked.len().max(1) as f64);
-            let covered: std::collections::BTreeSet<_> = picked
-                .iter()
-                .flat_map(|&i| cells[i].iter().copied())
-                .collect();
-            covers.push(covered.len() as f64 / all_cells.len().max(1) as f64);
-            let distinct: std::collections::BTreeSet<_> = picked
-                .iter()
-                .filter_map(|&i| {
-                    let r = &records[i];
-                    r.failure.as_ref().map(|f| (r.task, f.clone()))
-                })
-                .collect();
-            kinds.push(distinct.len() as f64);
-        }
-        rows.push(EvalRow {
-            strategy,
-            failure_rate: Stat::of(&rates),
-            coverage: Stat::of(&covers),
-            failure_kinds: Stat::of(&kinds),
-        });
-    }
-    let report = serde_json::json!({
-        "pool": records.len(),
-        "pool_failure_rate": pool_failures as f64 / records.len() as f64,
-        "budget": budget,
-        "repeats": args.repeats,
-        "coverage_version": COVERAGE_VERSION,
-        "strategies": rows,
-    });
     match args.format {
-        Format::Json => print_json(&report)?,
+        Format::Json => print_json(&evaluation)?,
         Format::Human => {
             outln!(
-                "{} candidates ({:.1} % fail), budget {budget}, {} repeats; coverage v{COVERAGE_VERSION}",
+                "{} candidates ({:.1} % fail), budget {budget}, {} repeats; coverage v{}",
                 records.len(),
                 100.0 * pool_failures as f64 / records.len() as f64,
-                args.repeats
+                args.repeats,
+                evaluation.coverage_version
             );
             outln!(
                 "{:<12} {:>14} {:>14} {:>14}",
@@ -588,7 +374,7 @@ pub fn eval(args: SelectEvalArgs) -> Result<Outcome> {
                 "coverage",
                 "failure kinds"
             );
-            for r in &rows {
+            for r in rows {
                 outln!(
                     "{:<12} {:>8.3} ±{:.3} {:>8.3} ±{:.3} {:>8.1} ±{:.1}",
                     r.strategy.to_string(),

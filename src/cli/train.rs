@@ -6,13 +6,14 @@
 use std::path::{Path, PathBuf};
 
 use clap::Args;
-use miette::{IntoDiagnostic, Result, miette};
+use miette::{Result, miette};
 use serde_json::json;
 
 use vlamotor::campaign::episode::{EpisodeOptions, run_episode};
 use vlamotor::campaign::expert::ScriptedExpert;
 use vlamotor::campaign::learned::{
-    Sample, TrainOptions, TrainReport, train_episodes, write_dataset,
+    Sample, TrainOptions, TrainReport, TrainingLog, train_episodes, training_log_file,
+    write_trained,
 };
 use vlamotor::campaign::pool::Pool;
 use vlamotor::export::convert::{builtin_spec, dataset_episode, samples};
@@ -78,15 +79,6 @@ fn parse_share(text: &str) -> Result<f32, String> {
         Ok(v) if (0.0..=0.9).contains(&v) => Ok(v),
         _ => Err(format!("`{text}` is not a share from 0 to 0.9")),
     }
-}
-
-/// The file beside the weights that keeps the training's losses.
-pub fn training_log_file(weights: &Path) -> PathBuf {
-    let stem = weights
-        .file_stem()
-        .map(|s| s.to_string_lossy().into_owned())
-        .unwrap_or_else(|| "weights".into());
-    weights.with_file_name(format!("{stem}.training.json"))
 }
 
 /// The expert's successful episodes on `pool`, as training samples.
@@ -191,25 +183,20 @@ pub fn run(args: TrainArgs) -> Result<Outcome> {
         .weights
         .clone()
         .ok_or_else(|| miette!("training returned no weights"))?;
-    let text = serde_json::to_string(&weights).into_diagnostic()?;
-    fsio::write_atomic(&args.output, format!("{text}\n").as_bytes())?;
-    let log = json!({
-        "weights": weights.fingerprint(),
-        "init": args.init.as_ref().map(|p| p.display().to_string()),
-        "sources": sources,
-        "options": {"epochs": options.epochs, "learning_rate": options.learning_rate,
-                    "validation": options.validation, "seed": options.seed, "batch": options.batch},
-        "report": report,
-    });
-    let log_text = serde_json::to_string_pretty(&log).into_diagnostic()?;
-    fsio::write_atomic(
-        &training_log_file(&args.output),
-        format!("{log_text}\n").as_bytes(),
+    let init_name = args.init.as_ref().map(|p| p.display().to_string());
+    let log = TrainingLog {
+        weights: weights.fingerprint(),
+        init: init_name,
+        sources: &sources,
+        options: &options,
+        report: &report,
+    };
+    write_trained(
+        &args.output,
+        &weights,
+        &log,
+        args.dataset.as_deref().map(|d| (d, episodes.as_slice())),
     )?;
-    if let Some(dir) = &args.dataset {
-        let flat: Vec<Sample> = episodes.iter().flatten().copied().collect();
-        write_dataset(dir, &weights, &flat)?;
-    }
     let worse = report.worse_than_baseline();
     match args.format {
         Format::Json => print_json(&json!({
