@@ -10,6 +10,11 @@ use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
 
 use super::episode::Action;
+use crate::exec::frames::{Filmer, Moment, Viewpoint};
+use crate::render::{
+    CameraView, ObjectPose, PinholeCamera, RenderError, RenderOptions, RgbImage, SheetOptions,
+};
+use crate::robot::Robot;
 use crate::scene::Scene;
 use crate::sim::{SimState, World};
 
@@ -174,6 +179,61 @@ impl EpisodeTrace {
     /// Record the world at the end (once, after the last [`EpisodeTrace::push`]).
     pub fn finish(&mut self, world: &World) {
         self.final_state = world.snapshot();
+    }
+
+    /// What the world looks like at `frame` (one of this trace's frames), for rendering.
+    pub fn moment_at(&self, frame: &TraceFrame) -> Moment {
+        Moment {
+            time: frame.time,
+            joints: frame.joints.clone(),
+            gripper: frame.gripper,
+            objects: self
+                .objects
+                .iter()
+                .zip(&frame.objects)
+                .map(|(id, o)| ObjectPose {
+                    id: id.clone(),
+                    position: [o[0], o[1], o[2]],
+                    rotation: [o[3], o[4], o[5], o[6]],
+                })
+                .collect(),
+        }
+    }
+
+    /// A contact sheet of `cells` frames spread evenly over the episode (the first and the
+    /// last included), each `width` × `height` from the scene's camera, captioned with its
+    /// time: what a person looks at to see what happened.
+    pub fn contact_sheet(
+        &self,
+        cells: usize,
+        width: u32,
+        height: u32,
+    ) -> Result<RgbImage, RenderError> {
+        let n = self.frames.len();
+        if n == 0 || cells == 0 {
+            return Err(RenderError::EmptySheet);
+        }
+        let cells = cells.min(n);
+        let camera = PinholeCamera::view(CameraView::Scene, &self.scene, width, height)?;
+        let filmer = Filmer::new(
+            &self.scene,
+            Some(Robot::panda()),
+            Viewpoint::Fixed(camera),
+            RenderOptions::default(),
+        );
+        let mut frames = Vec::with_capacity(cells);
+        for k in 0..cells {
+            let i = if cells == 1 { n - 1 } else { k * (n - 1) / (cells - 1) };
+            let frame = &self.frames[i];
+            let image = filmer.frame(&self.moment_at(frame))?.rgb;
+            frames.push((image, format!("t = {:.1} s", frame.time)));
+        }
+        let refs: Vec<(&RgbImage, &str)> = frames.iter().map(|(f, c)| (f, c.as_str())).collect();
+        let options = SheetOptions {
+            columns: Some(cells.min(6) as u32),
+            ..SheetOptions::default()
+        };
+        crate::render::contact_sheet(&refs, &options)
     }
 
     /// The index of object `id`.

@@ -17,8 +17,8 @@ use crate::campaign::learned::{
     ENVIRONMENT_DIM, ENVIRONMENT_NAMES, Sample, features_from, perceive, target,
 };
 use crate::campaign::trace::{EpisodeTrace, TraceFrame};
-use crate::exec::frames::{Filmer, Moment, Viewpoint};
-use crate::render::{CameraView, ObjectPose, PinholeCamera, RenderOptions, WristMount};
+use crate::exec::frames::{Filmer, Viewpoint};
+use crate::render::{CameraView, PinholeCamera, RenderOptions, WristMount};
 use crate::robot::Robot;
 
 /// The camera names a dataset may ask for.
@@ -90,25 +90,6 @@ fn stride(rate_hz: f64, fps: f64) -> Result<usize, String> {
     Ok(stride as usize)
 }
 
-/// The moment a trace frame holds, for rendering.
-fn moment(trace: &EpisodeTrace, frame: &TraceFrame) -> Moment {
-    Moment {
-        time: frame.time,
-        joints: frame.joints.clone(),
-        gripper: frame.gripper,
-        objects: trace
-            .objects
-            .iter()
-            .zip(&frame.objects)
-            .map(|(id, o)| ObjectPose {
-                id: id.clone(),
-                position: [o[0], o[1], o[2]],
-                rotation: [o[3], o[4], o[5], o[6]],
-            })
-            .collect(),
-    }
-}
-
 /// The dataset episode of `source` for `spec`. `prefix`, when given, is the failed
 /// episode a from-failure repair continues, whose steps come first: the exported episode
 /// then runs from the scene's start to the repaired end.
@@ -176,7 +157,7 @@ pub fn dataset_episode(
         let mut images = Vec::with_capacity(filmers.len());
         for (filmer, camera) in filmers.iter().zip(&spec.cameras) {
             let frame = filmer
-                .frame(&moment(step.trace, step.frame))
+                .frame(&step.trace.moment_at(step.frame))
                 .map_err(|e| bad(format!("camera `{}`: {e}", camera.name)))?;
             images.push(
                 frame
