@@ -21,6 +21,7 @@ pub mod lang;
 pub mod motion;
 pub mod net;
 pub mod render;
+pub mod report;
 pub mod rng;
 pub mod robot;
 pub mod scene;

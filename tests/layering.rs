@@ -28,6 +28,7 @@ const LAYERS: &[(&str, u32)] = &[
     ("agent", 7),
     ("snapshot", 7),
     ("export", 8),
+    ("report", 9),
 ];
 
 /// The top-level modules `text` refers to through `crate::`.
