@@ -57,7 +57,26 @@ pub fn to_json(report: &PipelineReport) -> String {
     serde_json::to_string_pretty(report).unwrap_or_default()
 }
 
+/// `text` safe inside HTML or SVG text and attribute values (quoted with `"` or `'`).
+fn escape(text: &str) -> String {
+    let mut out = String::with_capacity(text.len());
+    for c in text.chars() {
+        match c {
+            '&' => out.push_str("&amp;"),
+            '<' => out.push_str("&lt;"),
+            '>' => out.push_str("&gt;"),
+            '"' => out.push_str("&quot;"),
+            '\'' => out.push_str("&#39;"),
+            c => out.push(c),
+        }
+    }
+    out
+}
+
 /// Read a report written by [`to_json`].
 pub fn from_json(text: &str) -> Result<PipelineReport, serde_json::Error> {
     serde_json::from_str(text)
 }
+
+#[cfg(test)]
+mod tests;
