@@ -73,6 +73,7 @@ pub mod knn;
 pub mod load;
 pub mod npy;
 pub mod params;
+pub mod projection;
 pub mod redundancy;
 pub mod strategy;
 pub mod synth;
@@ -88,6 +89,7 @@ pub use features::{CheckedFeatures, FeatureData, FeatureMatrix};
 pub use knn::{KnnOptions, Neighbors};
 pub use load::{ArrayFile, DType};
 pub use params::{Budget, Params, RefineStrength};
+pub use projection::{Projection2d, ProjectionError, pca_2d};
 pub use strategy::{Effective, Pick, Stage, Strategy};
 
 /// Samples with their latents and actions: the training set (actions taken)
