@@ -526,6 +526,7 @@ fn repair_body(out: &mut String, r: &RepairSection) {
                 title: "Repaired cases by the attempt that succeeded".into(),
                 x_label: "attempt that succeeded".into(),
                 y_label: "repaired cases".into(),
+                y_counts: true,
                 ..Chart::default()
             },
             &categories,

@@ -39,6 +39,8 @@ pub struct Chart {
     pub y_percent: bool,
     /// Fix the y axis to this range instead of fitting it to the data.
     pub y_range: Option<(f64, f64)>,
+    /// The y values are counts: ticks at whole numbers only.
+    pub y_counts: bool,
 }
 
 /// How a series is drawn.
@@ -126,8 +128,8 @@ pub fn xy_plot(chart: &Chart, series: &[Series]) -> Plot {
         }
     }
     // A little room around the data, so no mark sits on an axis.
-    let x_axis = Axis::fit(&padded(&xs), false, None);
-    let y_axis = Axis::fit(&padded(&ys), false, chart.y_range);
+    let x_axis = Axis::fit(&padded(&xs), false, None, false);
+    let y_axis = Axis::fit(&padded(&ys), false, chart.y_range, chart.y_counts);
     let mut out = open(chart);
     frame(&mut out, chart, &x_axis, &y_axis);
     for s in series {
@@ -219,7 +221,7 @@ pub fn bar_chart(chart: &Chart, categories: &[String], bars: &[Bars]) -> Plot {
         .flat_map(|b| b.values.iter().copied())
         .filter(|v| v.is_finite())
         .collect();
-    let y_axis = Axis::fit(&values, true, chart.y_range);
+    let y_axis = Axis::fit(&values, true, chart.y_range, chart.y_counts);
     let mut out = open(chart);
     let plot_w = WIDTH - LEFT - RIGHT;
     let group_w = plot_w / categories.len().max(1) as f64;
@@ -285,8 +287,9 @@ struct Axis {
 }
 
 impl Axis {
-    /// Fit an axis to finite `values` (with `zero` included when asked, or `fixed` as given).
-    fn fit(values: &[f64], zero: bool, fixed: Option<(f64, f64)>) -> Axis {
+    /// Fit an axis to finite `values` (with `zero` included when asked, or `fixed` as given);
+    /// `counts` keeps ticks on whole numbers.
+    fn fit(values: &[f64], zero: bool, fixed: Option<(f64, f64)>, counts: bool) -> Axis {
         let (mut lo, mut hi) = match fixed {
             Some((a, b)) if a.is_finite() && b.is_finite() && a < b => (a, b),
             _ => {
@@ -312,7 +315,8 @@ impl Axis {
             lo -= if zero && lo >= 0.0 { 0.0 } else { pad };
             hi += pad;
         }
-        let step = nice_step((hi - lo) / 5.0);
+        let step = nice_step((hi - lo) / 8.0);
+        let step = if counts { step.max(1.0) } else { step };
         if fixed.is_none() {
             lo = (lo / step).floor() * step;
             hi = (hi / step).ceil() * step;
@@ -409,7 +413,7 @@ fn frame_with(out: &mut String, chart: &Chart, x_ticks: &[(f64, String)], y: &Ax
     y.percent = chart.y_percent;
     let (x0, x1) = (LEFT, WIDTH - RIGHT);
     let (y0, y1) = (HEIGHT - BOTTOM, TOP);
-    out.push_str(r##"<g font-family="system-ui,sans-serif" font-size="12" fill="#333">"##);
+    out.push_str(r##"<g font-family="system-ui,sans-serif" font-size="13" fill="#333">"##);
     for &t in &y.ticks {
         let py = y.to_py(t);
         let _ = write!(
@@ -452,7 +456,7 @@ fn frame_with(out: &mut String, chart: &Chart, x_ticks: &[(f64, String)], y: &Ax
 
 /// One row of legend entries above the plot area.
 fn legend(out: &mut String, entries: &[(&str, &str, Style)]) {
-    out.push_str(r##"<g font-family="system-ui,sans-serif" font-size="12" fill="#333">"##);
+    out.push_str(r##"<g font-family="system-ui,sans-serif" font-size="13" fill="#333">"##);
     let mut x = LEFT;
     for (name, color, style) in entries {
         let color = escape(color);
@@ -529,6 +533,10 @@ mod tests {
         }
     }
 
+    fn close_to(a: f64, b: f64) -> bool {
+        (a - b).abs() < 1e-12
+    }
+
     fn chart() -> Chart {
         Chart {
             title: "failure rate".into(),
@@ -591,12 +599,23 @@ mod tests {
 
     #[test]
     fn ticks_are_round_numbers_covering_the_data() {
-        let axis = Axis::fit(&[0.13, 0.87], false, None);
+        let axis = Axis::fit(&[0.13, 0.87], false, None, false);
         let labels: Vec<String> = axis.ticks.iter().map(|&t| axis.label(t)).collect();
-        assert_eq!(labels, ["0.0", "0.2", "0.4", "0.6", "0.8", "1.0"]);
-        assert_eq!((axis.min, axis.max), (0.0, 1.0));
-        let axis = Axis::fit(&[5.0, 5.0], true, None);
+        assert_eq!(
+            labels,
+            [
+                "0.1", "0.2", "0.3", "0.4", "0.5", "0.6", "0.7", "0.8", "0.9"
+            ]
+        );
+        assert!(
+            close_to(axis.min, 0.1) && close_to(axis.max, 0.9),
+            "{axis:?}"
+        );
+        let axis = Axis::fit(&[5.0, 5.0], true, None, false);
         assert!(axis.min <= 0.0 && axis.max >= 5.0);
+        let axis = Axis::fit(&[0.0, 1.0], true, None, true);
+        let labels: Vec<String> = axis.ticks.iter().map(|&t| axis.label(t)).collect();
+        assert_eq!(labels, ["0", "1"], "counts tick on whole numbers");
         assert_eq!(fixed(-0.04, 1), "0.0");
         assert_eq!(fixed(-0.06, 1), "-0.1");
     }

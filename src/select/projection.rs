@@ -276,10 +276,11 @@ fn symmetric_eigen(mut a: Vec<Vec<f64>>) -> (Vec<f64>, Vec<Vec<f64>>) {
                     row[p] = c * x - s * y;
                     row[r] = s * x + c * y;
                 }
-                for col in 0..k {
-                    let (x, y) = (a[p][col], a[r][col]);
-                    a[p][col] = c * x - s * y;
-                    a[r][col] = s * x + c * y;
+                let (head, tail) = a.split_at_mut(r);
+                for (x, y) in head[p].iter_mut().zip(tail[0].iter_mut()) {
+                    let (xp, yr) = (*x, *y);
+                    *x = c * xp - s * yr;
+                    *y = s * xp + c * yr;
                 }
                 for row in v.iter_mut() {
                     let (x, y) = (row[p], row[r]);
