@@ -2,7 +2,7 @@
 //!
 //! The latents are thousands of rows of hundreds or thousands of dimensions, so the
 //! covariance matrix (dim × dim) is never formed: a block of four vectors is iterated through
-//! XᵀX (subspace iteration, Rayleigh–Ritz on the block), which costs two passes over the rows
+//! XᵀX (subspace iteration, Rayleigh–Ritz on the block), which costs one pass over the rows
 //! per iteration and converges quickly when the top two variances stand apart from the rest.
 //! The rows are centred on the fly, not copied. Sequential and seeded, so the same rows
 //! give the same coordinates, bit for bit, on every machine.
@@ -15,9 +15,12 @@ use crate::rng::SplitMix64;
 /// Vectors iterated together: the two wanted plus two that absorb the next components, so
 /// the wanted ones converge at the rate of the gap to the fifth variance, not the third.
 const BLOCK: usize = 4;
-const MAX_ITERATIONS: usize = 500;
-/// Residual ‖XᵀXv − λv‖ relative to the largest variance at which an axis is converged.
-const TOLERANCE: f64 = 1e-10;
+/// Enough for the wanted axes to converge unless the second and fifth variances are within
+/// a few percent of each other, where the plot looks the same whichever way it turns.
+const MAX_ITERATIONS: usize = 300;
+/// Residual ‖XᵀXv − λv‖ relative to the largest variance at which an axis is converged: far
+/// below what a plot shows, and the variances (hence the shares) are then exact to ~1e-12.
+const TOLERANCE: f64 = 1e-7;
 
 /// Rows projected onto their first two principal axes.
 #[derive(Debug, Clone, PartialEq)]
@@ -104,7 +107,7 @@ pub fn pca_2d(rows: &[f32], dim: usize) -> Result<Projection2d, ProjectionError>
     let mut values = Vec::new();
     for _ in 0..MAX_ITERATIONS {
         // z = XᵀX q, b = qᵀ z (the block's Rayleigh quotient), then its eigenvectors.
-        let z: Vec<Vec<f64>> = q.iter().map(|v| data.gram_times(v)).collect();
+        let z = data.gram_times(&q);
         let mut b = vec![vec![0.0; k]; k];
         for i in 0..k {
             for j in 0..k {
@@ -204,13 +207,20 @@ impl<'a> Centred<'a> {
             .sum()
     }
 
-    /// XᵀX v with X the centred rows.
-    fn gram_times(&self, v: &[f64]) -> Vec<f64> {
-        let mut out = vec![0.0; self.dim];
-        for (i, row) in self.rows.chunks_exact(self.dim).enumerate() {
-            let s = self.row_dot(i, v);
-            for ((o, &x), m) in out.iter_mut().zip(row).zip(&self.mean) {
-                *o += s * (f64::from(x) - m);
+    /// XᵀX v for each v of `block`, with X the centred rows, in one pass over the rows (each
+    /// row is centred once, then used for every v).
+    fn gram_times(&self, block: &[Vec<f64>]) -> Vec<Vec<f64>> {
+        let mut out = vec![vec![0.0; self.dim]; block.len()];
+        let mut centred = vec![0.0; self.dim];
+        for row in self.rows.chunks_exact(self.dim) {
+            for ((c, &x), m) in centred.iter_mut().zip(row).zip(&self.mean) {
+                *c = f64::from(x) - m;
+            }
+            for (v, o) in block.iter().zip(out.iter_mut()) {
+                let s = dot(&centred, v);
+                for (o, c) in o.iter_mut().zip(&centred) {
+                    *o += s * c;
+                }
             }
         }
         out
@@ -353,13 +363,10 @@ mod tests {
             })
             .collect();
         let data = Centred::new(&rows, dim);
-        let cov: Vec<Vec<f64>> = (0..dim)
-            .map(|c| {
-                let mut e = vec![0.0; dim];
-                e[c] = 1.0;
-                data.gram_times(&e)
-            })
+        let identity: Vec<Vec<f64>> = (0..dim)
+            .map(|c| (0..dim).map(|r| f64::from(u8::from(r == c))).collect())
             .collect();
+        let cov = data.gram_times(&identity);
         let (values, _) = symmetric_eigen(cov);
         let total: f64 = values.iter().sum();
         let p = pca_2d(&rows, dim).unwrap();
