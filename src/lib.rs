@@ -20,6 +20,7 @@ pub mod fsio;
 pub mod lang;
 pub mod motion;
 pub mod net;
+pub mod pipeline;
 pub mod render;
 pub mod report;
 pub mod rng;

@@ -36,6 +36,7 @@ fn main() -> ExitCode {
         Command::Render(args) => cli::render::run(args),
         Command::Plan(args) => cli::plan::run(args),
         Command::Select(args) => cli::select::run(args),
+        Command::Pipeline(args) => cli::pipeline::run(args),
         Command::Repair(args) => cli::repair::run(args),
         Command::Abstract(args) => cli::repair::run_abstract(args),
         Command::Report(args) => cli::repair::run_report(args),

@@ -28,6 +28,7 @@ const LAYERS: &[(&str, u32)] = &[
     ("agent", 7),
     ("snapshot", 7),
     ("export", 8),
+    ("pipeline", 10),
     ("report", 9),
 ];
 

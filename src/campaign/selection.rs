@@ -10,7 +10,7 @@ use std::collections::BTreeSet;
 use std::num::NonZeroUsize;
 use std::path::{Path, PathBuf};
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use super::learned::{DATASET_ACTIONS, DATASET_LATENTS, DATASET_META, DatasetMeta, target};
 use super::record::{
@@ -250,17 +250,39 @@ impl RunInputs {
             features: self.train_file.features()?,
             actions: Actions::vectors(actions_name, &self.train_actions, self.action_dim)?,
         };
+        Ok((train, self.candidates_of(&self.latents, &self.predictions)?))
+    }
+
+    /// The latents and predicted actions of the candidates `rows` (indices into
+    /// `records`), row-major: a sub-pool, such as one task's cases.
+    pub fn rows(&self, rows: &[usize]) -> (Vec<f32>, Vec<f32>) {
         let per = self.predictions.len() / self.records.len().max(1);
-        let candidates = select::Samples {
-            features: FeatureMatrix::new(&self.runs_name, self.dim, FeatureData::F32(&self.latents))?,
-            actions: Actions::vectors(&self.runs_name, &self.predictions, per)?,
-        };
-        Ok((train, candidates))
+        let mut latents = Vec::with_capacity(rows.len() * self.dim);
+        let mut predictions = Vec::with_capacity(rows.len() * per);
+        for &i in rows {
+            latents.extend_from_slice(&self.latents[i * self.dim..(i + 1) * self.dim]);
+            predictions.extend_from_slice(&self.predictions[i * per..(i + 1) * per]);
+        }
+        (latents, predictions)
+    }
+
+    /// Candidates made of `latents` and `predictions` in this folder's layout (all of
+    /// them, or those of [`RunInputs::rows`]).
+    pub fn candidates_of<'a>(
+        &'a self,
+        latents: &'a [f32],
+        predictions: &'a [f32],
+    ) -> Result<select::Samples<'a>, SelectError> {
+        let per = self.predictions.len() / self.records.len().max(1);
+        Ok(select::Samples {
+            features: FeatureMatrix::new(&self.runs_name, self.dim, FeatureData::F32(latents))?,
+            actions: Actions::vectors(&self.runs_name, predictions, per)?,
+        })
     }
 }
 
 /// Mean and (population) standard deviation over repeats.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Stat {
     /// The mean.
     pub mean: f64,
@@ -282,7 +304,7 @@ impl Stat {
 }
 
 /// One strategy's figures over the repeats.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct StrategyScore {
     /// The strategy.
     pub strategy: Strategy,
@@ -295,7 +317,7 @@ pub struct StrategyScore {
 }
 
 /// Every strategy at one budget, scored by the pool's outcomes.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Evaluation {
     /// Candidates.
     pub pool: usize,

@@ -63,7 +63,8 @@ pub enum TaskArg {
 }
 
 impl TaskArg {
-    fn tasks(self) -> Vec<TaskKind> {
+    /// The tasks this value names.
+    pub fn tasks(self) -> Vec<TaskKind> {
         match self {
             TaskArg::PickUp => vec![TaskKind::PickUp],
             TaskArg::MoveTo => vec![TaskKind::MoveTo],

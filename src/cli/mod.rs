@@ -11,6 +11,7 @@ pub mod fmt;
 pub mod generate;
 pub mod ground;
 pub mod output;
+pub mod pipeline;
 pub mod plan;
 pub mod progress;
 pub mod render;
@@ -82,6 +83,9 @@ pub enum Command {
     Plan(plan::PlanArgs),
     /// Render RGB, depth and segmentation images of a scene.
     Render(render::RenderArgs),
+    /// The whole loop into one work folder: demos, test, select, repair, export,
+    /// fine-tune, test again on unseen cases; then `WORK/report.html`.
+    Pipeline(pipeline::PipelineArgs),
     /// Repair the failures of a campaign: abstract, plan, check, simulate, retry; keep the
     /// repaired trajectories in the policy's action space.
     Repair(repair::RepairArgs),

@@ -43,33 +43,15 @@ pub struct RepairArgs {
     /// Repair only these cases: a JSON list of ids, or the output of `vlamotor select`.
     #[arg(long, value_name = "FILE")]
     pub ids: Option<PathBuf>,
-    /// Who writes the programs: `builtin` (offline) or `openai:MODEL` (any
-    /// OpenAI-compatible chat-completions server, see `--base-url`).
-    #[arg(long, default_value = "builtin")]
-    pub planner: String,
-    /// The server of an `openai:` planner (OpenAI, vLLM, Ollama, SGLang…).
-    #[arg(long, value_name = "URL", default_value = "https://api.openai.com/v1")]
-    pub base_url: String,
-    /// The environment variable that holds the API key (sent as a bearer token; never
-    /// written anywhere). Unset is fine for servers without keys.
-    #[arg(long, value_name = "NAME", default_value = "OPENAI_API_KEY")]
-    pub api_key_env: String,
-    /// How the model answers: JSON under the strict schema, or `.repair` text.
-    #[arg(long, value_enum, default_value_t = AnswerArg::Json)]
-    pub answer: AnswerArg,
-    /// Prompt templates that take the place of the embedded ones (`system.md`,
-    /// `repair.md`, `answer_json.md`, `answer_dsl.md`).
-    #[arg(long, value_name = "DIR")]
-    pub prompts: Option<PathBuf>,
+    /// Who writes the programs, and how it is reached.
+    #[command(flatten)]
+    pub planner: PlannerArgs,
     /// Seconds a model request may take.
     #[arg(long, value_name = "S", default_value_t = 120.0)]
     pub timeout: f64,
     /// Retries of a request after a 429, a 5xx or a timeout.
     #[arg(long, value_name = "N", default_value_t = 3)]
     pub retries: u32,
-    /// Most model requests for the whole run; cases left when it is spent are `errored`.
-    #[arg(long, value_name = "N")]
-    pub max_requests: Option<u32>,
     /// Programs run per case at most.
     #[arg(long, value_name = "N", default_value_t = 3, value_parser = clap::value_parser!(u32).range(1..=20))]
     pub max_attempts: u32,
@@ -95,6 +77,32 @@ pub struct RepairArgs {
     pub format: Format,
     #[command(flatten)]
     pub skills: SkillsArgs,
+}
+
+/// The planner flags `repair` and `pipeline` share.
+#[derive(Debug, Args)]
+pub struct PlannerArgs {
+    /// Who writes the programs: `builtin` (offline) or `openai:MODEL` (any
+    /// OpenAI-compatible chat-completions server, see `--base-url`).
+    #[arg(long, default_value = "builtin")]
+    pub planner: String,
+    /// The server of an `openai:` planner (OpenAI, vLLM, Ollama, SGLang…).
+    #[arg(long, value_name = "URL", default_value = "https://api.openai.com/v1")]
+    pub base_url: String,
+    /// The environment variable that holds the API key (sent as a bearer token; never
+    /// written anywhere). Unset is fine for servers without keys.
+    #[arg(long, value_name = "NAME", default_value = "OPENAI_API_KEY")]
+    pub api_key_env: String,
+    /// How the model answers: JSON under the strict schema, or `.repair` text.
+    #[arg(long, value_enum, default_value_t = AnswerArg::Json)]
+    pub answer: AnswerArg,
+    /// Prompt templates that take the place of the embedded ones (`system.md`,
+    /// `repair.md`, `answer_json.md`, `answer_dsl.md`).
+    #[arg(long, value_name = "DIR")]
+    pub prompts: Option<PathBuf>,
+    /// Most model requests for the whole run; cases left when it is spent are `errored`.
+    #[arg(long, value_name = "N")]
+    pub max_requests: Option<u32>,
 }
 
 /// `--answer` values.
@@ -126,7 +134,15 @@ pub enum DemosArg {
     Both,
 }
 
-fn planner(args: &RepairArgs) -> Result<Box<dyn Planner>> {
+impl PlannerArgs {
+    /// The planner these flags name; a model's requests take at most `timeout` seconds
+    /// and are retried `retries` times.
+    pub fn build(&self, timeout: f64, retries: u32) -> Result<Box<dyn Planner>> {
+        planner(self, timeout, retries)
+    }
+}
+
+fn planner(args: &PlannerArgs, timeout: f64, retries: u32) -> Result<Box<dyn Planner>> {
     if args.planner == "builtin" {
         return Ok(Box::new(BuiltinPlanner::default()));
     }
@@ -141,19 +157,18 @@ fn planner(args: &RepairArgs) -> Result<Box<dyn Planner>> {
             args.planner
         ));
     };
-    if !(args.timeout.is_finite() && args.timeout > 0.0 && args.timeout <= 3600.0) {
+    if !(timeout.is_finite() && timeout > 0.0 && timeout <= 3600.0) {
         return Err(miette!(
             help = "give seconds in (0, 3600]",
-            "--timeout {} is not a timeout",
-            args.timeout
+            "--timeout {timeout} is not a timeout"
         ));
     }
     let mut config = ChatConfig::new(args.base_url.clone(), model.to_string());
     config.api_key = std::env::var(&args.api_key_env)
         .ok()
         .filter(|k| !k.is_empty());
-    config.timeout = Duration::from_secs_f64(args.timeout);
-    config.max_retries = args.retries;
+    config.timeout = Duration::from_secs_f64(timeout);
+    config.max_retries = retries;
     config.max_requests = args.max_requests;
     config.temperature = Some(0.0);
     let client = ChatClient::new(config).map_err(|e| miette!("{e}"))?;
@@ -171,7 +186,7 @@ fn planner(args: &RepairArgs) -> Result<Box<dyn Planner>> {
 /// Run `vlamotor repair`.
 pub fn run(args: RepairArgs) -> Result<Outcome> {
     let (registry, _) = args.skills.load()?;
-    let mut planner = planner(&args)?;
+    let mut planner = args.planner.build(args.timeout, args.retries)?;
     let ids = args.ids.as_deref().map(read_ids).transpose()?;
     let failures = failures_to_repair(&args.runs, ids.as_deref(), args.shard)?;
     let options = RepairOptions {
@@ -184,7 +199,7 @@ pub fn run(args: RepairArgs) -> Result<Outcome> {
         },
         model_abstraction: args.abstraction == AbstractionArg::Vlm,
     };
-    if options.model_abstraction && args.planner == "builtin" {
+    if options.model_abstraction && args.planner.planner == "builtin" {
         return Err(miette!(
             help = "use `--abstraction vlm` with `--planner openai:MODEL`",
             "the built-in planner has no model to write an abstraction"

@@ -75,7 +75,7 @@ pub struct PolicyArgs {
     /// `learned` (the built-in policy, with latents), `openpi://HOST:PORT` (an openpi
     /// websocket server: π0, π0.5…) or `openvla+http://HOST:PORT/act` (OpenVLA's REST
     /// server; `https` too).
-    #[arg(long, value_name = "POLICY", value_parser = PolicySpec::parse)]
+    #[arg(long, value_name = "POLICY", default_value = "learned", value_parser = PolicySpec::parse)]
     pub policy: PolicySpec,
     /// Weights of the learned policy (from `vlamotor train-policy`; default: the embedded ones).
     #[arg(long, value_name = "FILE")]

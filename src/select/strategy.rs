@@ -18,7 +18,7 @@ use super::{datis, diversity};
 use crate::rng::SplitMix64;
 
 /// How β tests are chosen from the pool.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Strategy {
     /// Algorithm 1: top-β by U, redundancy refinement within it, fill by U.
