@@ -171,13 +171,10 @@ fn every_section_is_rendered_with_its_content() {
     assert!(relation < picture && picture < program);
     assert!(ex.contains("<figcaption>failed</figcaption>"));
     assert!(ex.contains("<figcaption>repaired</figcaption>"));
-    // Self-contained: nothing fetched from elsewhere.
-    assert!(
-        !html.contains("http://")
-            || html.matches("http://").count()
-                == html.matches("xmlns=\"http://www.w3.org/2000/svg\"").count()
-    );
-    assert!(!html.contains("https://") && !html.contains("<script") && !html.contains("<link"));
+    // Self-contained: no address but the SVG namespace, no script, no linked resource.
+    let addresses = html.replace("xmlns=\"http://www.w3.org/2000/svg\"", "");
+    assert!(!addresses.contains("http:") && !addresses.contains("https:"));
+    assert!(!html.contains("<script") && !html.contains("<link") && !html.contains("url("));
 }
 
 #[test]
