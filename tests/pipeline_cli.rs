@@ -172,8 +172,8 @@ fn the_pipeline_runs_every_stage_resumes_and_reports() {
     let run = chromium.dump_dom(&probed, dir.path());
     assert!(run.console.is_empty(), "console: {:#?}", run.console);
     for id in ["overview", "selection", "repair", "fine-tuning", "examples"] {
-        let text = chromium::section_text(&run.stdout, id)
-            .unwrap_or_else(|| panic!("no section `{id}`"));
+        let text =
+            chromium::section_text(&run.stdout, id).unwrap_or_else(|| panic!("no section `{id}`"));
         assert!(text.len() > 100, "section `{id}` is nearly empty: {text}");
     }
     let (loaded, total) = chromium::loaded_images(&run.stdout).expect("the image probe ran");
@@ -202,4 +202,44 @@ fn a_policy_server_without_a_training_set_is_refused_before_any_work() {
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(stderr.contains("--train-set"), "{stderr}");
     assert!(!work.join("train-pool").exists(), "no stage ran");
+}
+
+#[test]
+fn the_test_stage_can_run_elsewhere_and_the_pipeline_resumes_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let work = dir.path().join("work");
+    let (stopped, _) = pipeline(&work, &["--stop-after", "pool"]);
+    assert_eq!(ran(&stopped), ["train-pool", "demos", "policy", "pool"]);
+    assert!(stopped["report"].is_null(), "no report before the end");
+    assert!(!work.join("runs").exists());
+    // Two shards run by hand, as the tasks of a Slurm array would.
+    let (pool, runs) = (work.join("pool"), work.join("runs"));
+    let weights = work.join("policy/weights.json");
+    for shard in ["1/2", "2/2"] {
+        let out = vlamotor(&[
+            "test",
+            pool.to_str().unwrap(),
+            "--policy",
+            "learned",
+            "--weights",
+            weights.to_str().unwrap(),
+            "--shard",
+            shard,
+            "-o",
+            runs.to_str().unwrap(),
+        ]);
+        assert!(
+            matches!(out.status.code(), Some(0 | 1)),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+    let (rest, stderr) = pipeline(&work, &[]);
+    assert!(
+        stderr.contains("runs: continuing an interrupted run"),
+        "{stderr}"
+    );
+    assert!(stderr.contains("cases succeeded (16 resumed)"), "{stderr}");
+    assert!(ran(&rest).contains(&"runs".to_string()));
+    assert!(rest["report"].is_string());
 }

@@ -255,7 +255,10 @@ pub fn repair_failures(
             fsio::write_atomic(&out.join(&demo.file), t.to_json_string().as_bytes())?;
         }
         if let Some(program) = &done.record.program {
-            fsio::write_atomic(&out.join(repair_program_file(&record.id)), program.as_bytes())?;
+            fsio::write_atomic(
+                &out.join(repair_program_file(&record.id)),
+                program.as_bytes(),
+            )?;
         }
         let file = out.join(repair_record_file(&record.id));
         let text = serde_json::to_string_pretty(&done.record).map_err(|e| FileError::Io {

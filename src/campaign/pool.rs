@@ -115,10 +115,14 @@ pub enum PoolError {
     #[diagnostic(code(pool::policy))]
     NoPolicy,
     /// The folder holds a pool generated with other parameters.
-    #[error("`{path}` holds a pool generated with other parameters ({theirs}); refusing to mix two pools")]
+    #[error(
+        "`{path}` holds a pool generated with other parameters ({theirs}); refusing to mix two pools"
+    )]
     #[diagnostic(
         code(pool::foreign_pool),
-        help("use another directory, the same parameters (to resume), or --force to replace the pool")
+        help(
+            "use another directory, the same parameters (to resume), or --force to replace the pool"
+        )
     )]
     ForeignPool {
         /// The index file.

@@ -13,9 +13,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use super::learned::{DATASET_ACTIONS, DATASET_LATENTS, DATASET_META, DatasetMeta, target};
-use super::record::{
-    COVERAGE_VERSION, RunFolderError, RunRecord, coverage_cells, read_run_folder,
-};
+use super::record::{COVERAGE_VERSION, RunFolderError, RunRecord, coverage_cells, read_run_folder};
 use crate::fsio::{self, FileError};
 use crate::select::{
     self, Actions, ArrayFile, Budget, FeatureData, FeatureMatrix, Params, Request, SelectError,

@@ -223,17 +223,18 @@ impl EpisodeTrace {
         );
         let mut frames = Vec::with_capacity(cells);
         for k in 0..cells {
-            let i = if cells == 1 { n - 1 } else { k * (n - 1) / (cells - 1) };
+            let i = if cells == 1 {
+                n - 1
+            } else {
+                k * (n - 1) / (cells - 1)
+            };
             let frame = &self.frames[i];
             let image = filmer.frame(&self.moment_at(frame))?.rgb;
             frames.push((image, format!("t = {:.1} s", frame.time)));
         }
         let refs: Vec<(&RgbImage, &str)> = frames.iter().map(|(f, c)| (f, c.as_str())).collect();
-        let options = SheetOptions {
-            columns: Some(cells.min(6) as u32),
-            ..SheetOptions::default()
-        };
-        crate::render::contact_sheet(&refs, &options)
+        // A near-square grid: two sheets fit side by side on a page.
+        crate::render::contact_sheet(&refs, &SheetOptions::default())
     }
 
     /// The index of object `id`.

@@ -119,7 +119,9 @@ pub fn run(args: GenerateArgs) -> Result<Outcome> {
     check_request(&request)?;
     let dir = &args.output;
     let mut progress = Progress::new((request.tasks.len() * request.count) as u64, "scenes")?;
-    let done = write_pool(dir, &request, args.force, &mut |id| progress.step(id, false))?;
+    let done = write_pool(dir, &request, args.force, &mut |id| {
+        progress.step(id, false)
+    })?;
     progress.finish();
     let (written, unchanged, removed) = (done.written, done.unchanged, done.removed);
     let index = done.index;

@@ -188,7 +188,12 @@ pub fn run(args: PipelineArgs) -> Result<Outcome> {
                 if let Some(p) = progress.take() {
                     p.finish();
                 }
-                errln!("{}: {} ({:.1} s)", record.stage, record.summary, record.seconds);
+                errln!(
+                    "{}: {} ({:.1} s)",
+                    record.stage,
+                    record.summary,
+                    record.seconds
+                );
             }
         },
     );

@@ -14,10 +14,10 @@ use miette::{Result, miette};
 
 use vlamotor::agent::abstraction::Abstraction;
 use vlamotor::agent::builtin::BuiltinPlanner;
+use vlamotor::agent::folder::{failures_to_repair, read_ids, read_trace, repair_failures};
 use vlamotor::agent::openai::{ChatClient, ChatConfig};
 use vlamotor::agent::planner::Planner;
 use vlamotor::agent::prompts::Prompts;
-use vlamotor::agent::folder::{failures_to_repair, read_ids, read_trace, repair_failures};
 use vlamotor::agent::repair::{
     Case, DemoMode, RepairOptions, RepairStatus, abstract_case, read_repair_folder,
 };

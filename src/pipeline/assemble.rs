@@ -9,8 +9,7 @@ use std::path::{Path, PathBuf};
 
 use super::stage::StageRecord;
 use super::{
-    EVALUATION_FILE, PipelineError, PipelineOptions, SELECTED_FILE, StageAction,
-    WEIGHTS_FILE,
+    EVALUATION_FILE, PipelineError, PipelineOptions, SELECTED_FILE, StageAction, WEIGHTS_FILE,
 };
 use crate::agent::folder::read_ids;
 use crate::agent::repair::{DemoMode, RepairRecord, RepairStatus, read_repair_folder};
@@ -21,8 +20,7 @@ use crate::campaign::trace::EpisodeTrace;
 use crate::fsio;
 use crate::report::{
     CurvePoint, Example, FineTuningSection, PipelineReport, ProjectedPoint, RepairSection,
-    SelectionSection, StageInfo, Stat, StrategyFigures, TaskBeforeAfter, TaskRepair,
-    TaskSelection,
+    SelectionSection, StageInfo, Stat, StrategyFigures, TaskBeforeAfter, TaskRepair, TaskSelection,
 };
 use crate::select::projection::pca_2d;
 
@@ -185,7 +183,10 @@ fn repair_section(records: &[RepairRecord], planner: &str) -> RepairSection {
         repaired_share: s.repaired_share,
         attempts: s.attempts.into_iter().collect(),
         by_error_signal: s.by_error_signal.into_iter().collect(),
-        unrecoverable_reasons: reasons.into_iter().map(|(k, n)| (k.to_string(), n)).collect(),
+        unrecoverable_reasons: reasons
+            .into_iter()
+            .map(|(k, n)| (k.to_string(), n))
+            .collect(),
         by_task: s
             .by_task
             .into_iter()
@@ -377,7 +378,10 @@ pub fn assemble(
         let Some(episode) = &run.episode else {
             continue;
         };
-        images.insert(failed_name.clone(), sheet(&work.join("runs").join(episode))?);
+        images.insert(
+            failed_name.clone(),
+            sheet(&work.join("runs").join(episode))?,
+        );
         images.insert(
             repaired_name.clone(),
             sheet(&work.join("repairs").join(&demo.file))?,

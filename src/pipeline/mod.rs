@@ -209,7 +209,9 @@ pub enum PipelineError {
     #[error("stage `{stage}` stopped: {why}")]
     #[diagnostic(
         code(pipeline::stopped),
-        help("start the policy server (or fix what the errors say) and run the same command again: finished stages and cases are kept")
+        help(
+            "start the policy server (or fix what the errors say) and run the same command again: finished stages and cases are kept"
+        )
     )]
     Stopped {
         /// The stage.
@@ -409,6 +411,9 @@ fn test_stage(
     }
     let passed = run.records.iter().filter(|r| r.success_final).count();
     let mut summary = format!("{passed} of {} cases succeeded", run.records.len());
+    if run.resumed > 0 {
+        summary.push_str(&format!(" ({} resumed)", run.resumed));
+    }
     if !run.errored.is_empty() {
         summary.push_str(&format!(", {} errored", run.errored.len()));
     }
@@ -520,7 +525,10 @@ fn selection_stage(
     let at_budget = compare(Budget::Count(picked.max(1)))?;
     let mut curve = Vec::new();
     for percent in CURVE_PERCENTS {
-        if Budget::Percent(percent).resolve(inputs.records.len()).is_ok() {
+        if Budget::Percent(percent)
+            .resolve(inputs.records.len())
+            .is_ok()
+        {
             curve.push(compare(Budget::Percent(percent))?);
         }
     }
@@ -639,7 +647,10 @@ pub fn run_pipeline(
         None,
         &mut |dir, _| {
             if !builtin {
-                return Ok(format!("{} (a server; its own training set)", options.policy));
+                return Ok(format!(
+                    "{} (a server; its own training set)",
+                    options.policy
+                ));
             }
             let (episodes, counts) = training_episodes(std::slice::from_ref(&demos_dir))?;
             let weights: Weights = match train_epochs {
@@ -652,17 +663,18 @@ pub fn run_pipeline(
                         epochs,
                         ..TrainOptions::default()
                     };
-                    let report = train_episodes(&episodes, &train, None, &mut |_| {})
-                        .ok_or_else(|| PipelineError::Stage {
-                            stage: "policy",
-                            problem: "the expert solved no demonstration to learn from".into(),
+                    let report =
+                        train_episodes(&episodes, &train, None, &mut |_| {}).ok_or_else(|| {
+                            PipelineError::Stage {
+                                stage: "policy",
+                                problem: "the expert solved no demonstration to learn from".into(),
+                            }
                         })?;
                     let weights = report.weights.clone().ok_or_else(|| PipelineError::Stage {
                         stage: "policy",
                         problem: "training returned no weights".into(),
                     })?;
-                    let sources: Vec<serde_json::Value> =
-                        counts.iter().map(|c| json!(c)).collect();
+                    let sources: Vec<serde_json::Value> = counts.iter().map(|c| json!(c)).collect();
                     let log = TrainingLog {
                         weights: weights.fingerprint(),
                         init: None,

@@ -103,7 +103,10 @@ mod tests {
         let p = serde_json::json!({"count": 10});
         let a = stage_digest("pool", &p, &["x"]);
         assert_eq!(a, stage_digest("pool", &p, &["x"]));
-        assert_ne!(a, stage_digest("pool", &serde_json::json!({"count": 11}), &["x"]));
+        assert_ne!(
+            a,
+            stage_digest("pool", &serde_json::json!({"count": 11}), &["x"])
+        );
         assert_ne!(a, stage_digest("pool", &p, &["y"]));
         assert_ne!(a, stage_digest("runs", &p, &["x"]));
     }
