@@ -16,6 +16,7 @@ use vlamotor::robot::{IkOptions, Robot};
 
 use super::Format;
 use super::output::{Outcome, errln, outln, print_json};
+use super::paths::Paths;
 
 /// Subcommands of `vlamotor bench`.
 #[derive(Debug, Subcommand)]
@@ -85,15 +86,20 @@ pub struct BenchPlanArgs {
     pub format: Format,
 }
 
+/// Most bytes a problems file may have (100 000 problems of a few hundred bytes each).
+const MAX_PROBLEMS_BYTES: u64 = 64 << 20;
+
 fn read_json<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T> {
-    let text = std::fs::read_to_string(path)
-        .map_err(|e| miette!("cannot read {}: {e}", path.display()))?;
+    let text = vlamotor::fsio::read_text(path, MAX_PROBLEMS_BYTES)?;
     serde_json::from_str(&text).map_err(|e| miette!("{}: {e}", path.display()))
 }
 
 fn write_json<T: serde::Serialize>(path: &Path, value: &T) -> Result<()> {
     let text = serde_json::to_string_pretty(value).into_diagnostic()?;
-    std::fs::write(path, text + "\n").map_err(|e| miette!("cannot write {}: {e}", path.display()))
+    Ok(vlamotor::fsio::write_atomic(
+        path,
+        (text + "\n").as_bytes(),
+    )?)
 }
 
 fn report(what: &str, summary: &BenchSummary, format: Format) -> Result<Outcome> {
@@ -138,6 +144,10 @@ fn report(what: &str, summary: &BenchSummary, format: Format) -> Result<Outcome>
 }
 
 fn ik(args: BenchIkArgs) -> Result<Outcome> {
+    Paths::new()
+        .read("--problems", args.problems.as_deref())
+        .write("--write-problems", args.write_problems.as_deref())
+        .check()?;
     let robot = Robot::panda();
     let targets = match &args.problems {
         Some(path) => read_json::<Vec<PoseTarget>>(path)?,
@@ -162,6 +172,10 @@ fn ik(args: BenchIkArgs) -> Result<Outcome> {
 }
 
 fn plan(args: BenchPlanArgs) -> Result<Outcome> {
+    Paths::new()
+        .read("--problems", args.problems.as_deref())
+        .write("--write-problems", args.write_problems.as_deref())
+        .check()?;
     if let Some(path) = &args.write_problems {
         let problems = tabletop_problems(args.n, args.seed);
         write_json(path, &problems)?;

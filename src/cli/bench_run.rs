@@ -23,6 +23,7 @@ use vlamotor::scene::Scene;
 use super::Format;
 use super::common::{SkillsArgs, human_options};
 use super::output::{Outcome, err, outln, print_json};
+use super::paths::Paths;
 
 /// The embedded default program.
 const DEFAULT_PROGRAM: &str = include_str!("../../benches/programs/pick_and_place.repair");
@@ -173,6 +174,11 @@ fn once(
 
 /// Run `vlamotor bench run`.
 pub fn run(args: BenchRunArgs) -> Result<Outcome> {
+    Paths::new()
+        .read("--program", args.program.as_deref())
+        .read("--scene", args.scene.as_deref())
+        .read_dirs("--skills", &args.skills.dirs)
+        .check()?;
     let (registry, _) = args.skills.load()?;
     let (text, program_name) = match &args.program {
         Some(p) => (read_text(p, MAX_PROGRAM_BYTES)?, p.display().to_string()),

@@ -13,6 +13,7 @@ use vlamotor::fsio::read_text;
 use super::Format;
 use super::common::{ContextArgs, SkillsArgs, human_options};
 use super::output::{Outcome, err, outln, print_json};
+use super::paths::Paths;
 
 /// Arguments of `vlamotor check`.
 #[derive(Debug, Args)]
@@ -31,6 +32,11 @@ pub struct CheckArgs {
 
 /// Run `vlamotor check`.
 pub fn run(args: CheckArgs) -> Result<Outcome> {
+    Paths::new()
+        .read_all("FILE", &args.files)
+        .read("--scene", args.context.scene.as_deref())
+        .read_dirs("--skills", &args.skills.dirs)
+        .check()?;
     let (registry, declaration_errors) = args.skills.load()?;
     let scene = args.context.load_scene()?;
     let options = args.context.options(scene.as_ref());

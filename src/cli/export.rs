@@ -61,6 +61,11 @@ pub struct DemosArgs {
 
 /// Run `vlamotor demos`.
 pub fn run_demos(args: DemosArgs) -> Result<Outcome> {
+    super::paths::Paths::new()
+        .read_dir("POOL", Some(&args.pool))
+        .read("--weights", args.weights.as_deref())
+        .write_dir("--output", Some(&args.output))
+        .check()?;
     let pool = Pool::open(&args.pool)?;
     let policy = args
         .policy
@@ -203,6 +208,10 @@ fn key_map(text: &str) -> Result<KeyMap> {
 
 /// Run `vlamotor export`.
 pub fn run_export(args: ExportArgs) -> Result<Outcome> {
+    super::paths::Paths::new()
+        .read_dirs("SOURCES", &args.sources)
+        .write_dir("--output", Some(&args.output))
+        .check()?;
     let keys = key_map(&args.keys)?;
     let (width, height) = args.image_size;
     let mut cameras = Vec::new();

@@ -14,6 +14,7 @@ use vlamotor::lang::printer::{to_dsl, to_json};
 
 use super::common::{SkillsArgs, human_options};
 use super::output::{Outcome, err, errln, out, outln};
+use super::paths::Paths;
 
 /// The form to write.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -47,6 +48,10 @@ pub struct FmtArgs {
 
 /// Run `vlamotor fmt`.
 pub fn run(args: FmtArgs) -> Result<Outcome> {
+    Paths::new()
+        .read_all("FILE", &args.files)
+        .read_dirs("--skills", &args.skills.dirs)
+        .check()?;
     let (registry, _) = args.skills.load()?;
     let mut outcome = Outcome::Ok;
     for path in &args.files {

@@ -116,6 +116,9 @@ struct Summary {
 
 /// Run `vlamotor generate`.
 pub fn run(args: GenerateArgs) -> Result<Outcome> {
+    super::paths::Paths::new()
+        .write_dir("--output", Some(&args.output))
+        .check()?;
     let request = GenerateRequest {
         tasks: args.task.tasks(),
         count: args.count,

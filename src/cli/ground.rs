@@ -12,6 +12,7 @@ use vlamotor::scene::Scene;
 
 use super::common::{SkillsArgs, load_checked_program};
 use super::output::{Outcome, print_json};
+use super::paths::Paths;
 
 /// Arguments of `vlamotor ground`.
 #[derive(Debug, Args)]
@@ -31,6 +32,11 @@ pub struct GroundArgs {
 
 /// Run `vlamotor ground`: check, then plan every step kinematically and print the plan as JSON.
 pub fn run(args: GroundArgs) -> Result<Outcome> {
+    Paths::new()
+        .read("PROGRAM", Some(&args.program))
+        .read("--scene", Some(&args.scene))
+        .read_dirs("--skills", &args.skills.dirs)
+        .check()?;
     let (registry, _) = args.skills.load()?;
     let scene = Scene::from_path(&args.scene)?;
     let options = vlamotor::check::CheckOptions {

@@ -11,6 +11,7 @@ pub mod fmt;
 pub mod generate;
 pub mod ground;
 pub mod output;
+pub mod paths;
 pub mod plan;
 pub mod progress;
 pub mod render;

@@ -42,12 +42,31 @@ pub fn init_color() {
     }));
 }
 
+/// Set once an output file goes to standard output (`-o -`): what the command prints
+/// (its report, its JSON summary) goes to stderr then, so stdout carries the file alone.
+static STDOUT_IS_DATA: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+/// Give standard output to an output file: [`outln`] and [`out`] write to stderr from now on.
+pub fn give_stdout_to_data() {
+    STDOUT_IS_DATA.store(true, std::sync::atomic::Ordering::Relaxed);
+}
+
+/// Whether an output file has standard output ([`give_stdout_to_data`]).
+pub fn stdout_is_data() -> bool {
+    STDOUT_IS_DATA.load(std::sync::atomic::Ordering::Relaxed)
+}
+
 /// `println!` for data on stdout that ignores a closed pipe (`vlamotor ... | head`):
-/// the reader leaving early is not an error, and must not be a panic.
+/// the reader leaving early is not an error, and must not be a panic. Once an output file
+/// has stdout ([`give_stdout_to_data`]) it prints to stderr.
 macro_rules! outln {
     ($($t:tt)*) => {{
         use std::io::Write as _;
-        let _ = writeln!(std::io::stdout(), $($t)*);
+        if $crate::cli::output::stdout_is_data() {
+            let _ = writeln!(std::io::stderr(), $($t)*);
+        } else {
+            let _ = writeln!(std::io::stdout(), $($t)*);
+        }
     }};
 }
 
@@ -55,7 +74,11 @@ macro_rules! outln {
 macro_rules! out {
     ($($t:tt)*) => {{
         use std::io::Write as _;
-        let _ = write!(std::io::stdout(), $($t)*);
+        if $crate::cli::output::stdout_is_data() {
+            let _ = write!(std::io::stderr(), $($t)*);
+        } else {
+            let _ = write!(std::io::stdout(), $($t)*);
+        }
     }};
 }
 

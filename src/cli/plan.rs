@@ -10,6 +10,7 @@ use vlamotor::motion::{CollisionWorld, Planner, PlannerOptions};
 use vlamotor::scene::Scene;
 
 use super::output::{Outcome, print_json};
+use super::paths::Paths;
 use super::robot::{parse_joints, parse_pose};
 
 /// Arguments of `plan`.
@@ -40,6 +41,7 @@ pub struct PlanArgs {
 
 /// Run `plan`.
 pub fn run(args: PlanArgs) -> Result<Outcome> {
+    Paths::new().read("--scene", Some(&args.scene)).check()?;
     if !(args.margin.is_finite() && args.margin >= 0.0) {
         return Err(miette!(
             "--margin {} must be a non-negative length in metres",

@@ -22,6 +22,7 @@ pub const START_GRIPPER_WIDTH: f64 = 0.08;
 
 use super::Format;
 use super::output::{Outcome, errln, outln, print_json};
+use super::paths::Paths;
 
 /// Which viewpoint to render from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum, Default)]
@@ -154,17 +155,14 @@ pub struct RenderArgs {
 
 /// Run `vlamotor render`.
 pub fn run(args: RenderArgs) -> Result<Outcome> {
-    for path in [
-        Some(&args.output),
-        args.depth.as_ref(),
-        args.seg.as_ref(),
-        args.seg_ids.as_ref(),
-    ]
-    .into_iter()
-    .flatten()
-    {
-        vlamotor::fsio::check_output_file(path)?;
-    }
+    Paths::new()
+        .read("--scene", Some(&args.scene))
+        .read("--state", args.state.as_deref())
+        .write("--output", Some(&args.output))
+        .write("--depth", args.depth.as_deref())
+        .write("--seg", args.seg.as_deref())
+        .write("--seg-ids", args.seg_ids.as_deref())
+        .check()?;
     let scene = Scene::from_path(&args.scene)?;
     let moment = match &args.state {
         Some(path) => {

@@ -246,6 +246,13 @@ fn finished(dir: &Path, record: &RunRecord, planner: &str) -> Option<RepairRecor
 
 /// Run `vlamotor repair`.
 pub fn run(args: RepairArgs) -> Result<Outcome> {
+    super::paths::Paths::new()
+        .read_dir("RUNS", Some(&args.runs))
+        .read("--ids", args.ids.as_deref())
+        .read_dir("--prompts", args.prompts.as_deref())
+        .read_dirs("--skills", &args.skills.dirs)
+        .write_dir("--output", Some(&args.output))
+        .check()?;
     let (registry, _) = args.skills.load()?;
     let mut planner = planner(&args)?;
     let mut records = read_run_folder(&args.runs)?;
@@ -438,6 +445,10 @@ pub struct AbstractArgs {
 
 /// Run `vlamotor abstract`.
 pub fn run_abstract(args: AbstractArgs) -> Result<Outcome> {
+    let why = "its episode trace is read from beside it";
+    super::paths::Paths::new()
+        .read_named("RECORD", Some(&args.record), why)
+        .check()?;
     let text = fsio::read_text(&args.record, MAX_RECORD_BYTES)?;
     let record = RunRecord::from_json_str(&text)
         .map_err(|e| miette!("{}: not a run record: {e}", args.record.display()))?;
@@ -476,6 +487,9 @@ pub struct ReportArgs {
 
 /// Run `vlamotor report`.
 pub fn run_report(args: ReportArgs) -> Result<Outcome> {
+    super::paths::Paths::new()
+        .read_dir("DIR", Some(&args.dir))
+        .check()?;
     let repairs = read_repair_folder(&args.dir)?;
     let runs = std::fs::read_dir(&args.dir)
         .map_err(|e| miette!("cannot read {}: {e}", args.dir.display()))?

@@ -18,6 +18,7 @@ use vlamotor::scene::Scene;
 use super::Format;
 use super::common::{SkillsArgs, load_checked_program};
 use super::output::{Outcome, errln, outln, print_json};
+use super::paths::Paths;
 use super::render::{CameraArgs, load_state};
 
 /// Arguments of `vlamotor run`.
@@ -75,6 +76,17 @@ const MAX_FRAME_RATE: f64 = 60.0;
 
 /// Run `vlamotor run`: check (a program that fails `check` does not run), simulate, judge.
 pub fn run(args: RunArgs) -> Result<Outcome> {
+    // Paths first: a run that cannot save what it made should not run.
+    Paths::new()
+        .read("PROGRAM", Some(&args.program))
+        .read("--scene", Some(&args.scene))
+        .read("--from-state", args.from_state.as_deref())
+        .read_dirs("--skills", &args.skills.dirs)
+        .write("--save-state", args.save_state.as_deref())
+        .write("--record", args.record.as_deref())
+        .write("--sheet", args.sheet.as_deref())
+        .write_dir("--frames", args.frames.as_deref())
+        .check()?;
     let (registry, _) = args.skills.load()?;
     let scene = Scene::from_path(&args.scene)?;
     if !(args.frame_rate.is_finite() && args.frame_rate > 0.0 && args.frame_rate <= MAX_FRAME_RATE)
@@ -86,13 +98,6 @@ pub fn run(args: RunArgs) -> Result<Outcome> {
         ));
     }
     let images = (args.record.is_some() && !args.no_images) || args.frames.is_some();
-    // Outputs first: a run that cannot save what it made should not run.
-    for path in [&args.record, &args.sheet].into_iter().flatten() {
-        vlamotor::fsio::check_output_file(path)?;
-    }
-    if let Some(dir) = &args.frames {
-        vlamotor::fsio::check_output_dir(dir)?;
-    }
     // Check the camera before spending time on the run.
     let (filmer, _) = args.view.filmer(&scene, Some(Robot::panda()))?;
     let from_state = args.from_state.as_deref().map(load_state).transpose()?;

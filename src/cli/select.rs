@@ -189,9 +189,16 @@ fn tensor_for<'a>(tensors: &'a [String], role: &str) -> Option<&'a str> {
 
 /// Run `vlamotor select`.
 pub fn run(args: SelectArgs) -> Result<Outcome> {
-    if let Some(path) = &args.output {
-        fsio::check_output_file(path)?;
-    }
+    let mapped = "arrays are read from a file by name";
+    super::paths::Paths::new()
+        .read_dir("RUNS", args.runs.as_deref())
+        .read_dir("--train", args.train.as_deref())
+        .read_named("--train-features", args.train_features.as_deref(), mapped)
+        .read_named("--train-actions", args.train_actions.as_deref(), mapped)
+        .read_named("--candidates", args.candidates.as_deref(), mapped)
+        .read_named("--predictions", args.predictions.as_deref(), mapped)
+        .write("--output", args.output.as_deref())
+        .check()?;
     if let (Some(runs), Some(train)) = (&args.runs, &args.train) {
         return run_on_records(&args, runs, train);
     }
@@ -506,6 +513,11 @@ impl Stat {
 
 /// Run `vlamotor select-eval`: every strategy at the budget, scored by the pool's outcomes.
 pub fn eval(args: SelectEvalArgs) -> Result<Outcome> {
+    let (runs, train) = (Some(args.runs.as_path()), Some(args.train.as_path()));
+    super::paths::Paths::new()
+        .read_dir("RUNS", runs)
+        .read_dir("--train", train)
+        .check()?;
     use vlamotor::campaign::record::{COVERAGE_VERSION, coverage_cells};
     let inputs = RunInputs::load(&args.runs, &args.train)?;
     let (train, candidates) = inputs.samples()?;

@@ -14,6 +14,7 @@ use vlamotor::snapshot::{
 use super::Format;
 use super::common::{SkillsArgs, human_options};
 use super::output::{Outcome, color_enabled, err, errln, out, outln, print_json};
+use super::paths::Paths;
 
 /// Arguments of `vlamotor snapshot`.
 #[derive(Debug, Args)]
@@ -37,6 +38,14 @@ pub struct SnapshotArgs {
 
 /// Run `vlamotor snapshot`.
 pub fn run(args: SnapshotArgs) -> Result<Outcome> {
+    let why = "the snapshots are kept beside the programs";
+    args.roots
+        .iter()
+        .fold(Paths::new(), |paths, root| {
+            paths.read_named("DIR", Some(root), why)
+        })
+        .read_dirs("--skills", &args.skills.dirs)
+        .check()?;
     let (registry, declaration_errors) = args.skills.load()?;
     let programs = find_programs(&args.roots)?;
     let options = SnapshotOptions {

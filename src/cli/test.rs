@@ -25,6 +25,7 @@ use vlamotor::campaign::pool::{
 
 use super::Format;
 use super::output::{Outcome, errln, mixed_builds, outln, print_json};
+use super::paths::Paths;
 use super::progress::Progress;
 
 /// Arguments of `vlamotor test`.
@@ -244,6 +245,11 @@ pub fn resolve_shard(shard: ShardArg, count: Option<u32>) -> Result<Shard> {
 
 /// Run `vlamotor test`.
 pub fn run(args: TestArgs) -> Result<Outcome> {
+    Paths::new()
+        .read_dir("POOL", Some(&args.pool))
+        .read("--weights", args.policy.weights.as_deref())
+        .write_dir("--output", Some(&args.output))
+        .check()?;
     let pool = Pool::open(&args.pool)?;
     let shard = resolve_shard(args.shard, args.shard_count)?;
     let mut policies = args.policy.build(args.jobs as usize)?;

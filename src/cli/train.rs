@@ -128,10 +128,23 @@ fn expert_episodes(pool_dir: &Path) -> Result<(Vec<Vec<Sample>>, usize)> {
 
 /// Run `vlamotor train-policy`.
 pub fn run(args: TrainArgs) -> Result<Outcome> {
-    fsio::check_output_file(&args.output)?;
-    if let Some(dir) = &args.dataset {
-        fsio::check_output_dir(dir)?;
-    }
+    let log = training_log_file(&args.output);
+    super::paths::Paths::new()
+        .read_dir("POOL", args.pool.as_deref())
+        .read_dirs("--data", &args.data)
+        .read("--init", args.init.as_deref())
+        .write_named(
+            "--output",
+            Some(&args.output),
+            "the training log goes beside the weights",
+        )
+        .write_named(
+            "--output",
+            Some(&log),
+            "the training log goes beside the weights",
+        )
+        .write_dir("--dataset", args.dataset.as_deref())
+        .check()?;
     let init = match args.init.as_deref() {
         None => None,
         Some(p) if p == Path::new("builtin") => Some(

@@ -12,6 +12,7 @@ use vlamotor::fsio::read_text;
 
 use super::common::{ContextArgs, SkillsArgs, human_options};
 use super::output::{Outcome, err, out, outln, print_json};
+use super::paths::Paths;
 
 /// Output formats of `vlm-check`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum, Default)]
@@ -46,6 +47,11 @@ pub struct VlmCheckArgs {
 
 /// Run `vlamotor vlm-check`.
 pub fn run(args: VlmCheckArgs) -> Result<Outcome> {
+    Paths::new()
+        .read("FILE", Some(&args.file))
+        .read("--scene", args.context.scene.as_deref())
+        .read_dirs("--skills", &args.skills.dirs)
+        .check()?;
     let (registry, declaration_errors) = args.skills.load()?;
     let scene = args.context.load_scene()?;
     let raw = read_text(&args.file, MAX_PROGRAM_BYTES)?;

@@ -187,6 +187,9 @@ pub struct Robot {
     analytic: Option<analytic::PandaAnalytic>,
 }
 
+/// URDF files larger than this are refused (16 MiB; the embedded Panda's is 7 kB).
+pub const MAX_URDF_BYTES: u64 = 16 * 1024 * 1024;
+
 impl Robot {
     /// The embedded Franka Panda, tip at the TCP.
     pub fn panda() -> Robot {
@@ -203,9 +206,10 @@ impl Robot {
         Ok(Self::from_parts(parsed.chain, parsed.geometry))
     }
 
-    /// Load a robot from a URDF file.
+    /// Load a robot from a URDF file (`-` reads standard input) of at most
+    /// [`MAX_URDF_BYTES`].
     pub fn from_urdf_path(path: &Path, tip: Option<&str>) -> Result<Robot, RobotError> {
-        let text = std::fs::read_to_string(path).map_err(|e| RobotError::Io {
+        let text = crate::fsio::read_text(path, MAX_URDF_BYTES).map_err(|e| RobotError::Io {
             path: path.display().to_string(),
             message: e.to_string(),
         })?;

@@ -69,8 +69,22 @@ pub enum SceneError {
 }
 
 impl Scene {
-    /// Read and validate a scene file.
+    /// Read and validate a scene file (`-` reads standard input).
     pub fn from_path(path: &Path) -> Result<Scene, SceneError> {
+        if crate::fsio::is_stdio(path) {
+            let origin = "<stdin>".to_string();
+            let text = crate::fsio::read_text(path, MAX_SCENE_BYTES).map_err(|e| {
+                let source = match e {
+                    crate::fsio::FileError::Io { source, .. } => source,
+                    other => std::io::Error::other(other.to_string()),
+                };
+                SceneError::Io {
+                    origin: origin.clone(),
+                    source,
+                }
+            })?;
+            return Scene::from_json_str(&text, &origin);
+        }
         let origin = path.display().to_string();
         let io = |source| SceneError::Io {
             origin: origin.clone(),
