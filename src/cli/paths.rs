@@ -131,9 +131,8 @@ impl<'a> Paths<'a> {
                 Role::WriteDir => fsio::check_output_dir(path),
                 Role::Read | Role::ReadNamed(_) => Ok(()),
             };
-            checked.map_err(|e| {
-                miette::Report::new(e).wrap_err(format!("{flag} {}", path.display()))
-            })?;
+            // The flag, then the error, which names the path: one line says which argument.
+            checked.map_err(|e| miette!("{flag}: {e}"))?;
         }
         if stdout.is_some() {
             super::output::give_stdout_to_data();
