@@ -133,7 +133,7 @@ pub struct RenderArgs {
     pub state: Option<PathBuf>,
     #[command(flatten)]
     pub view: CameraArgs,
-    /// Where to write the RGB PNG.
+    /// Where to write the RGB PNG (`-`: standard output).
     #[arg(short = 'o', long = "output", value_name = "PNG")]
     pub output: PathBuf,
     /// Also write the depth as a 16-bit grey PNG in millimetres (0 = background).

@@ -37,7 +37,8 @@ pub struct RunArgs {
     /// starting with it in the hand, and the run carries it from there.
     #[arg(long, value_name = "OBJ", requires = "from_state")]
     pub holding: Option<String>,
-    /// Write the simulator state at the end, to continue from with `--from-state`.
+    /// Write the simulator state at the end, to continue from with `--from-state` (`-`:
+    /// standard output, and the report goes to stderr).
     #[arg(long, value_name = "FILE")]
     pub save_state: Option<PathBuf>,
     /// Record the run as MCAP (Foxglove schemas, JSON messages: /tf, /joint_states, /gripper, /steps).

@@ -247,7 +247,11 @@ pub fn resolve_shard(shard: ShardArg, count: Option<u32>) -> Result<Shard> {
 pub fn run(args: TestArgs) -> Result<Outcome> {
     Paths::new()
         .read_dir("POOL", Some(&args.pool))
-        .read("--weights", args.policy.weights.as_deref())
+        .read_named(
+            "--weights",
+            args.policy.weights.as_deref(),
+            "each of the --jobs workers reads it",
+        )
         .write_dir("--output", Some(&args.output))
         .check()?;
     let pool = Pool::open(&args.pool)?;
