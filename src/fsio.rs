@@ -164,6 +164,12 @@ fn follow_links(path: &Path) -> Result<PathBuf, FileError> {
     for _ in 0..MAX_LINKS {
         match std::fs::symlink_metadata(&at) {
             Ok(meta) if meta.file_type().is_symlink() => {
+                // A link that ends at a FIFO or a device is written through as it is: the
+                // kernel's own links (`/dev/stdout` → `/proc/self/fd/1` → `pipe:[…]`) name
+                // no path that could be followed by hand.
+                if std::fs::metadata(&at).is_ok_and(|m| !m.is_file() && !m.is_dir()) {
+                    return Ok(at);
+                }
                 let target = std::fs::read_link(&at).map_err(|source| FileError::Io {
                     action: "follow the link",
                     path: at.clone(),

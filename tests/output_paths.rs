@@ -61,7 +61,8 @@ fn with_stdin(args: &[&str], input: &[u8]) -> Output {
         .spawn()
         .expect("spawn vlamotor");
     let mut stdin = child.stdin.take().unwrap();
-    stdin.write_all(input).unwrap();
+    // A command that refuses its arguments exits without reading: a closed pipe then.
+    let _ = stdin.write_all(input);
     drop(stdin);
     child.wait_with_output().unwrap()
 }
@@ -266,6 +267,10 @@ fn dev_null_and_a_device_node_are_written_through() {
             .file_type()
             .is_char_device()
     );
+    // `/dev/stdout` on a pipe is a chain of the kernel's links ending in `pipe:[…]`.
+    let out = render_to("/dev/stdout");
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(out.stdout.starts_with(PNG));
     // A full device of our own (never /dev/full itself: as root a rename over it would
     // succeed): the error is reported and the node stays.
     let dir = temp_dir("device");
