@@ -5,25 +5,16 @@
 
 mod cli_support;
 
-use std::io::Write;
 use std::os::unix::fs::FileTypeExt;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 
-use cli_support::vlamotor;
+use cli_support::{example, stderr_line as stderr, vlamotor, vlamotor_stdin as with_stdin};
 
 const PNG: &[u8] = b"\x89PNG\r\n\x1a\n";
 
 fn temp_dir(name: &str) -> PathBuf {
     cli_support::temp_dir("output-paths", name)
-}
-
-fn example(name: &str) -> String {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("examples")
-        .join(name)
-        .display()
-        .to_string()
 }
 
 fn scene() -> String {
@@ -47,33 +38,6 @@ fn render_to(out: &str) -> Output {
         "-o",
         out,
     ])
-}
-
-/// Run with `input` on standard input.
-fn with_stdin(args: &[&str], input: &[u8]) -> Output {
-    let mut child = Command::new(env!("CARGO_BIN_EXE_vlamotor"))
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .args(args)
-        .env("NO_COLOR", "1")
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("spawn vlamotor");
-    let mut stdin = child.stdin.take().unwrap();
-    // A command that refuses its arguments exits without reading: a closed pipe then.
-    let _ = stdin.write_all(input);
-    drop(stdin);
-    child.wait_with_output().unwrap()
-}
-
-/// Its stderr on one line: miette wraps long messages at 80 columns, with `|` margins.
-fn stderr(o: &Output) -> String {
-    cli_support::stderr(o)
-        .split_whitespace()
-        .filter(|w| *w != "|")
-        .collect::<Vec<_>>()
-        .join(" ")
 }
 
 fn mkfifo(path: &Path) {

@@ -5,20 +5,12 @@ mod cli_support;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use cli_support::{json_ok, vlamotor};
+use cli_support::{example, json_ok, vlamotor};
 
 use vlamotor::render::RgbImage;
 
 fn temp_dir(name: &str) -> PathBuf {
     cli_support::temp_dir("render-cli", name)
-}
-
-fn example(name: &str) -> String {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("examples")
-        .join(name)
-        .display()
-        .to_string()
 }
 
 fn png_header(path: &Path) -> (u32, u32, u8, u8) {
@@ -544,7 +536,7 @@ fn outputs_are_checked_before_any_work() {
         all.push(&target);
         let out = vlamotor(&all);
         assert_eq!(out.status.code(), Some(2), "{all:?}");
-        let err = String::from_utf8_lossy(&out.stderr);
+        let err = cli_support::stderr_line(&out);
         assert!(err.contains("does not exist"), "{all:?}: {err}");
         // Refused before the run: no physics summary was printed.
         assert!(out.stdout.is_empty(), "{all:?}");

@@ -4,7 +4,7 @@
 #![allow(dead_code)]
 
 use std::path::PathBuf;
-use std::process::{Command, Output};
+use std::process::{Command, Output, Stdio};
 
 /// Run `vlamotor` with `args` from the crate root, colour off.
 pub fn vlamotor(args: &[&str]) -> Output {
@@ -14,6 +14,34 @@ pub fn vlamotor(args: &[&str]) -> Output {
         .env("NO_COLOR", "1")
         .output()
         .expect("run vlamotor")
+}
+
+/// [`vlamotor`] with `input` on standard input. A command that refuses its arguments may
+/// exit without reading it: the closed pipe is not the test's failure.
+pub fn vlamotor_stdin(args: &[&str], input: &[u8]) -> Output {
+    use std::io::Write;
+    let mut child = Command::new(env!("CARGO_BIN_EXE_vlamotor"))
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .args(args)
+        .env("NO_COLOR", "1")
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawn vlamotor");
+    if let Some(mut stdin) = child.stdin.take() {
+        let _ = stdin.write_all(input);
+    }
+    child.wait_with_output().expect("wait for vlamotor")
+}
+
+/// The path of `examples/NAME`, as an argument.
+pub fn example(name: &str) -> String {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("examples")
+        .join(name)
+        .display()
+        .to_string()
 }
 
 /// Its stdout as JSON (the panic shows both streams when it is not).
@@ -41,6 +69,16 @@ pub fn json_ok(args: &[&str]) -> serde_json::Value {
 /// Its stderr as text.
 pub fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+/// Its stderr on one line: miette wraps long messages at 80 columns behind `|` margins,
+/// which would split the words a test looks for.
+pub fn stderr_line(o: &Output) -> String {
+    stderr(o)
+        .split_whitespace()
+        .filter(|w| *w != "|")
+        .collect::<Vec<_>>()
+        .join(" ")
 }
 
 /// A fresh, empty scratch folder for the test `name` of the suite `suite`.
