@@ -3,13 +3,11 @@
 //! re-runs its stage and those after it (and says so), and the real report opened in
 //! headless Chromium.
 
-#[path = "cli_support/chromium.rs"]
-mod chromium;
 mod cli_support;
 
 use std::path::Path;
 
-use chromium::Chromium;
+use cli_support::chromium::{self, Chromium};
 use cli_support::vlamotor;
 
 const STAGES: [&str; 12] = [

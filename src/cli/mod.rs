@@ -11,6 +11,7 @@ pub mod fmt;
 pub mod generate;
 pub mod ground;
 pub mod output;
+pub mod paths;
 pub mod pipeline;
 pub mod plan;
 pub mod progress;
@@ -85,7 +86,7 @@ pub enum Command {
     Render(render::RenderArgs),
     /// The whole loop into one work folder: demos, test, select, repair, export,
     /// fine-tune, test again on unseen cases; then `WORK/report.html`.
-    Pipeline(pipeline::PipelineArgs),
+    Pipeline(Box<pipeline::PipelineArgs>),
     /// Repair the failures of a campaign: abstract, plan, check, simulate, retry; keep the
     /// repaired trajectories in the policy's action space.
     Repair(repair::RepairArgs),

@@ -108,7 +108,12 @@ pub fn run(args: PipelineArgs) -> Result<Outcome> {
             "--weights is not a pipeline flag"
         ));
     }
-    vlamotor::fsio::check_output_dir(&args.output)?;
+    super::paths::Paths::new()
+        .write_dir("-o", Some(&args.output))
+        .read_dir("--train-set", args.train_set.as_deref())
+        .read_dir("--prompts", args.planner.prompts.as_deref())
+        .read_dirs("--skills", &args.skills.dirs)
+        .check()?;
     let (registry, _) = args.skills.load()?;
     let mut planner = args
         .planner

@@ -281,6 +281,10 @@ pub struct ReportFiles {
     pub report: crate::report::PipelineReport,
 }
 
+/// What a stage does: given its folder and the event sink, its summary line.
+type StageWork<'a> =
+    dyn FnMut(&Path, &mut dyn FnMut(Event<'_>)) -> Result<String, PipelineError> + 'a;
+
 /// Runs stages, skipping the complete ones.
 struct Runner<'e> {
     work: PathBuf,
@@ -303,7 +307,7 @@ impl Runner<'_> {
         params: serde_json::Value,
         upstream: &[&str],
         total: Option<u64>,
-        work: &mut dyn FnMut(&Path, &mut dyn FnMut(Event<'_>)) -> Result<String, PipelineError>,
+        work: &mut StageWork<'_>,
     ) -> Result<String, PipelineError> {
         let dir = self.dir(name);
         let digest = stage_digest(name, &params, upstream);
