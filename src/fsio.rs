@@ -490,12 +490,15 @@ pub fn remove_file(path: &Path) -> Result<bool, FileError> {
 pub fn write_if_changed(path: &Path, bytes: &[u8]) -> Result<bool, FileError> {
     // Read at most one byte more than the new contents: whatever sits at the name (a huge
     // file, a device) cannot make this read unbounded.
-    let same = std::fs::File::open(path).is_ok_and(|file| {
-        let mut old = Vec::with_capacity(bytes.len() + 1);
-        file.take(bytes.len() as u64 + 1)
-            .read_to_end(&mut old)
-            .is_ok_and(|_| old == bytes)
-    });
+    // Only a regular file is compared: opening a FIFO to read it would wait for a writer.
+    let regular = std::fs::metadata(path).is_ok_and(|m| m.is_file());
+    let same = regular
+        && std::fs::File::open(path).is_ok_and(|file| {
+            let mut old = Vec::with_capacity(bytes.len() + 1);
+            file.take(bytes.len() as u64 + 1)
+                .read_to_end(&mut old)
+                .is_ok_and(|_| old == bytes)
+        });
     if same {
         return Ok(false);
     }
