@@ -87,17 +87,10 @@ fn the_pipeline_runs_every_stage_resumes_and_reports() {
     assert!(work.join("policy/dataset/meta.json").is_file());
     assert!(work.join("export/dataset/meta/info.json").is_file());
     assert!(work.join("tuned/weights.json").is_file());
-    let runs = std::fs::read_dir(work.join("runs"))
-        .unwrap()
-        .filter(|e| {
-            e.as_ref()
-                .unwrap()
-                .file_name()
-                .to_string_lossy()
-                .ends_with(".run.json")
-        })
-        .count();
-    assert_eq!(runs, 16);
+    assert_eq!(
+        cli_support::count_files(&work.join("runs"), ".run.json"),
+        16
+    );
 
     // The report is filled from those folders.
     let report: serde_json::Value =
@@ -125,17 +118,10 @@ fn the_pipeline_runs_every_stage_resumes_and_reports() {
     assert_eq!(points.iter().filter(|p| p["training"] == false).count(), 16);
     assert!(points.iter().any(|p| p["training"] == true));
     let repair = &report["repair"];
-    let repaired_records = std::fs::read_dir(work.join("repairs"))
-        .unwrap()
-        .filter(|e| {
-            e.as_ref()
-                .unwrap()
-                .file_name()
-                .to_string_lossy()
-                .ends_with(".repair.json")
-        })
-        .count();
-    assert_eq!(repair["cases"], repaired_records);
+    assert_eq!(
+        repair["cases"],
+        cli_support::count_files(&work.join("repairs"), ".repair.json")
+    );
     let tuning = &report["fine_tuning"];
     assert_eq!(tuning["unseen_cases"], 8);
     assert_ne!(tuning["policy_before"], tuning["policy_after"]);

@@ -16,7 +16,9 @@ use super::repair::{
     repair_case, repair_program_file, repair_record_file,
 };
 use crate::campaign::pool::{Shard, is_plain_name};
-use crate::campaign::record::{MAX_RECORD_BYTES, RunFolderError, RunRecord, read_run_folder};
+use crate::campaign::record::{
+    MAX_RECORD_BYTES, RunFolderError, RunRecord, read_nonempty_run_folder,
+};
 use crate::campaign::trace::EpisodeTrace;
 use crate::fsio::{self, FileError};
 use crate::skills::Registry;
@@ -35,16 +37,6 @@ pub enum FolderError {
     #[error(transparent)]
     #[diagnostic(transparent)]
     Runs(#[from] RunFolderError),
-    /// The runs folder holds no record.
-    #[error("{} holds no run records", dir.display())]
-    #[diagnostic(
-        code(agent::no_runs),
-        help("make them with `vlamotor test POOL --policy learned -o RUNS`")
-    )]
-    NoRecords {
-        /// The folder.
-        dir: PathBuf,
-    },
     /// An ids file is not a list of case ids.
     #[error("{}: {problem}", path.display())]
     #[diagnostic(
@@ -155,12 +147,7 @@ pub fn failures_to_repair(
     ids: Option<&[String]>,
     shard: Shard,
 ) -> Result<Vec<RunRecord>, FolderError> {
-    let mut records = read_run_folder(runs)?;
-    if records.is_empty() {
-        return Err(FolderError::NoRecords {
-            dir: runs.to_path_buf(),
-        });
-    }
+    let mut records = read_nonempty_run_folder(runs)?;
     if let Some(ids) = ids {
         let known: HashSet<&str> = records.iter().map(|r| r.id.as_str()).collect();
         if let Some(missing) = ids.iter().find(|id| !known.contains(id.as_str())) {

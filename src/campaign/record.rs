@@ -284,6 +284,16 @@ pub enum RunFolderError {
         /// Why.
         message: String,
     },
+    /// The folder holds no run record where some are needed.
+    #[error("{path} holds no run records")]
+    #[diagnostic(
+        code(campaign::no_runs),
+        help("make them with `vlamotor test POOL --policy learned -o RUNS`")
+    )]
+    Empty {
+        /// The folder.
+        path: String,
+    },
     /// Two records of one case.
     #[error("{path} holds two records of case `{id}`: one run per case")]
     #[diagnostic(code(campaign::duplicate_record))]
@@ -293,6 +303,18 @@ pub enum RunFolderError {
         /// The case.
         id: String,
     },
+}
+
+/// The run records of `dir` ([`read_run_folder`]), refusing a folder without any: what a
+/// stage that works on a campaign's records (selection, repair) reads.
+pub fn read_nonempty_run_folder(dir: &std::path::Path) -> Result<Vec<RunRecord>, RunFolderError> {
+    let records = read_run_folder(dir)?;
+    if records.is_empty() {
+        return Err(RunFolderError::Empty {
+            path: dir.display().to_string(),
+        });
+    }
+    Ok(records)
 }
 
 /// Every run record (`*.run.json`) in `dir`, sorted by id (so nothing depends on the file

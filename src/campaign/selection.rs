@@ -13,7 +13,9 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use super::learned::{DATASET_ACTIONS, DATASET_LATENTS, DATASET_META, DatasetMeta, target};
-use super::record::{COVERAGE_VERSION, RunFolderError, RunRecord, coverage_cells, read_run_folder};
+use super::record::{
+    COVERAGE_VERSION, RunFolderError, RunRecord, coverage_cells, read_nonempty_run_folder,
+};
 use crate::fsio::{self, FileError};
 use crate::select::{
     self, Actions, ArrayFile, Budget, FeatureData, FeatureMatrix, Params, Request, SelectError,
@@ -35,16 +37,6 @@ pub enum SelectionError {
     #[error(transparent)]
     #[diagnostic(transparent)]
     Select(#[from] SelectError),
-    /// The runs folder holds no record.
-    #[error("{} holds no run records", dir.display())]
-    #[diagnostic(
-        code(selection::no_runs),
-        help("make them with `vlamotor test POOL --policy learned -o RUNS`")
-    )]
-    NoRecords {
-        /// The folder.
-        dir: PathBuf,
-    },
     /// Records of two policies: their latents live in two spaces.
     #[error(
         "{} mixes the records of policy {first} (case `{first_id}`) and {other} (case `{other_id}`)",
@@ -160,11 +152,12 @@ pub struct RunInputs {
 impl RunInputs {
     /// Read the records of `runs` and the training set in `train`.
     pub fn load(runs: &Path, train: &Path) -> Result<RunInputs, SelectionError> {
-        let records = read_run_folder(runs)?;
+        let records = read_nonempty_run_folder(runs)?;
         let Some(first) = records.first() else {
-            return Err(SelectionError::NoRecords {
-                dir: runs.to_path_buf(),
-            });
+            return Err(RunFolderError::Empty {
+                path: runs.display().to_string(),
+            }
+            .into());
         };
         if let Some(other) = records
             .iter()
