@@ -377,4 +377,30 @@ mod tests {
         bad.frames[0].tcp[6] = 3.0;
         assert!(EpisodeTrace::from_json_str(&bad.to_json_string()).is_err());
     }
+
+    #[test]
+    fn a_contact_sheet_shows_the_first_and_last_frames_in_a_grid() {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("examples/pick_up/cube.scene.json");
+        let scene = Scene::from_path(&path).unwrap();
+        let options = EpisodeOptions {
+            horizon: Some(4),
+            ..EpisodeOptions::default()
+        };
+        let trace = run_episode(&scene, &mut Still, &options).unwrap().trace;
+        let first = trace.moment_at(&trace.frames[0]);
+        assert_eq!(first.objects.len(), trace.objects.len());
+        assert_eq!(first.objects[0].id, trace.objects[0]);
+        // Four cells of 40 × 30: a 2 × 2 grid, larger than the frames it holds.
+        let sheet = trace.contact_sheet(4, 40, 30).unwrap();
+        assert!(sheet.width >= 80 && sheet.width < 160, "{}", sheet.width);
+        assert!(sheet.height >= 60, "{}", sheet.height);
+        // More cells than frames: one per frame.
+        let all = trace.contact_sheet(50, 40, 30).unwrap();
+        assert!(all.width >= 120, "five frames: three columns");
+        assert!(matches!(
+            trace.contact_sheet(0, 40, 30),
+            Err(RenderError::EmptySheet)
+        ));
+    }
 }
