@@ -157,6 +157,88 @@ fn shipped_tabletop_problems_load_and_plan() {
     assert_eq!(summary.valid_paths, Some(12));
 }
 
+#[test]
+fn problems_whose_shortcuts_clipped_the_wall_are_valid_everywhere() {
+    // Problems 34 and 53 ended with a finger through the wall's edge between two samples of
+    // a shortcut edge spaced by joint angle; certified edges keep every configuration free.
+    let text = std::fs::read_to_string("benches/problems/tabletop_plan.json").unwrap();
+    let problems: Vec<PlanProblem> = serde_json::from_str(&text).unwrap();
+    let loaded: Vec<_> = [34, 53]
+        .iter()
+        .map(|&i| {
+            load_problem(&problems[i], i, std::path::Path::new("benches/problems"), 0.0).unwrap()
+        })
+        .collect();
+    let options = PlannerOptions::default();
+    let summary = run_plan(&loaded, &options);
+    assert_eq!(summary.valid_paths, Some(2), "{:?}", summary.failures);
+    for p in &loaded {
+        let planner = Planner::new(&p.world, options.clone());
+        let goal = match &p.goal {
+            vlamotor::motion::bench::Goal::Pose(t) => t.to_pose().unwrap(),
+            vlamotor::motion::bench::Goal::Joints(_) => unreachable!("pose goals"),
+        };
+        let path = planner.plan_to_pose(&p.start, &goal).unwrap();
+        let resolution = options.rrt.resolution;
+        assert_eq!(planner.validate(&path.waypoints, resolution / 40.0), None);
+    }
+}
+
+#[test]
+fn certified_edges_are_free_between_their_samples() {
+    use vlamotor::motion::rrt::edge_free;
+    // A thin wall, and long random edges: joint spacing alone misses its edge between samples.
+    let mut w = CollisionWorld::new(Robot::panda(), 0.0);
+    w.add_box(
+        "wall",
+        Pose::translation(0.45, 0.0, 0.3),
+        Vector3::new(0.15, 0.003, 0.3),
+    )
+    .unwrap();
+    let robot = w.robot().clone();
+    let mut rng = Rng::new(7);
+    let random = |rng: &mut Rng| -> Vec<f64> {
+        robot
+            .limits()
+            .iter()
+            .map(|l| rng.uniform(l.lower, l.upper))
+            .collect()
+    };
+    let (mut accepted, mut refused) = (0, 0);
+    for _ in 0..120 {
+        let a = random(&mut rng);
+        let b = random(&mut rng);
+        if !w.is_free_slice(&a) {
+            continue;
+        }
+        if !edge_free(&w, &a, &b, 0.02, 0.002) {
+            refused += 1;
+            continue;
+        }
+        accepted += 1;
+        for k in 0..=1000 {
+            let t = k as f64 / 1000.0;
+            let q: Vec<f64> = a.iter().zip(&b).map(|(x, y)| x + (y - x) * t).collect();
+            assert!(w.is_free_slice(&q), "accepted edge in contact at t = {t}");
+        }
+    }
+    assert!(accepted > 5 && refused > 5, "{accepted} {refused}");
+}
+
+#[test]
+fn contacts_read_as_sentences() {
+    let w = walled();
+    let robot = w.robot().clone();
+    let through = ik_at(&robot, &down_at(0.5, 0.0, 0.3));
+    let contact = w.check(&through).expect("the hand is in the wall");
+    let text = contact.to_string();
+    assert!(
+        text.starts_with("the link `panda_") && text.contains("the obstacle `wall`"),
+        "{text}"
+    );
+    assert!(!text.contains("Contact {"), "{text}");
+}
+
 fn check_limits(traj: &Trajectory, robot: &Robot) {
     let limits = robot.limits();
     let n = 1000;

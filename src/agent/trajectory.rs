@@ -19,13 +19,14 @@
 //! when it succeeds, its trace is a demonstration in exactly the form `vlamotor test`
 //! records, and that trace (not the interpreter's) is the training data.
 
-use nalgebra::{Quaternion, UnitQuaternion, Vector3};
+use nalgebra::{UnitQuaternion, Vector3};
 
 use crate::campaign::episode::{
     Action, CONTROL_RATE, Episode, EpisodeError, EpisodeOptions, MAX_STEP_ROTATION,
     MAX_STEP_TRANSLATION, OPEN_WIDTH, Observation, Policy, PolicyOutput, run_episode,
 };
 use crate::exec::physics::Sample;
+use crate::robot::{PoseError, unit_quaternion};
 use crate::scene::{Scene, TaskSpec};
 use crate::sim::SimState;
 use crate::sim::gripper::DEFAULT_SPEED;
@@ -36,8 +37,28 @@ const HEADROOM: f64 = 0.9;
 /// A commanded opening below this is a close command, metres.
 const CLOSED_BELOW: f64 = 0.005;
 
-fn rotation(q: &[f64; 4]) -> UnitQuaternion<f64> {
-    UnitQuaternion::from_quaternion(Quaternion::new(q[3], q[0], q[1], q[2]))
+/// A sample's TCP pose with its orientation normalised: every quaternion that enters goes
+/// through [`unit_quaternion`], so one written unnormalised (or as huge as `1e200`) turns
+/// as its direction says, and a zero or non-finite one refuses the run instead of becoming
+/// NaN actions.
+#[derive(Debug, Clone, Copy)]
+struct Tcp {
+    position: Vector3<f64>,
+    rotation: UnitQuaternion<f64>,
+}
+
+fn tcp_of(sample: &Sample) -> Result<Tcp, ConvertError> {
+    let bad = |error| ConvertError::BadPose {
+        time: sample.time,
+        error,
+    };
+    if sample.ee_position.iter().any(|v| !v.is_finite()) {
+        return Err(bad(PoseError::NotFinite));
+    }
+    Ok(Tcp {
+        position: Vector3::from(sample.ee_position),
+        rotation: unit_quaternion(sample.ee_quaternion).map_err(bad)?,
+    })
 }
 
 fn open(sample: &Sample) -> bool {
@@ -45,9 +66,9 @@ fn open(sample: &Sample) -> bool {
 }
 
 /// The action that takes the TCP from sample `a` to sample `b`, with `gripper`.
-fn delta(a: &Sample, b: &Sample, gripper: f64) -> Action {
-    let dp = Vector3::from(b.ee_position) - Vector3::from(a.ee_position);
-    let turn = rotation(&b.ee_quaternion) * rotation(&a.ee_quaternion).inverse();
+fn delta(a: &Tcp, b: &Tcp, gripper: f64) -> Action {
+    let dp = b.position - a.position;
+    let turn = b.rotation * a.rotation.inverse();
     let (r, p, y) = turn.euler_angles();
     Action {
         delta: [dp.x, dp.y, dp.z, r, p, y],
@@ -79,14 +100,26 @@ pub enum ConvertError {
         help("record the run at every physics step (a record period of 0)")
     )]
     TooFast(f64, f64),
+    /// A sample's TCP pose is not a pose: a non-finite number or a zero quaternion.
+    #[error("the TCP pose recorded at t = {time:.3} s is not a pose: {error}")]
+    #[diagnostic(code(agent::bad_pose))]
+    BadPose {
+        /// Simulated time of the sample, seconds.
+        time: f64,
+        /// What is wrong with it.
+        error: PoseError,
+    },
 }
 
 /// The policy's actions that reproduce `samples` (a run recorded at every physics step),
-/// re-timed to the per-step limits.
+/// re-timed to the per-step limits. Every sample's orientation is normalised; a sample
+/// whose pose is not finite or whose quaternion is zero refuses the run
+/// ([`ConvertError::BadPose`]).
 pub fn to_policy_actions(samples: &[Sample]) -> Result<Vec<Action>, ConvertError> {
     if samples.len() < 2 {
         return Err(ConvertError::TooShort(samples.len()));
     }
+    let tcp = samples.iter().map(tcp_of).collect::<Result<Vec<_>, _>>()?;
     let period = 1.0 / CONTROL_RATE;
     let mut actions = Vec::new();
     let mut i = 0;
@@ -113,15 +146,15 @@ pub fn to_policy_actions(samples: &[Sample]) -> Result<Vec<Action>, ConvertError
             }
         }
         // Sooner still where the TCP would move further than a step may.
-        if !within_limits(&delta(start, &samples[j], gripper)) {
+        if !within_limits(&delta(&tcp[i], &tcp[j], gripper)) {
             let (mut lo, mut hi) = (i + 1, j);
-            if !within_limits(&delta(start, &samples[lo], gripper)) {
-                let d = Vector3::from(samples[lo].ee_position) - Vector3::from(start.ee_position);
+            if !within_limits(&delta(&tcp[i], &tcp[lo], gripper)) {
+                let d = tcp[lo].position - tcp[i].position;
                 return Err(ConvertError::TooFast(d.norm(), start.time));
             }
             while lo < hi {
                 let mid = (lo + hi).div_ceil(2);
-                if within_limits(&delta(start, &samples[mid], gripper)) {
+                if within_limits(&delta(&tcp[i], &tcp[mid], gripper)) {
                     lo = mid;
                 } else {
                     hi = mid - 1;
@@ -129,7 +162,7 @@ pub fn to_policy_actions(samples: &[Sample]) -> Result<Vec<Action>, ConvertError
             }
             j = lo;
         }
-        actions.push(delta(start, &samples[j], gripper));
+        actions.push(delta(&tcp[i], &tcp[j], gripper));
         i = j;
     }
     Ok(actions)
@@ -278,5 +311,53 @@ mod tests {
             to_policy_actions(&samples[..1]),
             Err(ConvertError::TooShort(1))
         ));
+    }
+
+    #[test]
+    fn unnormalised_quaternions_turn_as_their_direction_says() {
+        let samples: Vec<Sample> = (0..=24)
+            .map(|k| sample(k as f64 / 240.0, 0.4, 0.5 * k as f64 / 240.0, 0.08))
+            .collect();
+        let expected = to_policy_actions(&samples).unwrap();
+        for scale in [1e-6, 3.0, 1e200] {
+            let scaled: Vec<Sample> = samples
+                .iter()
+                .map(|s| Sample {
+                    ee_quaternion: s.ee_quaternion.map(|v| v * scale),
+                    ..s.clone()
+                })
+                .collect();
+            let actions = to_policy_actions(&scaled).unwrap();
+            assert_eq!(actions.len(), expected.len(), "{scale}");
+            for (a, e) in actions.iter().zip(&expected) {
+                for (x, y) in a.delta.iter().zip(&e.delta) {
+                    assert!((x - y).abs() < 1e-12, "{scale}: {a:?} vs {e:?}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn zero_or_non_finite_quaternions_and_positions_are_refused() {
+        let good: Vec<Sample> = (0..=24)
+            .map(|k| sample(k as f64 / 240.0, 0.4, 0.0, 0.08))
+            .collect();
+        let cases: [(fn(&mut Sample), PoseError); 4] = [
+            (|s| s.ee_quaternion = [0.0; 4], PoseError::ZeroQuaternion),
+            (|s| s.ee_quaternion[3] = f64::NAN, PoseError::NotFinite),
+            (|s| s.ee_quaternion[0] = f64::INFINITY, PoseError::NotFinite),
+            (|s| s.ee_position[2] = f64::NAN, PoseError::NotFinite),
+        ];
+        for (spoil, expected) in cases {
+            let mut samples = good.clone();
+            spoil(&mut samples[12]);
+            match to_policy_actions(&samples) {
+                Err(ConvertError::BadPose { time, error }) => {
+                    assert_eq!(error, expected);
+                    assert!((time - 0.05).abs() < 1e-12, "{time}");
+                }
+                other => panic!("{expected:?}: {other:?}"),
+            }
+        }
     }
 }

@@ -79,6 +79,18 @@ pub enum PoolError {
         /// The case id.
         case: String,
     },
+    /// A scene of the pool names a robot of its own, which the simulator cannot run.
+    #[error("{scene}: {source}")]
+    #[diagnostic(
+        code(pool::robot),
+        help("a pool's cases run on the simulated Panda: remove robot.urdf from the scene")
+    )]
+    UnsupportedRobot {
+        /// The scene file.
+        scene: PathBuf,
+        /// Why the simulator refuses it.
+        source: crate::sim::SimError,
+    },
     /// The shard holds no case.
     #[error("shard {shard} of `{dir}` has no cases")]
     #[diagnostic(
@@ -332,7 +344,14 @@ impl Pool {
         let path = self.dir.join(&case.file);
         let text = fsio::read_text(&path, MAX_SCENE_BYTES)?;
         let digest = scene_digest(&text);
-        let scene = Scene::from_json_str(&text, &path.display().to_string())?;
+        let mut scene = Scene::from_json_str(&text, &path.display().to_string())?;
+        scene.resolve_paths(path.parent().unwrap_or(&self.dir));
+        if let Some(urdf) = &scene.robot.urdf {
+            return Err(PoolError::UnsupportedRobot {
+                scene: path,
+                source: crate::sim::SimError::UnsupportedRobot { urdf: urdf.clone() },
+            });
+        }
         let matches = scene.task.as_ref().is_some_and(|t| {
             t.kind == case.task && t.object == case.object && t.target == case.target
         });

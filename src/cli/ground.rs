@@ -44,7 +44,12 @@ pub fn run(args: GroundArgs) -> Result<Outcome> {
             "--holding is checked, but grounding from a held object needs a saved simulator state"
         ));
     }
-    let robot = Robot::panda();
+    let robot = Robot::for_scene(&scene).map_err(|e| {
+        miette!(
+            help = "the scene's robot.urdf is read relative to the scene file",
+            "{e}"
+        )
+    })?;
     let q = nalgebra::DVector::from_row_slice(&scene.robot.start_joints());
     let objects = Belief::from_scene(&scene).objects.into_values().collect();
     let backend = KinematicBackend::new(robot.clone(), q, objects);

@@ -190,7 +190,7 @@ pub fn run(args: RenderArgs) -> Result<Outcome> {
     let robot = if args.no_robot {
         None
     } else {
-        Some(scene_robot(&scene, &args.scene)?)
+        Some(scene_robot(&scene)?)
     };
     let (filmer, perturbation) = args.view.filmer(&scene, robot)?;
     let world = filmer.world(&moment)?;
@@ -244,22 +244,14 @@ pub fn load_state(path: &Path) -> Result<SimState> {
     })
 }
 
-/// The scene's robot: its URDF, relative to the scene file, or the embedded Panda.
-fn scene_robot(scene: &Scene, scene_path: &Path) -> Result<Robot> {
-    match &scene.robot.urdf {
-        Some(urdf) => {
-            let path = scene_path
-                .parent()
-                .map_or_else(|| PathBuf::from(urdf), |dir| dir.join(urdf));
-            Robot::from_urdf_path(&path, None).map_err(|e| {
-                miette::miette!(
-                    help = "the scene's robot.urdf is read relative to the scene file; pass --no-robot to render without it",
-                    "{e}"
-                )
-            })
-        }
-        None => Ok(Robot::panda()),
-    }
+/// The scene's robot: its URDF (relative to the scene file), or the embedded Panda.
+fn scene_robot(scene: &Scene) -> Result<Robot> {
+    Robot::for_scene(scene).map_err(|e| {
+        miette::miette!(
+            help = "the scene's robot.urdf is read relative to the scene file; pass --no-robot to render without it",
+            "{e}"
+        )
+    })
 }
 
 fn write(path: &Path, bytes: &[u8]) -> Result<()> {

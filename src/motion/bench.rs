@@ -197,8 +197,12 @@ pub fn load_problem(
         serde_json::Value::String(path) => {
             Scene::from_path(&base_dir.join(path)).map_err(|e| e.to_string())?
         }
-        value => Scene::from_json_str(&value.to_string(), &format!("problem {index}"))
-            .map_err(|e| e.to_string())?,
+        value => {
+            let mut scene = Scene::from_json_str(&value.to_string(), &format!("problem {index}"))
+                .map_err(|e| e.to_string())?;
+            scene.resolve_paths(base_dir);
+            scene
+        }
     };
     let world = CollisionWorld::from_scene(&scene, margin).map_err(|e| e.to_string())?;
     let start = world
@@ -252,9 +256,7 @@ pub fn run_plan(problems: &[LoadedProblem], options: &PlannerOptions) -> BenchSu
                 searched += usize::from(path.stats.iterations > 0);
                 match planner.validate(&path.waypoints, options.rrt.resolution / 4.0) {
                     None => valid += 1,
-                    Some((k, c)) => {
-                        failures.push((i, format!("path invalid at segment {k}: {c:?}")))
-                    }
+                    Some((k, c)) => failures.push((i, invalid_path(k, c.as_ref()))),
                 }
             }
             Err(e) => failures.push((i, e.to_string())),
@@ -265,6 +267,16 @@ pub fn run_plan(problems: &[LoadedProblem], options: &PlannerOptions) -> BenchSu
     summary.collision_check_us = Some(all);
     summary.collision_check_free_us = Some(free);
     summary
+}
+
+/// Why a planned path failed re-validation, as a sentence.
+fn invalid_path(segment: usize, contact: Option<&super::collision::Contact>) -> String {
+    match contact {
+        Some(c) => format!("the path is not valid on segment {segment}: {c}"),
+        None => format!(
+            "the path is not valid on segment {segment} (between the re-checked configurations)"
+        ),
+    }
 }
 
 /// Mean microseconds of one collision check of a random configuration, over `per_scene`

@@ -180,6 +180,31 @@ pub struct Contact {
     pub distance: f64,
 }
 
+/// A contact as a sentence for people: "the link `panda_leftfinger` touches the obstacle
+/// `wall`", or "comes within 4.0 mm of" when the pair is apart but inside the safety margin.
+/// (Overlapping solids report distance 0: the closed-form distances do not measure depth.)
+impl std::fmt::Display for Contact {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let (what, other) = match self.kind {
+            ContactKind::Obstacle => ("the link", "the obstacle"),
+            ContactKind::SelfCollision => ("the link", "the link"),
+            ContactKind::HeldObstacle => ("the held object", "the obstacle"),
+            ContactKind::HeldRobot => ("the held object", "the link"),
+        };
+        if self.distance > CONTACT_EPSILON {
+            write!(
+                f,
+                "{what} `{}` comes within {:.1} mm of {other} `{}`",
+                self.link,
+                self.distance * 1000.0,
+                self.other
+            )
+        } else {
+            write!(f, "{what} `{}` touches {other} `{}`", self.link, self.other)
+        }
+    }
+}
+
 /// Why a held-object operation failed.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum CollisionError {
@@ -573,6 +598,65 @@ impl CollisionWorld {
         Some(id)
     }
 
+    /// An upper bound on how far any point of the robot (and of the held object) moves,
+    /// metres, along the straight joint-space motion from `a` to `b`: the sum over joints of
+    /// |Δq| times the joint's lever arm (a prismatic joint moves everything by |Δq|).
+    ///
+    /// A joint's lever arm bounds the distance of every solid it carries from its axis: the
+    /// chain's joint offsets up to the solid's frame, plus the solid's bounding sphere (the
+    /// fingers' slide at its widest). Joint angles enter linearly, so the bound holds for
+    /// every part of the motion in proportion; edge checks use it to space their samples so
+    /// that nothing moves further than the pad between two of them.
+    pub fn sweep_bound(&self, a: &[f64], b: &[f64]) -> f64 {
+        let chain = self.robot.chain();
+        let dof = chain.dof();
+        // Distance from each chain frame's origin to the origins of the frames it carries,
+        // along the chain: reach[f][g] for f ≤ g is Σ of the joint offsets between them.
+        let offset = |j: usize| chain.joints[j].origin.translation.vector.norm();
+        // The farthest a solid attached to frame `f` (chain frames 0..=dof, side frames after)
+        // reaches from the origin of chain frame `i + 1` (on joint i's axis), for f carried by
+        // joint i; None when joint i does not carry frame f.
+        let along = |i: usize, f: usize| -> Option<f64> {
+            let (chain_frame, extra) = if f <= dof {
+                (f, 0.0)
+            } else {
+                let side = &chain.side_frames[f - dof - 1];
+                let slide = side.slide.map_or(0.0, |(_, lo, hi)| lo.abs().max(hi.abs()));
+                (side.parent, side.origin.translation.vector.norm() + slide)
+            };
+            (chain_frame > i).then(|| (i + 1..chain_frame).map(offset).sum::<f64>() + extra)
+        };
+        let mut lever = vec![0.0_f64; dof];
+        for (i, arm) in lever.iter_mut().enumerate() {
+            for p in &self.prims {
+                if let Some(d) = along(i, p.frame) {
+                    let (c, r) = p.local.bounding_sphere();
+                    *arm = arm.max(d + c.coords.norm() + r);
+                }
+            }
+            if let Some(held) = &self.held {
+                let tip = chain.tip_offset.translation.vector.norm();
+                let d = (i + 1..dof).map(offset).sum::<f64>() + tip;
+                for p in &held.local {
+                    let (c, r) = p.bounding_sphere();
+                    *arm = arm.max(d + c.coords.norm() + r);
+                }
+            }
+        }
+        a.iter()
+            .zip(b)
+            .zip(&chain.joints)
+            .zip(&lever)
+            .map(|(((x, y), joint), arm)| {
+                let dq = (y - x).abs();
+                match joint.kind {
+                    crate::robot::JointKind::Prismatic => dq,
+                    crate::robot::JointKind::Revolute => dq * arm,
+                }
+            })
+            .sum()
+    }
+
     /// The id of the held object, if any.
     pub fn held(&self) -> Option<&str> {
         self.held.as_ref().map(|h| h.id.as_str())
@@ -629,6 +713,20 @@ impl CollisionWorld {
             false
         });
         free
+    }
+
+    /// How much clearance `q` has beyond the margin, metres, up to `cap`: the smallest
+    /// distance of any checked pair minus the margin (negative when something is closer than
+    /// the margin, `-margin` when it overlaps), or `cap` when nothing is within
+    /// `margin + cap`.
+    pub fn clearance(&self, q: &[f64], cap: f64) -> f64 {
+        let mut least = cap;
+        let margin = self.margin;
+        self.visit_padded(q, cap, &mut |_, _, _, d| {
+            least = least.min(d - margin);
+            true
+        });
+        least
     }
 
     /// The closest contact at `q`, or `None` when `q` is collision-free.

@@ -77,16 +77,16 @@ pub enum PlanError {
     #[error("bad configuration: {0}")]
     BadInput(#[from] RobotError),
     /// The start configuration is already in contact.
-    #[error("the start configuration is in collision ({} with {}, {:.4} m)", .0.link, .0.other, .0.distance)]
+    #[error("the start configuration is in collision: {0}")]
     StartInCollision(Contact),
     /// The goal configuration is in contact.
-    #[error("the goal configuration is in collision ({} with {}, {:.4} m)", .0.link, .0.other, .0.distance)]
+    #[error("the goal configuration is in collision: {0}")]
     GoalInCollision(Contact),
     /// The goal pose has no IK solution.
     #[error("{0}")]
     Ik(IkError),
     /// The goal pose has IK solutions, but all are in collision.
-    #[error("every IK solution for the goal pose is in collision (first: {} with {})", .0.link, .0.other)]
+    #[error("every IK solution for the goal pose is in collision (the first: {0})")]
     GoalPoseInCollision(Contact),
     /// The search gave up.
     #[error("no collision-free path found in {iterations} iterations")]
@@ -113,9 +113,7 @@ fn describe_linear(f: &LinearFailure) -> String {
         ),
         LinearFailure::Collision { fraction, contact } => match contact {
             Some(c) => format!(
-                "the straight line hits {} with {} at {:.0} %",
-                c.link,
-                c.other,
+                "the straight line collides at {:.0} %: {c}",
                 fraction * 100.0
             ),
             None => format!("the straight line collides at {:.0} %", fraction * 100.0),

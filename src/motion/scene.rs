@@ -19,11 +19,7 @@ impl CollisionWorld {
     /// The scene's robot (the embedded Panda, or the scene's URDF) among the scene's table and
     /// objects, with safety margin `margin` metres.
     pub fn from_scene(scene: &Scene, margin: f64) -> Result<CollisionWorld, CollisionError> {
-        let robot = match &scene.robot.urdf {
-            Some(path) => Robot::from_urdf_path(std::path::Path::new(path), None)
-                .map_err(CollisionError::Robot)?,
-            None => Robot::panda(),
-        };
+        let robot = Robot::for_scene(scene).map_err(CollisionError::Robot)?;
         Self::from_scene_with(robot, scene, margin)
     }
 

@@ -203,6 +203,16 @@ impl Robot {
         Ok(Self::from_parts(parsed.chain, parsed.geometry))
     }
 
+    /// The robot a scene names: its `robot.urdf` (already resolved against the scene file's
+    /// directory by [`crate::scene::Scene::from_path`]), or the embedded Panda. Every command
+    /// that builds a robot from a scene goes through here.
+    pub fn for_scene(scene: &crate::scene::Scene) -> Result<Robot, RobotError> {
+        match &scene.robot.urdf {
+            Some(path) => Self::from_urdf_path(Path::new(path), None),
+            None => Ok(Self::panda()),
+        }
+    }
+
     /// Load a robot from a URDF file.
     pub fn from_urdf_path(path: &Path, tip: Option<&str>) -> Result<Robot, RobotError> {
         let text = std::fs::read_to_string(path).map_err(|e| RobotError::Io {

@@ -85,7 +85,20 @@ impl Scene {
             });
         }
         let text = std::fs::read_to_string(path).map_err(io)?;
-        Scene::from_json_str(&text, &origin)
+        let mut scene = Scene::from_json_str(&text, &origin)?;
+        scene.resolve_paths(path.parent().unwrap_or(Path::new("")));
+        Ok(scene)
+    }
+
+    /// Resolve the paths the scene names (`robot.urdf`) against `dir`, the directory of the
+    /// file the scene came from: the one rule for a path inside a scene, as for any path
+    /// inside a file. [`Scene::from_path`] applies it; a caller that parsed scene text read
+    /// from a file ([`Scene::from_json_str`]) calls it with that file's directory. An
+    /// absolute path stays as it is.
+    pub fn resolve_paths(&mut self, dir: &Path) {
+        if let Some(urdf) = &self.robot.urdf {
+            self.robot.urdf = Some(dir.join(urdf).to_string_lossy().into_owned());
+        }
     }
 
     /// Parse and validate scene JSON; `origin` names it in errors (a path, `<stdin>`…).

@@ -203,7 +203,10 @@ impl Default for Table {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields)]
 pub struct RobotPlacement {
-    /// A URDF path to use instead of the embedded Panda.
+    /// A URDF path to use instead of the embedded Panda, relative to the scene file's
+    /// directory (resolved on load by [`Scene::resolve_paths`]). The planner, the renderer
+    /// and `ground` use it; the simulator models the Panda and its Franka Hand only and
+    /// refuses a scene that names another robot.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub urdf: Option<String>,
     /// Base position in the scene frame (the default is the origin).

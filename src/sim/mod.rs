@@ -64,6 +64,23 @@ pub enum SimError {
         /// The value.
         value: f64,
     },
+    /// The scene names a robot of its own (`robot.urdf`): the simulator's gripper is the
+    /// Franka Hand's (two force-limited fingers on prismatic joints, their pads, masses and
+    /// reflected inertia), and the episode and the expert drive the Panda's TCP, so another
+    /// arm cannot be simulated with the meaning a run claims.
+    #[error(
+        "the scene's robot.urdf `{urdf}` cannot be simulated: the simulator models the Panda with the Franka Hand only (its force-limited fingers, pads and inertia)"
+    )]
+    #[diagnostic(
+        code(sim::unsupported_robot),
+        help(
+            "remove robot.urdf to run on the Panda; `plan`, `ground` and `render` use the scene's URDF"
+        )
+    )]
+    UnsupportedRobot {
+        /// The URDF path, resolved against the scene file's directory.
+        urdf: String,
+    },
     /// A saved state does not fit the scene or is malformed.
     #[error("the saved state cannot be restored:\n{}", problems.iter().map(|p| format!("  - {p}")).collect::<Vec<_>>().join("\n"))]
     #[diagnostic(

@@ -174,6 +174,9 @@ impl World {
         if !problems.is_empty() {
             return Err(SimError::InvalidScene { problems });
         }
+        if let Some(urdf) = &scene.robot.urdf {
+            return Err(SimError::UnsupportedRobot { urdf: urdf.clone() });
+        }
         if !(options.rate_hz.is_finite() && (30.0..=10_000.0).contains(&options.rate_hz)) {
             return Err(SimError::Options(format!(
                 "rate_hz {} must be between 30 and 10000 steps per second",
