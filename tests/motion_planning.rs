@@ -166,7 +166,13 @@ fn problems_whose_shortcuts_clipped_the_wall_are_valid_everywhere() {
     let loaded: Vec<_> = [34, 53]
         .iter()
         .map(|&i| {
-            load_problem(&problems[i], i, std::path::Path::new("benches/problems"), 0.0).unwrap()
+            load_problem(
+                &problems[i],
+                i,
+                std::path::Path::new("benches/problems"),
+                0.0,
+            )
+            .unwrap()
         })
         .collect();
     let options = PlannerOptions::default();

@@ -96,12 +96,7 @@ fn every_command_uses_the_urdf_it_names() {
         ),
         (
             "ground",
-            vec![
-                "ground".into(),
-                PROGRAM.into(),
-                "--scene".into(),
-                s(&scene),
-            ],
+            vec!["ground".into(), PROGRAM.into(), "--scene".into(), s(&scene)],
         ),
     ];
     for (name, args) in runs {
@@ -124,5 +119,8 @@ fn run_refuses_a_scene_with_its_own_robot_and_says_why() {
     let err = stderr(&out);
     assert!(err.contains("cannot be simulated"), "{err}");
     assert!(err.contains("Franka Hand"), "{err}");
-    assert!(err.contains("arm.urdf") && err.contains("scene_paths-run"), "{err}");
+    assert!(
+        err.contains("arm.urdf") && err.contains("scene_paths-run"),
+        "{err}"
+    );
 }

@@ -34,7 +34,16 @@ pub fn run(args: CheckArgs) -> Result<Outcome> {
     let (registry, declaration_errors) = args.skills.load()?;
     let scene = args.context.load_scene()?;
     let options = args.context.options(scene.as_ref());
-    let mut all_ok = !declaration_errors;
+    let origin = args
+        .context
+        .scene
+        .as_ref()
+        .map_or_else(String::new, |p| p.display().to_string());
+    let found = scene
+        .as_ref()
+        .map(|s| super::scene_checks::findings(s, &origin, args.format));
+    // A scene no run can mean anything from fails the check, whatever the program.
+    let mut all_ok = !declaration_errors && found.iter().flatten().all(|w| !w.is_error());
     let mut verdicts = Vec::new();
     for path in &args.files {
         let text = read_text(path, MAX_PROGRAM_BYTES)?;
@@ -48,6 +57,12 @@ pub fn run(args: CheckArgs) -> Result<Outcome> {
         match args.format {
             Format::Json => {
                 let mut v = report.to_json(Some(source));
+                if let Some(found) = &found {
+                    v["scene_warnings"] = super::scene_checks::to_json(found);
+                    if found.iter().any(|w| w.is_error()) {
+                        v["ok"] = serde_json::json!(false);
+                    }
+                }
                 if args.files.len() > 1 {
                     v["file"] = serde_json::json!(name);
                 }
@@ -75,6 +90,17 @@ pub fn run(args: CheckArgs) -> Result<Outcome> {
                 }
             }
         }
+    }
+    if let (Some(found), Format::Human) = (&found, args.format)
+        && !found.is_empty()
+    {
+        let errors = found.iter().filter(|w| w.is_error()).count();
+        let warnings = found.len() - errors;
+        outln!(
+            "{origin}: {errors} error{}, {warnings} warning{} in the scene",
+            plural(errors),
+            plural(warnings)
+        );
     }
     if args.format == Format::Json {
         match verdicts.as_slice() {

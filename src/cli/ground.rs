@@ -33,6 +33,11 @@ pub struct GroundArgs {
 pub fn run(args: GroundArgs) -> Result<Outcome> {
     let (registry, _) = args.skills.load()?;
     let scene = Scene::from_path(&args.scene)?;
+    let origin = args.scene.display().to_string();
+    // `ground` prints JSON only: its findings go into the trace's `scene_warnings`, and on
+    // stderr too, since people read what it refuses.
+    let found = super::scene_checks::findings(&scene, &origin, super::Format::Human);
+    super::scene_checks::refuse_errors(&found, &origin)?;
     let options = vlamotor::check::CheckOptions {
         scene: Some(&scene),
         task: None,
@@ -55,7 +60,14 @@ pub fn run(args: GroundArgs) -> Result<Outcome> {
     let backend = KinematicBackend::new(robot.clone(), q, objects);
     let mut interpreter = Interpreter::new(&registry, &scene, robot, backend);
     let trace = interpreter.run(&program);
-    print_json(&trace)?;
+    let mut value = serde_json::to_value(&trace).map_err(|e| miette!("{e}"))?;
+    if let Some(map) = value.as_object_mut() {
+        map.insert(
+            "scene_warnings".into(),
+            super::scene_checks::to_json(&found),
+        );
+    }
+    print_json(&value)?;
     Ok(if trace.error.is_some() {
         Outcome::Findings
     } else {

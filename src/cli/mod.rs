@@ -17,6 +17,7 @@ pub mod render;
 pub mod repair;
 pub mod robot;
 pub mod run;
+pub mod scene_checks;
 pub mod select;
 pub mod skills;
 pub mod snapshot;

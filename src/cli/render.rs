@@ -166,6 +166,9 @@ pub fn run(args: RenderArgs) -> Result<Outcome> {
         vlamotor::fsio::check_output_file(path)?;
     }
     let scene = Scene::from_path(&args.scene)?;
+    // A picture of an implausible scene still shows what is wrong with it: findings only.
+    let found =
+        super::scene_checks::findings(&scene, &args.scene.display().to_string(), args.format);
     let moment = match &args.state {
         Some(path) => {
             let state = load_state(path)?;
@@ -227,6 +230,7 @@ pub fn run(args: RenderArgs) -> Result<Outcome> {
             "time_s": moment.time,
             "perturbation": args.view.perturb_seed.map(|_| perturbation),
             "warnings": frame.warnings.iter().map(|w| w.to_string()).collect::<Vec<_>>(),
+            "scene_warnings": super::scene_checks::to_json(&found),
         }))?;
     }
     Ok(Outcome::Ok)

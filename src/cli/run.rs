@@ -77,6 +77,9 @@ const MAX_FRAME_RATE: f64 = 60.0;
 pub fn run(args: RunArgs) -> Result<Outcome> {
     let (registry, _) = args.skills.load()?;
     let scene = Scene::from_path(&args.scene)?;
+    let origin = args.scene.display().to_string();
+    let found = super::scene_checks::findings(&scene, &origin, args.format);
+    super::scene_checks::refuse_errors(&found, &origin)?;
     if !(args.frame_rate.is_finite() && args.frame_rate > 0.0 && args.frame_rate <= MAX_FRAME_RATE)
     {
         return Err(miette!(
@@ -135,7 +138,7 @@ pub fn run(args: RunArgs) -> Result<Outcome> {
         write_atomic(path, run.final_state.to_json_string().as_bytes())?;
     }
     let written = write_pictures(&args, &filmer, &run, images);
-    print_report(&run, args.format)?;
+    print_report(&run, &found, args.format)?;
     written?;
     Ok(if run.success {
         Outcome::Ok
@@ -207,9 +210,19 @@ fn write_pictures(
 }
 
 /// The report on stdout.
-fn print_report(run: &RunReport, format: Format) -> Result<()> {
+fn print_report(
+    run: &RunReport,
+    found: &[vlamotor::sim::SceneWarning],
+    format: Format,
+) -> Result<()> {
     match format {
-        Format::Json => print_json(run)?,
+        Format::Json => {
+            let mut value = serde_json::to_value(run).map_err(|e| miette!("{e}"))?;
+            if let Some(map) = value.as_object_mut() {
+                map.insert("scene_warnings".into(), super::scene_checks::to_json(found));
+            }
+            print_json(&value)?
+        }
         Format::Human => {
             for s in &run.steps {
                 outln!("{:>3}. {:<28} {:?}", s.step, s.skill, s.status);

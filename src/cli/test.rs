@@ -246,6 +246,20 @@ pub fn resolve_shard(shard: ShardArg, count: Option<u32>) -> Result<Shard> {
 pub fn run(args: TestArgs) -> Result<Outcome> {
     let pool = Pool::open(&args.pool)?;
     let shard = resolve_shard(args.shard, args.shard_count)?;
+    // Every case's scene is checked before any runs: a pool with a scene no run can mean
+    // anything from is refused as a whole, and the findings go into the summary.
+    let mut found = Vec::new();
+    for case in pool.shard(shard) {
+        let scene = pool.scene(case)?;
+        let origin = scene.path.display().to_string();
+        let findings = super::scene_checks::findings(&scene.scene, &origin, args.format);
+        super::scene_checks::refuse_errors(&findings, &origin)?;
+        for w in findings {
+            let mut v = serde_json::to_value(&w).unwrap_or_default();
+            v["case"] = serde_json::json!(case.id);
+            found.push(v);
+        }
+    }
     let mut policies = args.policy.build(args.jobs as usize)?;
     let options = PoolRunOptions {
         shard,
@@ -276,7 +290,13 @@ pub fn run(args: TestArgs) -> Result<Outcome> {
     let name = policies.first().map_or("", |p| p.name());
     let summary = summarize(name, shard, &run);
     match args.format {
-        Format::Json => print_json(&summary)?,
+        Format::Json => {
+            let mut value = serde_json::to_value(&summary).map_err(|e| miette!("{e}"))?;
+            if let Some(map) = value.as_object_mut() {
+                map.insert("scene_warnings".into(), serde_json::Value::Array(found));
+            }
+            print_json(&value)?
+        }
         Format::Human => print_summary(&summary, &args.output),
     }
     if let Some(why) = &summary.stopped {

@@ -46,11 +46,21 @@ pub enum Code {
     InputLimit,
     /// A program without a single step (either form).
     EmptyProgram,
+    /// Two objects of a scene occupy the same space.
+    SceneOverlap,
+    /// A scene object hangs above the table and above anything under it.
+    SceneFloating,
+    /// A scene object reaches below the table top.
+    SceneSunk,
+    /// A scene object stands beyond the table's edge.
+    SceneOffTable,
+    /// A scene object is farther from the robot's base than the arm reaches.
+    SceneOutOfReach,
 }
 
 impl Code {
     /// Every code, in documentation order.
-    pub const ALL: [Code; 18] = [
+    pub const ALL: [Code; 23] = [
         Code::Syntax,
         Code::Json,
         Code::Schema,
@@ -69,6 +79,11 @@ impl Code {
         Code::InvalidDeclaration,
         Code::InputLimit,
         Code::EmptyProgram,
+        Code::SceneOverlap,
+        Code::SceneFloating,
+        Code::SceneSunk,
+        Code::SceneOffTable,
+        Code::SceneOutOfReach,
     ];
 
     /// The stable spelling.
@@ -92,13 +107,25 @@ impl Code {
             Code::InvalidDeclaration => "invalid-declaration",
             Code::InputLimit => "input-limit",
             Code::EmptyProgram => "empty-program",
+            Code::SceneOverlap => "scene-overlap",
+            Code::SceneFloating => "scene-floating",
+            Code::SceneSunk => "scene-sunk",
+            Code::SceneOffTable => "scene-off-table",
+            Code::SceneOutOfReach => "scene-out-of-reach",
         }
     }
 
     /// The severity a diagnostic of this code has unless a caller overrides it.
     pub fn default_severity(self) -> Severity {
         match self {
-            Code::NotApplicable | Code::StepOrder | Code::LenientFix => Severity::Warning,
+            Code::NotApplicable
+            | Code::StepOrder
+            | Code::LenientFix
+            | Code::SceneOverlap
+            | Code::SceneFloating
+            | Code::SceneSunk
+            | Code::SceneOffTable
+            | Code::SceneOutOfReach => Severity::Warning,
             _ => Severity::Error,
         }
     }
@@ -191,6 +218,33 @@ impl Code {
                  or a task header, or JSON with an empty `steps` array. The rule is the same for both forms, and \
                  the JSON schema says it too (`minItems: 1`). A repair that does nothing cannot fix a failure; \
                  ask for the steps."
+            }
+            Code::SceneOverlap => {
+                "Two objects of the scene occupy the same space: their solids interpenetrate by more than 1 mm \
+                 (a container's walls and floor count, its inside does not). Up to 1 cm it is a warning: the \
+                 simulator pushes them apart when it starts, and they jump. Deeper it is an error: where the \
+                 objects end up is the solver's choice, so a run or a grounding from that scene means nothing, \
+                 and `run`, `ground` and `test` refuse it. Move one of them."
+            }
+            Code::SceneFloating => {
+                "An object's bottom is more than 5 mm above the table top and above every object under it, so \
+                 it drops when the simulation starts. A warning: the object lands somewhere near. Set its \
+                 position z to its support's top plus half its height (a box's centre is its position)."
+            }
+            Code::SceneSunk => {
+                "An object reaches more than 5 mm below the table top. A warning while its centre is above the \
+                 top (the simulator pushes it up); an error when its centre is below the top, since the object \
+                 is then under the table, where no run can mean anything. The message gives the position z it \
+                 should have."
+            }
+            Code::SceneOffTable => {
+                "An object's centre is beyond the table's edge, so it falls (a fixed object stays where it \
+                 is, but the arm cannot put anything on it from the table). A warning."
+            }
+            Code::SceneOutOfReach => {
+                "A movable object is farther from the robot's base axis (horizontally) than the Panda reaches \
+                 at table height, 0.855 m, so no grasp can reach it. A warning: the program is checked and \
+                 run, and the motion will fail with ik-unreachable."
             }
             Code::InputLimit => {
                 "The input is larger or more deeply nested than vlamotor accepts (1 MiB of text, 64 levels of \

@@ -1,11 +1,21 @@
 //! Physical plausibility checks of a scene, beyond the format checks of `Scene::problems`.
 //!
 //! A scene can be well-formed and still odd: two objects in the same place, a can hovering
-//! 3 cm above the table, a plate the Panda cannot reach. These are warnings, not errors —
-//! the simulator still runs such a scene (objects fall, overlaps get pushed apart) — so the
-//! CLI prints them and carries on.
+//! 3 cm above the table, a plate the Panda cannot reach. Most are warnings — the simulator
+//! still runs such a scene (objects fall, shallow overlaps get pushed apart) — and two are
+//! errors, where a run cannot mean anything: objects interpenetrating deeper than
+//! [`DEEP_OVERLAP`] (where they end up is the solver's choice) and an object whose centre is
+//! below the table top. [`scene_warnings`] is the one check; `generate` keeps no scene with
+//! any, and `check`, `run`, `render`, `ground` and `test` list them (JSON: `scene_warnings`),
+//! `run`, `ground` and `test` refusing a scene with an error.
+//!
+//! *Why here and not in `scene`:* the overlap test needs the simulator's solids (a container
+//! is five boxes, so a cube inside a basket is no overlap) and parry's contact query, both of
+//! which sit above the scene model.
 
 use serde::Serialize;
+
+use crate::diag::{Code, Severity};
 
 use super::shapes::{Part, object_pose, opening, part_to_parry, parts};
 use crate::motion::convert::pose_to_parry;
@@ -19,6 +29,9 @@ pub const REST_TOLERANCE: f64 = 0.005;
 
 /// Interpenetration below this depth is not reported as an overlap (touching objects).
 pub const OVERLAP_TOLERANCE: f64 = 0.001;
+
+/// Interpenetration deeper than this is an error: the solver's push-apart decides the start.
+pub const DEEP_OVERLAP: f64 = 0.01;
 
 /// What kind of oddity a warning reports.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -36,15 +49,53 @@ pub enum WarningKind {
     OutOfReach,
 }
 
-/// One warning about one object.
+impl WarningKind {
+    /// The stable diagnostic code (`vlamotor explain` knows it).
+    pub fn code(self) -> Code {
+        match self {
+            WarningKind::Overlap => Code::SceneOverlap,
+            WarningKind::Floating => Code::SceneFloating,
+            WarningKind::Sunk => Code::SceneSunk,
+            WarningKind::OffTable => Code::SceneOffTable,
+            WarningKind::OutOfReach => Code::SceneOutOfReach,
+        }
+    }
+}
+
+/// One warning (or error) about one object.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct SceneWarning {
+    /// The stable diagnostic code of the kind.
+    pub code: Code,
+    /// `error` where a run from this scene cannot mean anything, `warning` otherwise.
+    pub severity: Severity,
     /// Id of the object concerned (the first of a pair for overlaps).
     pub object: String,
     /// What is odd.
     pub kind: WarningKind,
     /// One sentence for people, naming the objects and the distances.
     pub message: String,
+}
+
+impl SceneWarning {
+    fn new(object: &str, kind: WarningKind, error: bool, message: String) -> SceneWarning {
+        SceneWarning {
+            code: kind.code(),
+            severity: if error {
+                Severity::Error
+            } else {
+                Severity::Warning
+            },
+            object: object.to_string(),
+            kind,
+            message,
+        }
+    }
+
+    /// Whether a run from the scene cannot mean anything.
+    pub fn is_error(&self) -> bool {
+        self.severity == Severity::Error
+    }
 }
 
 /// Every warning for `scene`, objects in file order, overlaps after the per-object warnings.
@@ -65,16 +116,23 @@ pub fn scene_warnings(scene: &Scene) -> Vec<SceneWarning> {
             }
             let depth = penetration(a, b);
             if depth > OVERLAP_TOLERANCE {
-                out.push(SceneWarning {
-                    object: a.id.clone(),
-                    kind: WarningKind::Overlap,
-                    message: format!(
-                        "`{}` and `{}` overlap by {:.1} cm; the simulator will push them apart",
+                let deep = depth > DEEP_OVERLAP;
+                let consequence = if deep {
+                    "where they end up is the solver's choice"
+                } else {
+                    "the simulator will push them apart"
+                };
+                out.push(SceneWarning::new(
+                    &a.id,
+                    WarningKind::Overlap,
+                    deep,
+                    format!(
+                        "`{}` and `{}` overlap by {:.1} cm; {consequence}",
                         a.id,
                         b.id,
                         depth * 100.0
                     ),
-                });
+                ));
             }
         }
     }
@@ -113,14 +171,15 @@ fn support_warning(scene: &Scene, i: usize, out: &mut Vec<SceneWarning>) {
     let on_table_xy =
         (x - t.center[0]).abs() <= t.size[0] / 2.0 && (y - t.center[1]).abs() <= t.size[1] / 2.0;
     if !on_table_xy {
-        out.push(SceneWarning {
-            object: obj.id.clone(),
-            kind: WarningKind::OffTable,
-            message: format!(
+        out.push(SceneWarning::new(
+            &obj.id,
+            WarningKind::OffTable,
+            false,
+            format!(
                 "`{}` at ({x:.3}, {y:.3}) m is beyond the table's edge and will fall",
                 obj.id
             ),
-        });
+        ));
         return;
     }
     if obj.fixed {
@@ -149,16 +208,19 @@ fn support_warning(scene: &Scene, i: usize, out: &mut Vec<SceneWarning>) {
         return;
     }
     if bottom < t.top_z - REST_TOLERANCE {
-        out.push(SceneWarning {
-            object: obj.id.clone(),
-            kind: WarningKind::Sunk,
-            message: format!(
-                "`{}` reaches {:.1} cm below the table top; its position z should be {:.3} m",
+        let under = z < t.top_z;
+        out.push(SceneWarning::new(
+            &obj.id,
+            WarningKind::Sunk,
+            under,
+            format!(
+                "`{}` reaches {:.1} cm below the table top{}; its position z should be {:.3} m",
                 obj.id,
                 (t.top_z - bottom) * 100.0,
+                if under { ", its centre under it" } else { "" },
                 t.top_z + obj.shape.half_extents()[2]
             ),
-        });
+        ));
         return;
     }
     // The highest support below the bottom is what it would fall onto.
@@ -167,15 +229,16 @@ fn support_warning(scene: &Scene, i: usize, out: &mut Vec<SceneWarning>) {
         .copied()
         .filter(|s| *s <= bottom + REST_TOLERANCE)
         .fold(t.top_z, f64::max);
-    out.push(SceneWarning {
-        object: obj.id.clone(),
-        kind: WarningKind::Floating,
-        message: format!(
+    out.push(SceneWarning::new(
+        &obj.id,
+        WarningKind::Floating,
+        false,
+        format!(
             "`{}` floats {:.1} cm above what is under it and will drop when the simulation starts",
             obj.id,
             (bottom - below) * 100.0
         ),
-    });
+    ));
 }
 
 fn reach_warning(scene: &Scene, obj: &SceneObject, out: &mut Vec<SceneWarning>) {
@@ -186,14 +249,15 @@ fn reach_warning(scene: &Scene, obj: &SceneObject, out: &mut Vec<SceneWarning>) 
     let d = ((obj.pose.position[0] - base[0]).powi(2) + (obj.pose.position[1] - base[1]).powi(2))
         .sqrt();
     if d > PANDA_REACH {
-        out.push(SceneWarning {
-            object: obj.id.clone(),
-            kind: WarningKind::OutOfReach,
-            message: format!(
+        out.push(SceneWarning::new(
+            &obj.id,
+            WarningKind::OutOfReach,
+            false,
+            format!(
                 "`{}` is {d:.3} m from the robot's base axis, beyond the Panda's reach of {PANDA_REACH} m",
                 obj.id
             ),
-        });
+        ));
     }
 }
 
@@ -321,6 +385,41 @@ mod tests {
         ]))[0]
             .message;
         assert!(msg.contains("`a` and `b` overlap by 3.0 cm"), "{msg}");
+    }
+
+    #[test]
+    fn deep_overlaps_and_objects_under_the_table_are_errors() {
+        let severity = |objects: Vec<SceneObject>| -> Vec<(WarningKind, Severity)> {
+            scene_warnings(&scene(objects))
+                .into_iter()
+                .map(|w| (w.kind, w.severity))
+                .collect()
+        };
+        let cube = |id: &str, x: f64| object("cube").unwrap().scene_object(id, [x, 0.0], 0.0, 0.0);
+        // 3 cm into a 5 cm cube: deep. 5 mm: shallow.
+        assert_eq!(
+            severity(vec![cube("a", 0.4), cube("b", 0.42)]),
+            vec![(WarningKind::Overlap, Severity::Error)]
+        );
+        assert_eq!(
+            severity(vec![cube("a", 0.4), cube("b", 0.445)]),
+            vec![(WarningKind::Overlap, Severity::Warning)]
+        );
+        let mut low = cube("low", 0.4);
+        low.pose.position[2] -= 0.02; // centre still above the top
+        assert_eq!(
+            severity(vec![low.clone()]),
+            vec![(WarningKind::Sunk, Severity::Warning)]
+        );
+        low.pose.position[2] = -0.01; // centre under the top
+        assert_eq!(
+            severity(vec![low]),
+            vec![(WarningKind::Sunk, Severity::Error)]
+        );
+        for w in scene_warnings(&scene(vec![cube("a", 0.4), cube("b", 0.42)])) {
+            assert_eq!(w.code, Code::SceneOverlap);
+            assert!(w.is_error());
+        }
     }
 
     #[test]
