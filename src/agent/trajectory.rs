@@ -342,7 +342,8 @@ mod tests {
         let good: Vec<Sample> = (0..=24)
             .map(|k| sample(k as f64 / 240.0, 0.4, 0.0, 0.08))
             .collect();
-        let cases: [(fn(&mut Sample), PoseError); 4] = [
+        type Spoil = fn(&mut Sample);
+        let cases: [(Spoil, PoseError); 4] = [
             (|s| s.ee_quaternion = [0.0; 4], PoseError::ZeroQuaternion),
             (|s| s.ee_quaternion[3] = f64::NAN, PoseError::NotFinite),
             (|s| s.ee_quaternion[0] = f64::INFINITY, PoseError::NotFinite),
