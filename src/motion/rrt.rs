@@ -39,26 +39,12 @@ impl Default for RrtOptions {
     }
 }
 
-/// Whether the straight joint-space edge `a`–`b` is collision-free. `b` is checked with the
-/// world's margin (`a` is assumed checked already: it is a tree node or the previous
-/// waypoint).
-///
-/// With a positive `pad` the whole edge is certified, not only samples of it: every sample
-/// strictly between the ends must keep `pad` metres beyond the margin, and samples are added
-/// (halving, coarse to fine) until each stretch between two neighbours is covered by their
-/// clearances — no solid moves further along a stretch ([`CollisionWorld::sweep_bound`],
-/// doubled since two links of the arm can approach each other) than the clearances at its
-/// ends add up to. So the motion keeps the margin everywhere and a re-check at any finer
-/// resolution passes. (Samples spaced by joint angle alone let a finger swing 2 cm between
-/// two checks and clip a wall's edge.) Open space needs few samples, since clearances are
-/// large there.
-///
-/// With `pad` 0 (re-validation) configurations no more than `resolution` apart in any joint
-/// are checked with the margin.
+/// Whether the straight joint-space edge `a`–`b` is collision-free, checking configurations
+/// no more than `resolution` apart in any joint. `b` is checked with the world's margin, the
+/// configurations strictly between the ends with `pad` metres more: a discrete check cannot
+/// see between its samples, and the pad keeps the path valid when it is re-checked at a finer
+/// resolution (`a` is assumed checked already: it is a tree node or the previous waypoint).
 pub fn edge_free(world: &CollisionWorld, a: &[f64], b: &[f64], resolution: f64, pad: f64) -> bool {
-    if pad > 0.0 {
-        return certified_free(world, a, b, pad);
-    }
     let span = a
         .iter()
         .zip(b)
@@ -71,7 +57,7 @@ pub fn edge_free(world: &CollisionWorld, a: &[f64], b: &[f64], resolution: f64, 
         for i in 0..a.len() {
             q[i] = a[i] + (b[i] - a[i]) * t;
         }
-        world.is_free_padded(&q, 0.0)
+        world.is_free_padded(&q, if k == n { 0.0 } else { pad })
     };
     // The start is a tree node (already free). The end first, then the interior coarse to
     // fine: every k in 1..n is an odd multiple of exactly one power of two, visited at that
@@ -89,50 +75,6 @@ pub fn edge_free(world: &CollisionWorld, a: &[f64], b: &[f64], resolution: f64, 
             k += 2 * step;
         }
         step /= 2;
-    }
-    true
-}
-
-/// Clearances are asked up to this distance, metres: beyond it a sample's neighbourhood is
-/// wide open and a larger number would only save a few samples.
-const CLEARANCE_CAP: f64 = 0.05;
-
-/// Most samples one certified edge may take; an edge that needs more is refused.
-const MAX_EDGE_SAMPLES: usize = 1 << 14;
-
-fn certified_free(world: &CollisionWorld, a: &[f64], b: &[f64], pad: f64) -> bool {
-    if !world.is_free_padded(b, 0.0) {
-        return false;
-    }
-    let sweep = 2.0 * world.sweep_bound(a, b);
-    if !sweep.is_finite() {
-        return false;
-    }
-    let cap = CLEARANCE_CAP.max(pad);
-    let ca = world.clearance(a, cap).max(0.0);
-    let cb = world.clearance(b, cap).max(0.0);
-    let mut q = vec![0.0; a.len()];
-    let mut budget = MAX_EDGE_SAMPLES;
-    // Stretches still to cover, (t0, c0, t1, c1); a stack, so the coarse samples come first.
-    let mut todo = vec![(0.0, ca, 1.0, cb)];
-    while let Some((t0, c0, t1, c1)) = todo.pop() {
-        if sweep * (t1 - t0) <= c0 + c1 {
-            continue;
-        }
-        if budget == 0 {
-            return false;
-        }
-        budget -= 1;
-        let tm = 0.5 * (t0 + t1);
-        for i in 0..a.len() {
-            q[i] = a[i] + (b[i] - a[i]) * tm;
-        }
-        let cm = world.clearance(&q, cap);
-        if cm < pad {
-            return false;
-        }
-        todo.push((tm, cm, t1, c1));
-        todo.push((t0, c0, tm, cm));
     }
     true
 }
