@@ -605,8 +605,9 @@ impl CollisionWorld {
     /// A joint's lever arm bounds the distance of every solid it carries from its axis: the
     /// chain's joint offsets up to the solid's frame, plus the solid's bounding sphere (the
     /// fingers' slide at its widest). Joint angles enter linearly, so the bound holds for
-    /// every part of the motion in proportion; edge checks use it to space their samples so
-    /// that nothing moves further than the pad between two of them.
+    /// every part of the motion in proportion. With [`CollisionWorld::clearance`] it certifies
+    /// a motion between two checks; the planner's edge checks do not use it yet (certified
+    /// edges found no path away from a configuration in contact by design).
     pub fn sweep_bound(&self, a: &[f64], b: &[f64]) -> f64 {
         let chain = self.robot.chain();
         let dof = chain.dof();
