@@ -157,6 +157,20 @@ fn shipped_tabletop_problems_load_and_plan() {
     assert_eq!(summary.valid_paths, Some(12));
 }
 
+#[test]
+fn contacts_read_as_sentences() {
+    let w = walled();
+    let robot = w.robot().clone();
+    let through = ik_at(&robot, &down_at(0.5, 0.0, 0.3));
+    let contact = w.check(&through).expect("the hand is in the wall");
+    let text = contact.to_string();
+    assert!(
+        text.starts_with("the link `panda_") && text.contains("the obstacle `wall`"),
+        "{text}"
+    );
+    assert!(!text.contains("Contact {"), "{text}");
+}
+
 fn check_limits(traj: &Trajectory, robot: &Robot) {
     let limits = robot.limits();
     let n = 1000;

@@ -39,6 +39,11 @@ pub fn run(args: GroundArgs) -> Result<Outcome> {
         .check()?;
     let (registry, _) = args.skills.load()?;
     let scene = Scene::from_path(&args.scene)?;
+    let origin = args.scene.display().to_string();
+    // `ground` prints JSON only: its findings go into the trace's `scene_warnings`, and on
+    // stderr too, since people read what it refuses.
+    let found = super::scene_checks::findings(&scene, &origin, super::Format::Human);
+    super::scene_checks::refuse_errors(&found, &origin)?;
     let options = vlamotor::check::CheckOptions {
         scene: Some(&scene),
         task: None,
@@ -50,13 +55,25 @@ pub fn run(args: GroundArgs) -> Result<Outcome> {
             "--holding is checked, but grounding from a held object needs a saved simulator state"
         ));
     }
-    let robot = Robot::panda();
+    let robot = Robot::for_scene(&scene).map_err(|e| {
+        miette!(
+            help = "the scene's robot.urdf is read relative to the scene file",
+            "{e}"
+        )
+    })?;
     let q = nalgebra::DVector::from_row_slice(&scene.robot.start_joints());
     let objects = Belief::from_scene(&scene).objects.into_values().collect();
     let backend = KinematicBackend::new(robot.clone(), q, objects);
     let mut interpreter = Interpreter::new(&registry, &scene, robot, backend);
     let trace = interpreter.run(&program);
-    print_json(&trace)?;
+    let mut value = serde_json::to_value(&trace).map_err(|e| miette!("{e}"))?;
+    if let Some(map) = value.as_object_mut() {
+        map.insert(
+            "scene_warnings".into(),
+            super::scene_checks::to_json(&found),
+        );
+    }
+    print_json(&value)?;
     Ok(if trace.error.is_some() {
         Outcome::Findings
     } else {

@@ -180,6 +180,31 @@ pub struct Contact {
     pub distance: f64,
 }
 
+/// A contact as a sentence for people: "the link `panda_leftfinger` touches the obstacle
+/// `wall`", or "comes within 4.0 mm of" when the pair is apart but inside the safety margin.
+/// (Overlapping solids report distance 0: the closed-form distances do not measure depth.)
+impl std::fmt::Display for Contact {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let (what, other) = match self.kind {
+            ContactKind::Obstacle => ("the link", "the obstacle"),
+            ContactKind::SelfCollision => ("the link", "the link"),
+            ContactKind::HeldObstacle => ("the held object", "the obstacle"),
+            ContactKind::HeldRobot => ("the held object", "the link"),
+        };
+        if self.distance > CONTACT_EPSILON {
+            write!(
+                f,
+                "{what} `{}` comes within {:.1} mm of {other} `{}`",
+                self.link,
+                self.distance * 1000.0,
+                self.other
+            )
+        } else {
+            write!(f, "{what} `{}` touches {other} `{}`", self.link, self.other)
+        }
+    }
+}
+
 /// Why a held-object operation failed.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum CollisionError {
