@@ -102,6 +102,12 @@ pub struct PhysicsBackend {
     /// that the verdict can tell a misplaced object from one that was never picked up.
     ever_held: Vec<String>,
     record_grid: Option<Grid>,
+    /// Whether the backend has stepped the world yet.
+    stepped: bool,
+    /// Arm contacts (link, other) the world already had when the backend took it over: a
+    /// world restored from a state learns of them only at its first step, as contacts that
+    /// start then. The program did not cause them, so they are no collision until they end.
+    preexisting: Vec<(String, String)>,
     /// Samples recorded so far (when recording).
     pub samples: Vec<Sample>,
 }
@@ -124,6 +130,8 @@ impl PhysicsBackend {
             held: None,
             ever_held: Vec::new(),
             record_grid: record_period.map(|p| Grid::starting(t, p)),
+            stepped: false,
+            preexisting: Vec::new(),
             samples: Vec::new(),
         };
         b.observe();
@@ -228,7 +236,20 @@ impl PhysicsBackend {
 
     /// Runtime checks after a step: the held object still in hand, no link but the fingers on an object.
     fn watch(&mut self) -> Result<(), RuntimeIssue> {
+        let first = !self.stepped;
+        self.stepped = true;
         for event in self.world.take_events() {
+            let pair = (event.contact.link.clone(), event.contact.other.clone());
+            if first && event.started {
+                self.preexisting.push(pair);
+                continue;
+            }
+            if let Some(i) = self.preexisting.iter().position(|p| *p == pair) {
+                if !event.started {
+                    self.preexisting.swap_remove(i);
+                }
+                continue;
+            }
             if event.started
                 && !event.contact.finger
                 && event.contact.other != "table"
