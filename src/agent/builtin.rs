@@ -35,15 +35,38 @@ pub struct BuiltinPlanner {
     last: Option<Knobs>,
     /// The 1-based step of the last program's first lift, if it had one.
     lift_step: Option<usize>,
+    /// The 1-based steps of the last program's approach and grasp (`move_to_pregrasp`
+    /// through `retry_grasp`), if it grasped.
+    grasp_steps: Option<(usize, usize)>,
+    /// The 1-based step where the last program's placement began, if it placed.
+    place_from: Option<usize>,
 }
 
 /// The TCP is lifted clear before a new approach when it starts lower than this above the
 /// table, metres.
 const LOW_TCP: f64 = 0.15;
 
+/// The first lift after a straight one was blocked, metres: it rises this much while it
+/// moves [`LIFT_SHIFT`] along the base's radial direction.
+const SHORT_LIFT: f64 = 0.06;
+
+/// How far that lift moves the hand horizontally, metres: outward when the policy left the
+/// arm folded near the base, inward when it left it stretched.
+const LIFT_SHIFT: f64 = 0.08;
+
+/// Nearer the base axis than this, the arm is folded and the lift moves outward, metres.
+const FOLDED: f64 = 0.5;
+
+/// How high above its resting place a held object is let go when the placement is out of
+/// reach from higher up, metres (before the place offset's height).
+const LOW_PLACE: f64 = 0.02;
+
 /// Gap between the footprints of A and B when A is set down near B, metres (the checker
 /// allows 5 cm beyond their half diagonals).
 const NEAR_GAP: f64 = 0.025;
+
+/// How much farther from B each collision while setting A down moves the spot, metres.
+const NEAR_EXTRA: f64 = 0.015;
 
 /// How high above the table A is let go next to B, metres.
 const NEAR_DROP: f64 = 0.01;
@@ -87,8 +110,16 @@ struct Knobs {
     offset: [f64; 3],
     /// Lift the hand clear before anything else when it starts low.
     lift_first: bool,
+    /// The most that first lift may rise, metres (set after a straight lift was blocked;
+    /// that lift then also moves the hand radially, [`LIFT_SHIFT`]).
+    lift_cap: Option<f64>,
+    /// Extra gap beside the target for a move-near placement, metres (after the hand or
+    /// the object hit something setting it down).
+    near_extra: f64,
     /// Let go of an object the hand starts with and grasp it afresh (its grip slipped).
     regrasp: bool,
+    /// Put on / into: release just above the target, straight from the pre-place pose.
+    low_place: bool,
 }
 
 fn horizontal_width(shape: &Shape) -> f64 {
@@ -131,12 +162,23 @@ fn radial_side(position: [f64; 3]) -> Option<&'static str> {
     .map(|(w, _)| w)
 }
 
+/// Where the last program's phases were, as 1-based steps.
+#[derive(Debug, Clone, Copy, Default)]
+struct Steps {
+    /// Its first lift.
+    lift: Option<usize>,
+    /// Its approach and grasp, first and last.
+    grasp: Option<(usize, usize)>,
+    /// Its first placement step.
+    place_from: Option<usize>,
+}
+
 /// The knobs for this attempt: the last attempt's (or the defaults), changed by what the
 /// latest failure taught.
 fn knobs(
     last: Option<&Knobs>,
     previous: Option<&AttemptFeedback>,
-    lift_step: Option<usize>,
+    steps: Steps,
     shape: &Shape,
     // A's centre, its height counted from the table top.
     position: [f64; 3],
@@ -153,16 +195,25 @@ fn knobs(
             settle: None,
             offset: [0.0, 0.0, if kind == TaskKind::PutInto { 0.04 } else { 0.0 }],
             lift_first: true,
+            lift_cap: None,
+            near_extra: 0.0,
             regrasp: false,
+            low_place: false,
         },
     };
     let Some(signal) = previous.and_then(|p| p.error_signal.as_ref()) else {
         return k;
     };
     let deviation = previous.and_then(|p| p.state_deviation.as_ref());
-    if lift_step == Some(signal.step) {
-        // The way up was blocked (out of the workspace, a singularity): start without it.
-        k.lift_first = false;
+    if steps.lift == Some(signal.step) {
+        // The way up was blocked (out of the workspace, a singularity: the policy left the
+        // arm folded or stretched). A lift that also unfolds (or folds) the arm still
+        // leaves contact, which a planned motion cannot start from; only when that was
+        // blocked too start without it.
+        match k.lift_cap {
+            None => k.lift_cap = Some(SHORT_LIFT),
+            Some(_) => k.lift_first = false,
+        }
         return k;
     }
     let side = if round(shape) && position[2] >= SIDE_HEIGHT {
@@ -180,6 +231,15 @@ fn knobs(
                 k.side = side;
             }
         }
+        ErrorKind::IkUnreachable | ErrorKind::NoPath
+            if matches!(kind, TaskKind::PutOn | TaskKind::PutInto)
+                && steps.place_from.is_some_and(|s| signal.step >= s) =>
+        {
+            // The way to the placement was out of reach (a tall object held high over a far
+            // target): come in low and let go there, without the higher pose
+            // `place_with_offset` passes through.
+            k.low_place = true;
+        }
         ErrorKind::IkUnreachable | ErrorKind::NoPath => {
             // Another way in: from the side if the last one came from the top, else the top.
             k.side = match k.side {
@@ -189,7 +249,24 @@ fn knobs(
             k.pregrasp_clearance = Some(0.12);
             k.preplace_clearance = Some(0.15);
         }
+        ErrorKind::Collision
+            if kind == TaskKind::MoveTo && steps.place_from.is_some_and(|s| signal.step >= s) =>
+        {
+            // Setting A down beside B, the hand or A touched B or a neighbour: farther out
+            // (the checker allows 5 cm beyond the half diagonals; the spot keeps 2.5 cm).
+            k.near_extra = (k.near_extra + NEAR_EXTRA).min(2.0 * NEAR_EXTRA);
+        }
         ErrorKind::Collision => {
+            // The hand touched the object itself or a neighbour on its way to the grasp
+            // (a tall bottle's rim, the palm against a can): round objects can be taken
+            // the other way in, as after a blocked approach.
+            let grasping = steps.grasp.is_some_and(|(a, b)| (a..=b).contains(&signal.step));
+            if grasping && side.is_some() {
+                k.side = match k.side {
+                    Some(_) => None,
+                    None => side,
+                };
+            }
             k.pregrasp_clearance = Some(0.12);
             k.preplace_clearance = Some(0.15);
             k.lift = Some(0.15);
@@ -214,7 +291,13 @@ fn knobs(
 
 /// Where to set A down next to B: the direction (of eight around B) whose spot is farthest
 /// from every other object, on the table and in reach.
-fn near_spot(scene: &Scene, state: &[ObjectAbstraction], a: &str, b: &str) -> Option<Vector2<f64>> {
+fn near_spot(
+    scene: &Scene,
+    state: &[ObjectAbstraction],
+    a: &str,
+    b: &str,
+    extra: f64,
+) -> Option<Vector2<f64>> {
     let half_diag = |id: &str| {
         scene.object(id).map(|o| {
             let h = o.shape.half_extents();
@@ -242,7 +325,7 @@ fn near_spot(scene: &Scene, state: &[ObjectAbstraction], a: &str, b: &str) -> Op
     for k in 0..8 {
         let angle = std::f64::consts::PI * (1.0 + k as f64 / 4.0);
         let d = Vector2::new(angle.cos(), angle.sin());
-        let distance = reach(a, d)? + reach(b, d)? + NEAR_GAP;
+        let distance = reach(a, d)? + reach(b, d)? + NEAR_GAP + extra;
         let spot = centre + d * distance;
         let on_table = (spot.x - table.center[0]).abs() < table.size[0] / 2.0 - 0.05
             && (spot.y - table.center[1]).abs() < table.size[1] / 2.0 - 0.05;
@@ -287,7 +370,11 @@ impl BuiltinPlanner {
         let k = knobs(
             self.last.as_ref(),
             context.previous,
-            self.lift_step,
+            Steps {
+                lift: self.lift_step,
+                grasp: self.grasp_steps,
+                place_from: self.place_from,
+            },
             &object.shape,
             [
                 a_state.position[0],
@@ -324,6 +411,8 @@ impl BuiltinPlanner {
         let mut holding = context.holding == Some(a);
         let tcp_height = context.abstraction.facts.final_tcp[2] - context.scene.table.top_z;
         self.lift_step = None;
+        self.grasp_steps = None;
+        self.place_from = None;
         if holding && k.regrasp {
             // The grip the episode left slipped: let go (the hand backs up) and grasp anew.
             let _ = writeln!(p, "release_object()");
@@ -331,9 +420,31 @@ impl BuiltinPlanner {
         } else if tcp_height < LOW_TCP && k.lift_first {
             // Clear of the table (and of what the hand may press on) first: a straight line
             // up starts from contact, where a planned motion would refuse to start.
-            let lift = (LOW_TCP - tcp_height + 0.05).min(0.2);
+            let lift = (LOW_TCP - tcp_height + 0.05)
+                .min(0.2)
+                .min(k.lift_cap.unwrap_or(f64::INFINITY));
             self.lift_step = Some(p.lines().filter(|l| is_step(l)).count() + 1);
-            let _ = writeln!(p, "adjust_end_effector_pose(dz: {})", cm(lift));
+            let tcp = context.abstraction.facts.final_tcp;
+            let radial = Vector2::new(tcp[0], tcp[1]);
+            match radial.try_normalize(1e-6) {
+                Some(u) if k.lift_cap.is_some() => {
+                    let shift = u * if radial.norm() < FOLDED {
+                        LIFT_SHIFT
+                    } else {
+                        -LIFT_SHIFT
+                    };
+                    let _ = writeln!(
+                        p,
+                        "adjust_end_effector_pose(dx: {}, dy: {}, dz: {})",
+                        cm(shift.x),
+                        cm(shift.y),
+                        cm(lift)
+                    );
+                }
+                _ => {
+                    let _ = writeln!(p, "adjust_end_effector_pose(dz: {})", cm(lift));
+                }
+            }
         }
         if !holding {
             let _ = writeln!(p, "recenter_grasp_point({a})");
@@ -343,6 +454,7 @@ impl BuiltinPlanner {
             if let Some(w) = k.width {
                 let _ = writeln!(p, "change_gripper_width({})", cm(w));
             }
+            let first = p.lines().filter(|l| is_step(l)).count() + 1;
             match k.pregrasp_clearance {
                 Some(c) => writeln!(p, "move_to_pregrasp({a}, clearance: {})", cm(c)),
                 None => writeln!(p, "move_to_pregrasp({a})"),
@@ -359,6 +471,7 @@ impl BuiltinPlanner {
                 None => writeln!(p, "retry_grasp({a})"),
             }
             .ok();
+            self.grasp_steps = Some((first, p.lines().filter(|l| is_step(l)).count()));
         } else if task.kind == TaskKind::PickUp {
             let _ = writeln!(
                 p,
@@ -371,12 +484,15 @@ impl BuiltinPlanner {
             None => writeln!(p, "stabilize_grasp({a})"),
         }
         .ok();
+        if task.target.is_some() && task.kind != TaskKind::PickUp {
+            self.place_from = Some(p.lines().filter(|l| is_step(l)).count() + 1);
+        }
         match (task.kind, &task.target) {
             (TaskKind::PickUp, _) | (_, None) => {
                 let _ = writeln!(p, "verify_success({a}, kind: pick_up)");
             }
             (TaskKind::MoveTo, Some(b)) => {
-                let shift = near_spot(context.scene, state, a, b).ok_or_else(|| {
+                let shift = near_spot(context.scene, state, a, b, k.near_extra).ok_or_else(|| {
                     PlannerError::GaveUp(format!("no free spot next to `{b}` on the table"))
                 })?;
                 // Lift A clear of B's top, then beside B lower it to just above the table.
@@ -403,6 +519,15 @@ impl BuiltinPlanner {
                 let _ = writeln!(p, "adjust_end_effector_pose(dz: -{})", cm(down));
                 let _ = writeln!(p, "release_object()");
                 let _ = writeln!(p, "verify_success({a}, {b}, move_to)");
+            }
+            (kind, Some(b)) if k.low_place => {
+                let _ = writeln!(
+                    p,
+                    "move_to_preplace({b}, clearance: {})",
+                    cm(LOW_PLACE + k.offset[2].max(0.0))
+                );
+                let _ = writeln!(p, "release_object()");
+                let _ = writeln!(p, "verify_success({a}, {b}, {})", kind.as_str());
             }
             (kind, Some(b)) => {
                 match k.preplace_clearance {
@@ -452,5 +577,147 @@ impl Planner for BuiltinPlanner {
         Err(PlannerError::GaveUp(format!(
             "its program does not check against these skills:\n{diagnostics}"
         )))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::exec::feedback::ErrorSignal;
+
+    fn failed(kind: ErrorKind, step: usize) -> AttemptFeedback {
+        AttemptFeedback {
+            program: String::new(),
+            diagnostics: None,
+            error_signal: Some(ErrorSignal {
+                kind,
+                step,
+                message: String::new(),
+            }),
+            state_deviation: None,
+        }
+    }
+
+    fn lift_at(step: usize) -> Steps {
+        Steps {
+            lift: Some(step),
+            ..Steps::default()
+        }
+    }
+
+    const CAN: Shape = Shape::Cylinder {
+        radius: 0.033,
+        height: 0.12,
+    };
+
+    #[test]
+    fn a_blocked_lift_is_shortened_then_dropped() {
+        let first = knobs(None, None, Steps::default(), &CAN, [0.5, 0.0, 0.06], TaskKind::PickUp);
+        assert!(first.lift_first && first.lift_cap.is_none());
+        let blocked = failed(ErrorKind::IkUnreachable, 3);
+        let second = knobs(
+            Some(&first),
+            Some(&blocked),
+            lift_at(3),
+            &CAN,
+            [0.5, 0.0, 0.06],
+            TaskKind::PickUp,
+        );
+        assert!(second.lift_first);
+        assert_eq!(second.lift_cap, Some(SHORT_LIFT));
+        let third = knobs(
+            Some(&second),
+            Some(&blocked),
+            lift_at(3),
+            &CAN,
+            [0.5, 0.0, 0.06],
+            TaskKind::PickUp,
+        );
+        assert!(!third.lift_first);
+    }
+
+    #[test]
+    fn a_collision_while_grasping_a_round_object_turns_the_approach() {
+        let first = knobs(None, None, Steps::default(), &CAN, [0.5, 0.0, 0.06], TaskKind::PickUp);
+        let hit = failed(ErrorKind::Collision, 6);
+        let args = |last: &Knobs, grasp: Option<(usize, usize)>, shape: &Shape| {
+            knobs(
+                Some(last),
+                Some(&hit),
+                Steps {
+                    grasp,
+                    ..Steps::default()
+                },
+                shape,
+                [0.5, 0.0, 0.06],
+                TaskKind::PickUp,
+            )
+        };
+        // Hit during the grasp: from the side (outward from the base), then back to the top.
+        let second = args(&first, Some((5, 6)), &CAN);
+        assert_eq!(second.side, Some("front"));
+        assert_eq!(args(&second, Some((5, 6)), &CAN).side, None);
+        // Hit elsewhere (carrying it), or a box: the approach stays.
+        assert_eq!(args(&first, Some((3, 4)), &CAN).side, None);
+        let cube = Shape::Box {
+            size: [0.05, 0.05, 0.05],
+        };
+        assert_eq!(args(&first, Some((5, 6)), &cube).side, None);
+        // Higher clearances either way.
+        assert_eq!(args(&first, Some((3, 4)), &CAN).pregrasp_clearance, Some(0.12));
+    }
+
+    #[test]
+    fn an_unreachable_placement_is_made_low_and_leaves_the_grasp_alone() {
+        let bottle = Shape::Cylinder {
+            radius: 0.03,
+            height: 0.21,
+        };
+        let at = [0.6, 0.2, 0.105];
+        let first = knobs(None, None, Steps::default(), &bottle, at, TaskKind::PutInto);
+        let steps = Steps {
+            grasp: Some((4, 5)),
+            place_from: Some(7),
+            ..Steps::default()
+        };
+        let placing = failed(ErrorKind::IkUnreachable, 8);
+        let second = knobs(Some(&first), Some(&placing), steps, &bottle, at, TaskKind::PutInto);
+        assert!(second.low_place);
+        assert_eq!((second.side, second.pregrasp_clearance), (None, None));
+        // Unreachable on the way to the grasp: another way in, not a low placement.
+        let grasping = failed(ErrorKind::IkUnreachable, 5);
+        let other = knobs(Some(&first), Some(&grasping), steps, &bottle, at, TaskKind::PutInto);
+        assert!(!other.low_place);
+        assert_eq!(other.side, Some("front"));
+        // Beside the target (move near) there is no `place_with_offset` to leave out.
+        let near = knobs(Some(&first), Some(&placing), steps, &bottle, at, TaskKind::MoveTo);
+        assert!(!near.low_place);
+        assert_eq!(near.preplace_clearance, Some(0.15));
+    }
+
+    #[test]
+    fn a_collision_setting_an_object_down_beside_the_target_moves_the_spot_out() {
+        let cube = Shape::Box {
+            size: [0.05, 0.05, 0.05],
+        };
+        let at = [0.5, 0.0, 0.025];
+        let steps = Steps {
+            grasp: Some((4, 5)),
+            place_from: Some(7),
+            ..Steps::default()
+        };
+        let first = knobs(None, None, Steps::default(), &cube, at, TaskKind::MoveTo);
+        assert_eq!(first.near_extra, 0.0);
+        let hit = failed(ErrorKind::Collision, 10);
+        let second = knobs(Some(&first), Some(&hit), steps, &cube, at, TaskKind::MoveTo);
+        assert_eq!(second.near_extra, NEAR_EXTRA);
+        let third = knobs(Some(&second), Some(&hit), steps, &cube, at, TaskKind::MoveTo);
+        let fourth = knobs(Some(&third), Some(&hit), steps, &cube, at, TaskKind::MoveTo);
+        // At most 3 cm farther: still within what the checker calls near.
+        assert_eq!(fourth.near_extra, 2.0 * NEAR_EXTRA);
+        // A collision on the way to the grasp keeps the spot.
+        let grasping = failed(ErrorKind::Collision, 5);
+        let other = knobs(Some(&first), Some(&grasping), steps, &cube, at, TaskKind::MoveTo);
+        assert_eq!(other.near_extra, 0.0);
     }
 }

@@ -78,6 +78,19 @@ pub fn grasp_yaw(object: &ObjectBelief) -> f64 {
     narrow_axis(object).map_or(radial, |axis| yaw_closing_along(axis, radial))
 }
 
+/// How far `object` reaches from its centre along horizontal direction `d` (a unit vector).
+fn depth_along(object: &ObjectBelief, d: Vector3<f64>) -> f64 {
+    match object.shape {
+        Shape::Cylinder { radius, .. } | Shape::Sphere { radius } => radius,
+        Shape::Box { size } | Shape::Container { size, .. } => {
+            let (c, s) = (object.yaw.cos(), object.yaw.sin());
+            let ax = Vector3::new(c, s, 0.0);
+            let ay = Vector3::new(-s, c, 0.0);
+            (size[0] * d.dot(&ax).abs() + size[1] * d.dot(&ay).abs()) / 2.0
+        }
+    }
+}
+
 /// The TCP pose that grasps `object` with `plan`.
 pub fn grasp_pose(object: &ObjectBelief, belief: &Belief) -> Pose {
     let plan = belief.grasp(&object.id);
@@ -104,8 +117,12 @@ pub fn grasp_pose(object: &ObjectBelief, belief: &Belief) -> Pose {
             let y_axis = z_axis.cross(&Vector3::z()).normalize();
             let x_axis = y_axis.cross(&z_axis);
             let rotation = Rotation3::from_basis_unchecked(&[x_axis, y_axis, z_axis]);
+            // The pads close at the centre's height, but the hand body ends 2.3 cm behind
+            // the TCP: for an object deeper than that along the approach the TCP stops short
+            // of the centre, or the palm would run into the object's near side.
+            let back_off = (depth_along(object, z_axis) - HAND_CLEARANCE).max(0.0);
             Pose::from_parts(
-                centre.into(),
+                (centre - z_axis * back_off).into(),
                 UnitQuaternion::from_rotation_matrix(&rotation),
             )
         }
@@ -251,6 +268,40 @@ mod tests {
         let p = grasp_pose(&c, &b);
         assert!(((p.rotation * Vector3::z()) - Vector3::x()).norm() < 1e-12);
         assert!((grasp_width(&c, Approach::Front) - 0.08).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_side_grasp_keeps_the_palm_off_a_wide_object() {
+        // A can 6.6 cm across: with the TCP at its axis the palm (2.3 cm behind the TCP)
+        // would be inside it, so the TCP stops 3.3 - 2.15 cm short of the axis.
+        let can = ObjectBelief {
+            id: "can".into(),
+            shape: Shape::Cylinder {
+                radius: 0.033,
+                height: 0.12,
+            },
+            position: Vector3::new(0.5, 0.1, 0.06),
+            yaw: 0.0,
+        };
+        let mut b = belief_with(&can);
+        b.grasps.insert(
+            "can".into(),
+            GraspPlan {
+                point: Vector3::zeros(),
+                approach: Approach::Front,
+            },
+        );
+        let p = grasp_pose(&can, &b);
+        assert!((p.translation.x - (0.5 - (0.033 - HAND_CLEARANCE))).abs() < 1e-12);
+        assert!((p.translation.y - 0.1).abs() < 1e-12 && (p.translation.z - 0.06).abs() < 1e-12);
+        // A thin object needs no back-off: the TCP is at its centre.
+        let mut thin = can.clone();
+        thin.shape = Shape::Cylinder {
+            radius: 0.015,
+            height: 0.12,
+        };
+        let p = grasp_pose(&thin, &b);
+        assert!((p.translation.x - 0.5).abs() < 1e-12);
     }
 
     #[test]
