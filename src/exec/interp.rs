@@ -507,15 +507,32 @@ impl<'a, B: Backend> Interpreter<'a, B> {
             return Ok(start);
         }
         let free = self.collision_world(&touching)?;
-        let mut up = self.robot.fk(&start);
-        up.translation.vector.z += ESCAPE_LIFT;
-        let Ok(path) = Planner::new(&free, self.options.clone()).move_linear(&start, &up) else {
+        let here = self.robot.fk(&start);
+        // Straight up first; when the arm is folded near the base or stretched out, that
+        // line may leave the workspace, so back out along the hand's own axis, or rise
+        // while moving out from the base or in towards it.
+        let back = here.rotation * -Vector3::z();
+        let radial = Vector3::new(here.translation.x, here.translation.y, 0.0)
+            .try_normalize(1e-6)
+            .unwrap_or_else(Vector3::x);
+        let ways = [
+            Vector3::z(),
+            back,
+            (Vector3::z() + radial).normalize(),
+            (Vector3::z() - radial).normalize(),
+        ];
+        let planner = Planner::new(&free, self.options.clone());
+        let Some(path) = ways.iter().find_map(|way| {
+            let mut to = here;
+            to.translation.vector += way * ESCAPE_LIFT;
+            planner.move_linear(&start, &to).ok()
+        }) else {
             return Ok(start);
         };
         self.backend.follow(&path.trajectory)?;
         self.refresh_held();
         op.note = Some(format!(
-            "lifted {:.0} cm out of contact with {} first",
+            "backed {:.0} cm out of contact with {} first",
             ESCAPE_LIFT * 100.0,
             touching.join(", ")
         ));
