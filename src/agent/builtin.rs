@@ -40,6 +40,8 @@ pub struct BuiltinPlanner {
     grasp_steps: Option<(usize, usize)>,
     /// The 1-based step where the last program's placement began, if it placed.
     place_from: Option<usize>,
+    /// The 1-based steps of the last program's releases.
+    releases: [Option<usize>; 2],
 }
 
 /// The TCP is lifted clear before a new approach when it starts lower than this above the
@@ -60,6 +62,9 @@ const FOLDED: f64 = 0.5;
 /// How high above its resting place a held object is let go when the placement is out of
 /// reach from higher up, metres (before the place offset's height).
 const LOW_PLACE: f64 = 0.02;
+
+/// How far the hand backs up after letting go once a full retreat was blocked, metres.
+const SHORT_RETREAT: f64 = 0.02;
 
 /// Gap between the footprints of A and B when A is set down near B, metres (the checker
 /// allows 5 cm beyond their half diagonals).
@@ -120,6 +125,8 @@ struct Knobs {
     regrasp: bool,
     /// Put on / into: release just above the target, straight from the pre-place pose.
     low_place: bool,
+    /// How far the hand backs up after letting go, metres (`None`: the skill's 10 cm).
+    retreat: Option<f64>,
 }
 
 fn horizontal_width(shape: &Shape) -> f64 {
@@ -171,6 +178,8 @@ struct Steps {
     grasp: Option<(usize, usize)>,
     /// Its first placement step.
     place_from: Option<usize>,
+    /// Its `release_object` steps (letting go of a slipped grip, and of the placed object).
+    releases: [Option<usize>; 2],
 }
 
 /// The knobs for this attempt: the last attempt's (or the defaults), changed by what the
@@ -199,6 +208,7 @@ fn knobs(
             near_extra: 0.0,
             regrasp: false,
             low_place: false,
+            retreat: None,
         },
     };
     let Some(signal) = previous.and_then(|p| p.error_signal.as_ref()) else {
@@ -231,6 +241,13 @@ fn knobs(
                 k.side = side;
             }
         }
+        ErrorKind::IkUnreachable | ErrorKind::NoPath | ErrorKind::Collision
+            if steps.releases.contains(&Some(signal.step)) =>
+        {
+            // Backing up after letting go left the workspace (the hand let go high or far
+            // out) or touched something: back up less.
+            k.retreat = Some(SHORT_RETREAT);
+        }
         ErrorKind::IkUnreachable | ErrorKind::NoPath
             if matches!(kind, TaskKind::PutOn | TaskKind::PutInto)
                 && steps.place_from.is_some_and(|s| signal.step >= s) =>
@@ -260,7 +277,9 @@ fn knobs(
             // The hand touched the object itself or a neighbour on its way to the grasp
             // (a tall bottle's rim, the palm against a can): round objects can be taken
             // the other way in, as after a blocked approach.
-            let grasping = steps.grasp.is_some_and(|(a, b)| (a..=b).contains(&signal.step));
+            let grasping = steps
+                .grasp
+                .is_some_and(|(a, b)| (a..=b).contains(&signal.step));
             if grasping && side.is_some() {
                 k.side = match k.side {
                     Some(_) => None,
@@ -354,6 +373,18 @@ fn is_step(line: &str) -> bool {
 }
 
 impl BuiltinPlanner {
+    /// Write a `release_object` step and remember where it is.
+    fn release(&mut self, p: &mut String, k: &Knobs) {
+        let step = p.lines().filter(|l| is_step(l)).count() + 1;
+        if let Some(slot) = self.releases.iter_mut().find(|s| s.is_none()) {
+            *slot = Some(step);
+        }
+        let _ = match k.retreat {
+            Some(r) => writeln!(p, "release_object(retreat: {})", cm(r)),
+            None => writeln!(p, "release_object()"),
+        };
+    }
+
     /// The program for this attempt.
     pub fn compose(&mut self, context: &PlanContext<'_>) -> Result<String, PlannerError> {
         let task = context.task;
@@ -374,6 +405,7 @@ impl BuiltinPlanner {
                 lift: self.lift_step,
                 grasp: self.grasp_steps,
                 place_from: self.place_from,
+                releases: self.releases,
             },
             &object.shape,
             [
@@ -413,9 +445,10 @@ impl BuiltinPlanner {
         self.lift_step = None;
         self.grasp_steps = None;
         self.place_from = None;
+        self.releases = [None; 2];
         if holding && k.regrasp {
             // The grip the episode left slipped: let go (the hand backs up) and grasp anew.
-            let _ = writeln!(p, "release_object()");
+            self.release(&mut p, &k);
             holding = false;
         } else if tcp_height < LOW_TCP && k.lift_first {
             // Clear of the table (and of what the hand may press on) first: a straight line
@@ -492,9 +525,10 @@ impl BuiltinPlanner {
                 let _ = writeln!(p, "verify_success({a}, kind: pick_up)");
             }
             (TaskKind::MoveTo, Some(b)) => {
-                let shift = near_spot(context.scene, state, a, b, k.near_extra).ok_or_else(|| {
-                    PlannerError::GaveUp(format!("no free spot next to `{b}` on the table"))
-                })?;
+                let shift =
+                    near_spot(context.scene, state, a, b, k.near_extra).ok_or_else(|| {
+                        PlannerError::GaveUp(format!("no free spot next to `{b}` on the table"))
+                    })?;
                 // Lift A clear of B's top, then beside B lower it to just above the table.
                 // The pre-place height counts from where A would rest on or in B.
                 let (top, support) = support_of(context.scene, state, b);
@@ -517,7 +551,7 @@ impl BuiltinPlanner {
                 }
                 let down = (clearance + support - table + PLACE_GAP - NEAR_DROP).clamp(0.0, 0.2);
                 let _ = writeln!(p, "adjust_end_effector_pose(dz: -{})", cm(down));
-                let _ = writeln!(p, "release_object()");
+                self.release(&mut p, &k);
                 let _ = writeln!(p, "verify_success({a}, {b}, move_to)");
             }
             (kind, Some(b)) if k.low_place => {
@@ -526,7 +560,7 @@ impl BuiltinPlanner {
                     "move_to_preplace({b}, clearance: {})",
                     cm(LOW_PLACE + k.offset[2].max(0.0))
                 );
-                let _ = writeln!(p, "release_object()");
+                self.release(&mut p, &k);
                 let _ = writeln!(p, "verify_success({a}, {b}, {})", kind.as_str());
             }
             (kind, Some(b)) => {
@@ -547,7 +581,7 @@ impl BuiltinPlanner {
                 } else {
                     let _ = writeln!(p, "place_with_offset({b}, {})", args.join(", "));
                 }
-                let _ = writeln!(p, "release_object()");
+                self.release(&mut p, &k);
                 let _ = writeln!(p, "verify_success({a}, {b}, {})", kind.as_str());
             }
         }
@@ -612,7 +646,14 @@ mod tests {
 
     #[test]
     fn a_blocked_lift_is_shortened_then_dropped() {
-        let first = knobs(None, None, Steps::default(), &CAN, [0.5, 0.0, 0.06], TaskKind::PickUp);
+        let first = knobs(
+            None,
+            None,
+            Steps::default(),
+            &CAN,
+            [0.5, 0.0, 0.06],
+            TaskKind::PickUp,
+        );
         assert!(first.lift_first && first.lift_cap.is_none());
         let blocked = failed(ErrorKind::IkUnreachable, 3);
         let second = knobs(
@@ -638,7 +679,14 @@ mod tests {
 
     #[test]
     fn a_collision_while_grasping_a_round_object_turns_the_approach() {
-        let first = knobs(None, None, Steps::default(), &CAN, [0.5, 0.0, 0.06], TaskKind::PickUp);
+        let first = knobs(
+            None,
+            None,
+            Steps::default(),
+            &CAN,
+            [0.5, 0.0, 0.06],
+            TaskKind::PickUp,
+        );
         let hit = failed(ErrorKind::Collision, 6);
         let args = |last: &Knobs, grasp: Option<(usize, usize)>, shape: &Shape| {
             knobs(
@@ -664,7 +712,10 @@ mod tests {
         };
         assert_eq!(args(&first, Some((5, 6)), &cube).side, None);
         // Higher clearances either way.
-        assert_eq!(args(&first, Some((3, 4)), &CAN).pregrasp_clearance, Some(0.12));
+        assert_eq!(
+            args(&first, Some((3, 4)), &CAN).pregrasp_clearance,
+            Some(0.12)
+        );
     }
 
     #[test]
@@ -681,16 +732,37 @@ mod tests {
             ..Steps::default()
         };
         let placing = failed(ErrorKind::IkUnreachable, 8);
-        let second = knobs(Some(&first), Some(&placing), steps, &bottle, at, TaskKind::PutInto);
+        let second = knobs(
+            Some(&first),
+            Some(&placing),
+            steps,
+            &bottle,
+            at,
+            TaskKind::PutInto,
+        );
         assert!(second.low_place);
         assert_eq!((second.side, second.pregrasp_clearance), (None, None));
         // Unreachable on the way to the grasp: another way in, not a low placement.
         let grasping = failed(ErrorKind::IkUnreachable, 5);
-        let other = knobs(Some(&first), Some(&grasping), steps, &bottle, at, TaskKind::PutInto);
+        let other = knobs(
+            Some(&first),
+            Some(&grasping),
+            steps,
+            &bottle,
+            at,
+            TaskKind::PutInto,
+        );
         assert!(!other.low_place);
         assert_eq!(other.side, Some("front"));
         // Beside the target (move near) there is no `place_with_offset` to leave out.
-        let near = knobs(Some(&first), Some(&placing), steps, &bottle, at, TaskKind::MoveTo);
+        let near = knobs(
+            Some(&first),
+            Some(&placing),
+            steps,
+            &bottle,
+            at,
+            TaskKind::MoveTo,
+        );
         assert!(!near.low_place);
         assert_eq!(near.preplace_clearance, Some(0.15));
     }
@@ -711,13 +783,64 @@ mod tests {
         let hit = failed(ErrorKind::Collision, 10);
         let second = knobs(Some(&first), Some(&hit), steps, &cube, at, TaskKind::MoveTo);
         assert_eq!(second.near_extra, NEAR_EXTRA);
-        let third = knobs(Some(&second), Some(&hit), steps, &cube, at, TaskKind::MoveTo);
+        let third = knobs(
+            Some(&second),
+            Some(&hit),
+            steps,
+            &cube,
+            at,
+            TaskKind::MoveTo,
+        );
         let fourth = knobs(Some(&third), Some(&hit), steps, &cube, at, TaskKind::MoveTo);
         // At most 3 cm farther: still within what the checker calls near.
         assert_eq!(fourth.near_extra, 2.0 * NEAR_EXTRA);
         // A collision on the way to the grasp keeps the spot.
         let grasping = failed(ErrorKind::Collision, 5);
-        let other = knobs(Some(&first), Some(&grasping), steps, &cube, at, TaskKind::MoveTo);
+        let other = knobs(
+            Some(&first),
+            Some(&grasping),
+            steps,
+            &cube,
+            at,
+            TaskKind::MoveTo,
+        );
         assert_eq!(other.near_extra, 0.0);
+    }
+
+    #[test]
+    fn a_blocked_retreat_after_letting_go_is_made_short() {
+        let at = [0.6, 0.2, 0.06];
+        let first = knobs(None, None, Steps::default(), &CAN, at, TaskKind::PutInto);
+        assert_eq!(first.retreat, None);
+        let steps = Steps {
+            grasp: Some((5, 6)),
+            place_from: Some(8),
+            releases: [Some(3), Some(10)],
+            ..Steps::default()
+        };
+        for step in [3, 10] {
+            let blocked = failed(ErrorKind::IkUnreachable, step);
+            let next = knobs(
+                Some(&first),
+                Some(&blocked),
+                steps,
+                &CAN,
+                at,
+                TaskKind::PutInto,
+            );
+            assert_eq!(next.retreat, Some(SHORT_RETREAT));
+            // Not taken for an unreachable placement.
+            assert!(!next.low_place);
+        }
+        let placing = failed(ErrorKind::IkUnreachable, 9);
+        let next = knobs(
+            Some(&first),
+            Some(&placing),
+            steps,
+            &CAN,
+            at,
+            TaskKind::PutInto,
+        );
+        assert_eq!((next.retreat, next.low_place), (None, true));
     }
 }
