@@ -12,7 +12,13 @@
 //!   longer settle, and for round objects (balls, cans, bottles) a grasp from the side, the
 //!   hand moving outward from the base (when the object is far enough from it);
 //! - an unreachable or blocked approach: the other way in (side or top), higher clearances;
-//! - a collision: higher pre-grasp and pre-place clearances and lift;
+//! - a blocked first lift: a lift that also moves the hand along the base's radial
+//!   direction, then none;
+//! - an unreachable put-on/into placement: let go low from the pre-place pose, without
+//!   `place_with_offset`; a blocked retreat after letting go: a short one;
+//! - a collision: higher pre-grasp and pre-place clearances and lift; while grasping a
+//!   round object, the other way in; while setting an object down beside its target, a
+//!   spot farther out;
 //! - a misplaced object: the place offset corrected by the offset the deviation reports;
 //! - boxes turned on the table: `align_with_object_axis` before the grasp.
 
