@@ -220,35 +220,41 @@ fn dash_for_a_folder_output_is_refused_naming_the_flag() {
     );
 }
 
+/// A character device node of our own in `dir` (major, minor), or `None` where `mknod` is
+/// not permitted. Never the machine's own `/dev/null` or `/dev/full`: as root, a regression
+/// that renamed over one would replace the device every other program uses.
+fn device(dir: &Path, name: &str, major: &str, minor: &str) -> Option<std::path::PathBuf> {
+    let path = dir.join(name);
+    Command::new("mknod")
+        .arg(&path)
+        .args(["c", major, minor])
+        .stderr(Stdio::null())
+        .status()
+        .is_ok_and(|s| s.success())
+        .then_some(path)
+}
+
 #[test]
 fn dev_null_and_a_device_node_are_written_through() {
-    let out = render_to("/dev/null");
-    assert!(out.status.success(), "{}", stderr(&out));
-    assert!(
-        Path::new("/dev/null")
-            .metadata()
-            .unwrap()
-            .file_type()
-            .is_char_device()
-    );
     // `/dev/stdout` on a pipe is a chain of the kernel's links ending in `pipe:[…]`.
     let out = render_to("/dev/stdout");
     assert!(out.status.success(), "{}", stderr(&out));
     assert!(out.stdout.starts_with(PNG));
-    // A full device of our own (never /dev/full itself: as root a rename over it would
-    // succeed): the error is reported and the node stays.
     let dir = temp_dir("device");
-    let full = dir.join("full");
-    let made = Command::new("mknod")
-        .arg(&full)
-        .args(["c", "1", "7"])
-        .stderr(Stdio::null())
-        .status()
-        .is_ok_and(|s| s.success());
-    if !made {
-        eprintln!("mknod not permitted here: only /dev/null was tested");
+    let Some(null) = device(&dir, "null", "1", "3") else {
+        eprintln!("mknod not permitted here: device nodes were not tested");
         return;
-    }
+    };
+    let out = render_to(null.to_str().unwrap());
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(
+        null.symlink_metadata()
+            .unwrap()
+            .file_type()
+            .is_char_device()
+    );
+    // A full device: the error is reported and the node stays.
+    let full = device(&dir, "full", "1", "7").expect("mknod worked a moment ago");
     let out = render_to(full.to_str().unwrap());
     assert_eq!(out.status.code(), Some(2));
     assert!(
