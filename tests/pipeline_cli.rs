@@ -130,6 +130,7 @@ fn the_pipeline_runs_every_stage_resumes_and_reports() {
     // Nothing changed: every stage is skipped.
     let (second, stderr) = pipeline(&work, &[]);
     assert_eq!(ran(&second), Vec::<String>::new(), "{stderr}");
+    assert!(stderr.contains("runs: kept ("), "{stderr}");
 
     // A new candidate-pool seed re-runs the pool and what depends on it, not the demos.
     let (third, stderr) = pipeline(&work, &["--seed", "5"]);

@@ -189,16 +189,20 @@ pub fn run(args: PipelineArgs) -> Result<Outcome> {
                     p.step(label, bad);
                 }
             }
-            Event::Done { record } => {
+            Event::Done { record, kept } => {
                 if let Some(p) = progress.take() {
                     p.finish();
                 }
-                errln!(
-                    "{}: {} ({:.1} s)",
-                    record.stage,
-                    record.summary,
-                    record.seconds
-                );
+                if kept {
+                    errln!("{}: kept ({})", record.stage, record.summary);
+                } else {
+                    errln!(
+                        "{}: {} ({:.1} s)",
+                        record.stage,
+                        record.summary,
+                        record.seconds
+                    );
+                }
             }
         },
     );

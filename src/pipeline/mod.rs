@@ -254,10 +254,12 @@ pub enum Event<'a> {
         /// Whether it went wrong (an errored case).
         bad: bool,
     },
-    /// A stage ended.
+    /// A stage ended, or was found complete.
     Done {
         /// Its record.
         record: &'a StageRecord,
+        /// It was complete before this run and kept.
+        kept: bool,
     },
 }
 
@@ -333,7 +335,10 @@ impl Runner<'_> {
         });
         if action == StageAction::Skip {
             if let Some(record) = previous {
-                (self.events)(Event::Done { record: &record });
+                (self.events)(Event::Done {
+                    record: &record,
+                    kept: true,
+                });
                 self.stages.push((record, action));
             }
             return Ok(digest);
@@ -357,7 +362,10 @@ impl Runner<'_> {
         record.seconds = (started.elapsed().as_secs_f64() * 100.0).round() / 100.0;
         record.done = true;
         write_stage(&dir, &record)?;
-        (self.events)(Event::Done { record: &record });
+        (self.events)(Event::Done {
+            record: &record,
+            kept: false,
+        });
         self.stages.push((record, action));
         Ok(digest)
     }
