@@ -488,10 +488,10 @@ impl<'a, B: Backend> Interpreter<'a, B> {
     }
 
     /// A planned motion cannot start in contact (the hand resting on what it let go, a held
-    /// object on the table): lift straight up by [`ESCAPE_LIFT`] first, ignoring what the
-    /// start touches, as a controller backs out of contact before it plans. The joints to
-    /// plan from: the lifted ones, or `start` when it touches nothing or the lift fails (the
-    /// planner then reports the contact).
+    /// object on the table): move [`ESCAPE_LIFT`] out of it first (the first straight line of
+    /// those below that works), ignoring what the start touches, as a controller backs out of
+    /// contact before it plans. The joints to plan from: the moved ones, or `start` when it
+    /// touches nothing or no line works (the planner then reports the contact).
     fn escape_contact(
         &mut self,
         start: crate::robot::JointConfig,
