@@ -14,7 +14,7 @@ use std::fmt::Write as _;
 
 use serde_json::{Map, Value as Json, json};
 
-use super::ast::{Arg, Program, Step, Value, ValueKind};
+use super::ast::{Arg, Form, Program, Step, Value, ValueKind};
 use super::parser::escape;
 use super::units::{Dimension, Unit, format_number, format_si};
 
@@ -70,6 +70,16 @@ pub enum ToJsonError {
         /// Given.
         given: usize,
     },
+    /// The same parameter given twice: a JSON object has one value per name.
+    #[error("step {step}: `{skill}` is given `{name}` twice")]
+    DuplicateArgument {
+        /// 1-based step.
+        step: usize,
+        /// The skill.
+        skill: String,
+        /// The parameter.
+        name: String,
+    },
     /// A unit the language does not know.
     #[error("step {step}: `{text}` has an unknown unit")]
     UnknownUnit {
@@ -109,7 +119,7 @@ pub fn to_dsl(program: &Program, sigs: &dyn Signatures) -> String {
         for c in &step.comments {
             push_comment(&mut out, c);
         }
-        out.push_str(&step_to_dsl(step, sigs));
+        out.push_str(&step_to_dsl(step, program.form, sigs));
         if let Some(c) = &step.trailing_comment {
             let _ = write!(out, "  {}", comment_line(c));
         }
@@ -139,14 +149,20 @@ fn push_comment(out: &mut String, c: &str) {
     out.push('\n');
 }
 
-/// One step as DSL: `skill(pos, name: value)`.
-pub fn step_to_dsl(step: &Step, sigs: &dyn Signatures) -> String {
+/// One step of a program read from `form` as DSL: `skill(pos, name: value)`. A bare number
+/// of a JSON program is SI and gets its unit; one of a DSL program is a missing unit, and
+/// printing must not supply it.
+pub fn step_to_dsl(step: &Step, form: Form, sigs: &dyn Signatures) -> String {
+    let si = |param: &ParamSig| match form {
+        Form::Json => param.dimension,
+        Form::Dsl => None,
+    };
     let params = sigs.params(&step.skill.name);
     let args: Vec<String> = match params.as_deref().and_then(|p| order_args(step, p)) {
         Some(ordered) => ordered
             .into_iter()
             .map(|(param, arg, positional)| {
-                let value = value_to_dsl(&arg.value, param.dimension);
+                let value = value_to_dsl(&arg.value, si(param));
                 if positional {
                     value
                 } else {
@@ -206,11 +222,11 @@ fn order_args<'a>(
     Some(out)
 }
 
+/// A literal as DSL; `dimension` is the SI dimension a bare number has (JSON programs only).
 fn value_to_dsl(value: &Value, dimension: Option<Dimension>) -> String {
     match &value.kind {
         ValueKind::Quantity(q) => format!("{} {}", q.number_text, q.unit),
         ValueKind::Number(n) => match dimension {
-            // Only JSON programs get here with a dimension: their numbers are SI.
             Some(d) => format_si(*n, d),
             None => format_number(*n),
         },
@@ -221,9 +237,9 @@ fn value_to_dsl(value: &Value, dimension: Option<Dimension>) -> String {
     }
 }
 
-/// Write the JSON form: quantities as SI numbers, every argument by name, steps numbered 1..n.
+/// Write the JSON form: quantities of their parameter's dimension as SI numbers (others as
+/// strings, see `value_to_json`), every argument by name, steps numbered 1..n.
 pub fn to_json(program: &Program, sigs: &dyn Signatures) -> Result<Json, ToJsonError> {
-    let dsl = program.form == super::ast::Form::Dsl;
     let mut root = Map::new();
     if !program.leading_comments.is_empty() {
         root.insert("comments".into(), json!(program.leading_comments));
@@ -264,7 +280,18 @@ pub fn to_json(program: &Program, sigs: &dyn Signatures) -> Result<Json, ToJsonE
                     });
                 }
             };
-            arguments.insert(name, value_to_json(&arg.value, dsl, i + 1)?);
+            let dimension = params
+                .as_ref()
+                .and_then(|p| p.iter().find(|p| p.name == name))
+                .and_then(|p| p.dimension);
+            let value = value_to_json(&arg.value, dimension, i + 1)?;
+            if arguments.insert(name.clone(), value).is_some() {
+                return Err(ToJsonError::DuplicateArgument {
+                    step: i + 1,
+                    skill: step.skill.name.clone(),
+                    name,
+                });
+            }
         }
         let mut s = Map::new();
         s.insert("step".into(), json!(i + 1));
@@ -285,10 +312,31 @@ pub fn to_json(program: &Program, sigs: &dyn Signatures) -> Result<Json, ToJsonE
     Ok(Json::Object(root))
 }
 
-fn value_to_json(value: &Value, _dsl: bool, step: usize) -> Result<Json, ToJsonError> {
+/// A literal in the JSON form. A quantity of the parameter's own dimension becomes a bare SI
+/// number, which is how the JSON form writes it; any other quantity (an angle given for a
+/// width, a quantity for a parameter the skill does not have) stays a `"20 deg"` string,
+/// because a bare number would silently change its meaning and the checker could no longer
+/// report the mistake.
+fn value_to_json(
+    value: &Value,
+    dimension: Option<Dimension>,
+    step: usize,
+) -> Result<Json, ToJsonError> {
     Ok(match &value.kind {
         ValueKind::Quantity(q) => match Unit::from_symbol(&q.unit) {
-            Some(u) => json_number(u.to_si(q.value)),
+            Some(u) if Some(u.dimension()) == dimension => json_number(u.to_si(q.value)),
+            Some(u) => {
+                let plain = q
+                    .number_text
+                    .chars()
+                    .all(|c| c.is_ascii_digit() || matches!(c, '.' | '-' | '+'));
+                let number = if plain {
+                    q.number_text.clone()
+                } else {
+                    format_number(q.value)
+                };
+                json!(format!("{number} {}", u.symbol()))
+            }
             None => {
                 return Err(ToJsonError::UnknownUnit {
                     step,
@@ -368,5 +416,41 @@ mod tests {
             to_json(&p, &Sigs),
             Err(ToJsonError::UnknownSkill { step: 1, .. })
         ));
+    }
+
+    #[test]
+    fn a_bare_number_of_a_dsl_program_stays_bare() {
+        // In DSL a unit-less width is a mistake for the checker to report, not metres.
+        let p = parse_program("change_gripper_width(0.06)\n").program;
+        assert_eq!(to_dsl(&p, &Sigs), "change_gripper_width(0.06)\n");
+        let (back, _) = read_json_program(&json!({"steps": [
+            {"step": 1, "skill": "change_gripper_width", "arguments": {"width": 0.06}}
+        ]}));
+        assert_eq!(to_dsl(&back, &Sigs), "change_gripper_width(6 cm)\n");
+    }
+
+    #[test]
+    fn a_quantity_of_the_wrong_dimension_keeps_its_unit_in_json() {
+        let p = parse_program("change_gripper_width(20 deg)\nplace_with_offset(plate, dz: 1 cm)\n")
+            .program;
+        let json = to_json(&p, &Sigs).unwrap();
+        assert_eq!(json["steps"][0]["arguments"]["width"], json!("20 deg"));
+        assert_eq!(json["steps"][1]["arguments"]["dz"], json!("1 cm"));
+        let (back, d) = read_json_program(&json);
+        assert!(d.is_empty(), "{d:?}");
+        assert_eq!(to_json(&back, &Sigs).unwrap(), json);
+    }
+
+    #[test]
+    fn a_parameter_given_twice_has_no_json_form() {
+        let p = parse_program("change_gripper_width(6 cm, width: 5 cm)\n").program;
+        assert_eq!(
+            to_json(&p, &Sigs),
+            Err(ToJsonError::DuplicateArgument {
+                step: 1,
+                skill: "change_gripper_width".into(),
+                name: "width".into()
+            })
+        );
     }
 }

@@ -222,6 +222,23 @@ impl ArrayFile {
         }
     }
 
+    /// Read a whole `.npy` or safetensors file already in memory; `origin` names it in
+    /// errors. Checks exactly what [`ArrayFile::open`] checks.
+    pub fn from_bytes(
+        origin: &Path,
+        bytes: &[u8],
+        tensor: Option<&str>,
+    ) -> Result<ArrayFile, SelectError> {
+        if cfg!(target_endian = "big") {
+            return Err(array(
+                origin,
+                "reading arrays needs a little-endian machine",
+                None,
+            ));
+        }
+        Self::parse_owned(origin, tensor, bytes)
+    }
+
     /// Parse an in-memory copy of a whole file (used when mapping is impossible).
     fn parse_owned(
         path: &Path,
