@@ -11,8 +11,11 @@ mod targets;
 
 use std::path::{Path, PathBuf};
 
+/// A fuzz target's body.
+type Body = fn(&[u8]);
+
 /// Every target of `fuzz/Cargo.toml`, with its body.
-const TARGETS: [(&str, fn(&[u8])); 7] = [
+const TARGETS: [(&str, Body); 7] = [
     ("scene", targets::scene),
     ("skill_file", targets::skill_file),
     ("urdf", targets::urdf),
