@@ -79,3 +79,22 @@ fn errors_name_the_link_or_joint() {
     let err = Robot::from_urdf_str("<robot name='x'><link", None).unwrap_err();
     assert!(matches!(err, RobotError::Urdf { .. }));
 }
+
+#[test]
+fn every_link_knows_its_urdf_parent() {
+    let robot = Robot::panda();
+    let links = &robot.chain().links;
+    let parent_of = |name: &str| {
+        let link = links.iter().find(|l| l.name == name).unwrap();
+        link.parent.map(|p| links[p].name.as_str())
+    };
+    assert_eq!(parent_of("panda_link0"), None);
+    assert_eq!(parent_of("panda_link1"), Some("panda_link0"));
+    assert_eq!(parent_of("panda_link7"), Some("panda_link6"));
+    // Fixed and finger joints too, which kinematics folds away.
+    assert_eq!(parent_of("panda_hand"), Some("panda_link8"));
+    assert_eq!(parent_of("panda_hand_tcp"), Some("panda_hand"));
+    assert_eq!(parent_of("panda_leftfinger"), Some("panda_hand"));
+    assert_eq!(parent_of("panda_rightfinger"), Some("panda_hand"));
+    assert_eq!(links.iter().filter(|l| l.parent.is_none()).count(), 1);
+}

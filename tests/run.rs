@@ -11,7 +11,7 @@ use vlamotor::check::{CheckOptions, check_text};
 use vlamotor::exec::frames::{Filmer, Moment, Viewpoint, frame_samples};
 use vlamotor::exec::physics::{SLIP_TOLERANCE, Sample};
 use vlamotor::exec::run::{RunOptions, RunReport, run_program, run_program_timed};
-use vlamotor::export::mcap::{CameraImage, Recording};
+use vlamotor::export::mcap::{CameraImage, Compression, Recording};
 use vlamotor::render::{CameraView, PinholeCamera, RenderOptions, RgbImage};
 use vlamotor::robot::Robot;
 use vlamotor::scene::Scene;
@@ -276,7 +276,6 @@ fn a_recording_reads_back_as_mcap() {
     )
     .unwrap();
     assert!(r.samples.len() > 30, "{}", r.samples.len());
-    let names: Vec<String> = (1..=7).map(|i| format!("panda_joint{i}")).collect();
     // Three camera frames, rendered from samples as `vlamotor run --record` does.
     let camera = PinholeCamera::view(CameraView::Front, &scene, 48, 32).unwrap();
     let filmer = Filmer::new(
@@ -300,14 +299,31 @@ fn a_recording_reads_back_as_mcap() {
         })
         .collect();
     assert_eq!(images.len(), 3);
-    let bytes = vlamotor::export::mcap::encode(&Recording {
+    let robot = Robot::panda();
+    let recording = Recording {
         samples: &r.samples,
         steps: &r.steps,
-        joint_names: &names,
+        scene: &scene,
+        robot: &robot,
         images: &images,
         camera_frame: "camera",
-    })
-    .unwrap();
+    };
+    let bytes = vlamotor::export::mcap::encode(&recording, Compression::None).unwrap();
+    let zstd = vlamotor::export::mcap::encode(&recording, Compression::Zstd).unwrap();
+    assert!(zstd.len() < bytes.len(), "{} ≥ {}", zstd.len(), bytes.len());
+    let messages = |bytes: &[u8]| -> Vec<(String, u64, Vec<u8>)> {
+        mcap::MessageStream::new(bytes)
+            .unwrap()
+            .map(|m| {
+                let m = m.unwrap();
+                (m.channel.topic.clone(), m.log_time, m.data.into_owned())
+            })
+            .collect()
+    };
+    assert!(
+        messages(&zstd) == messages(&bytes),
+        "zstd changed the messages"
+    );
     let mut topics = std::collections::BTreeMap::<String, usize>::new();
     let mut last_time = 0;
     let mut camera_poses = 0;
@@ -331,6 +347,9 @@ fn a_recording_reads_back_as_mcap() {
                     assert_eq!(v["transforms"][0]["translation"]["x"], 1.3);
                 } else {
                     assert!(frames.contains(&"end_effector") && frames.contains(&"red_cube"));
+                    for link in &robot.chain().links {
+                        assert!(frames.contains(&link.name.as_str()), "{}", link.name);
+                    }
                 }
             }
             "/camera/image" => {
@@ -357,6 +376,85 @@ fn a_recording_reads_back_as_mcap() {
     assert_eq!(topics["/joint_states"], r.samples.len());
     assert_eq!(topics["/camera/image"], 3);
     assert_eq!(topics["/steps"], 2);
+    assert_eq!(topics["/scene"], 1);
+    python_checks_recordings(&bytes, &zstd, &scene, &robot, r.samples.len());
+}
+
+/// The Python `mcap` reader (what Foxglove users script with) reads the plain and the zstd
+/// recording alike: a link tree to `world` at every sample, and a scene of the table, every
+/// object and the arm. CI installs it (`.ci/requirements.txt`) and sets
+/// `VLAMOTOR_REQUIRE_PYTHON`, so there a missing reader fails the test instead of skipping it.
+fn python_checks_recordings(
+    plain: &[u8],
+    zstd: &[u8],
+    scene: &Scene,
+    robot: &Robot,
+    samples: usize,
+) {
+    let dir = tempfile::tempdir().unwrap();
+    let (a, b) = (dir.path().join("plain.mcap"), dir.path().join("zstd.mcap"));
+    std::fs::write(&a, plain).unwrap();
+    std::fs::write(&b, zstd).unwrap();
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/python/check_mcap.py");
+    let required = std::env::var_os("VLAMOTOR_REQUIRE_PYTHON").is_some();
+    let out = match std::process::Command::new("python3")
+        .arg(&script)
+        .args([&a, &b])
+        .output()
+    {
+        Ok(out) => out,
+        Err(e) => {
+            assert!(!required, "python3 is required here: {e}");
+            eprintln!("skipping the Python mcap check: no python3 ({e})");
+            return;
+        }
+    };
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    if out.status.code() == Some(3) {
+        assert!(
+            !required,
+            "the Python mcap reader is required here: {stderr}"
+        );
+        eprintln!("skipping the Python mcap check: {stderr}");
+        return;
+    }
+    assert!(
+        out.status.success(),
+        "the Python mcap check failed:\n{stderr}"
+    );
+    let summary: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(summary["tf_samples"], samples);
+    // The links hang in their URDF parents, the root in `world`.
+    let links = &robot.chain().links;
+    let frames = &summary["frames"];
+    for link in links {
+        let parent = link.parent.map_or("world", |p| links[p].name.as_str());
+        assert_eq!(frames[&link.name], parent, "{}", link.name);
+    }
+    assert_eq!(frames["panda_leftfinger"], "panda_hand");
+    let entities = &summary["entities"];
+    assert_eq!(entities["table"]["frame_id"], "world");
+    assert_eq!(entities["table"]["cubes"], 1);
+    for object in &scene.objects {
+        let entity = &entities[format!("object/{}", object.id)];
+        assert_eq!(entity["frame_id"], object.id.as_str());
+        assert_eq!(entity["frame_locked"], true);
+    }
+    // Every link with collision shapes, capsules as a cylinder and two spheres.
+    let shaped: std::collections::BTreeSet<usize> =
+        robot.geometry().iter().map(|g| g.link).collect();
+    assert!(shaped.len() >= 9, "{shaped:?}");
+    for &k in &shaped {
+        let entity = &entities[format!("robot/{}", links[k].name)];
+        assert_eq!(entity["frame_id"], links[k].name.as_str());
+        assert_eq!(entity["frame_locked"], true);
+    }
+    assert!(entities["robot/panda_link1"]["cylinders"].as_u64() >= Some(1));
+    assert!(entities["robot/panda_link1"]["spheres"].as_u64() >= Some(2));
+    assert_eq!(
+        entities.as_object().unwrap().len(),
+        1 + scene.objects.len() + shaped.len()
+    );
 }
 
 /// The error signal and the state deviation go to the model together: for every kind a run

@@ -2,14 +2,14 @@
 
 use std::path::{Path, PathBuf};
 
-use clap::Args;
+use clap::{Args, ValueEnum};
 use miette::{IntoDiagnostic, Result, miette};
 
 use nalgebra::UnitQuaternion;
 use vlamotor::check::CheckOptions;
 use vlamotor::exec::frames::{Filmer, Moment, check_run_sheet, frame_samples, run_sheet};
 use vlamotor::exec::run::{RunOptions, RunReport, run_program};
-use vlamotor::export::mcap::{CameraImage, Recording};
+use vlamotor::export::mcap::{CameraImage, Compression, Recording};
 use vlamotor::fsio::write_atomic;
 use vlamotor::render::RenderError;
 use vlamotor::robot::Robot;
@@ -41,12 +41,16 @@ pub struct RunArgs {
     /// standard output, and the report goes to stderr).
     #[arg(long, value_name = "FILE")]
     pub save_state: Option<PathBuf>,
-    /// Record the run as MCAP (Foxglove schemas, JSON messages: /tf, /joint_states, /gripper, /steps).
+    /// Record the run as MCAP for Foxglove (JSON messages: /tf with every link, /scene,
+    /// /camera/image, and vlamotor's /joint_states, /gripper, /steps).
     #[arg(long, value_name = "OUT.mcap")]
     pub record: Option<PathBuf>,
     /// Record without camera images (they are rendered at `--frame-rate` otherwise).
     #[arg(long, requires = "record")]
     pub no_images: bool,
+    /// Chunk compression of the recording [default: zstd with camera images, none without].
+    #[arg(long, value_enum, value_name = "HOW", requires = "record")]
+    pub compression: Option<CompressionArg>,
     /// Write the camera frames as PNGs into this folder (`frame_00000.png`…, and
     /// `frames.json` with each frame's time).
     #[arg(long, value_name = "DIR")]
@@ -64,6 +68,15 @@ pub struct RunArgs {
     pub format: Format,
     #[command(flatten)]
     pub skills: SkillsArgs,
+}
+
+/// `--compression` values.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum CompressionArg {
+    /// Uncompressed chunks, for readers without codecs.
+    None,
+    /// zstd chunks (Foxglove and the MCAP readers decode them).
+    Zstd,
 }
 
 /// Samples per second kept for recordings: enough for smooth playback in Foxglove.
@@ -143,7 +156,7 @@ pub fn run(args: RunArgs) -> Result<Outcome> {
     if let Some(path) = &args.save_state {
         write_atomic(path, run.final_state.to_json_string().as_bytes())?;
     }
-    let written = write_pictures(&args, &filmer, &run, images);
+    let written = write_pictures(&args, &scene, &filmer, &run, images);
     print_report(&run, &found, args.format)?;
     written?;
     Ok(if run.success {
@@ -156,6 +169,7 @@ pub fn run(args: RunArgs) -> Result<Outcome> {
 /// Frames, the recording and the contact sheet the arguments ask for, in that order.
 fn write_pictures(
     args: &RunArgs,
+    scene: &Scene,
     filmer: &Filmer<'_>,
     run: &RunReport,
     images: bool,
@@ -189,21 +203,25 @@ fn write_pictures(
         Vec::new()
     };
     if let Some(path) = &args.record {
-        let names: Vec<String> = Robot::panda()
-            .joint_names()
-            .iter()
-            .map(|s| s.to_string())
-            .collect();
         let recorded: &[CameraImage] = if args.no_images { &[] } else { &frames };
+        // Images are most of a recording's bytes, and zstd takes a quarter off even PNGs.
+        let compression = match args.compression {
+            Some(CompressionArg::None) => Compression::None,
+            Some(CompressionArg::Zstd) => Compression::Zstd,
+            None if recorded.is_empty() => Compression::None,
+            None => Compression::Zstd,
+        };
         vlamotor::export::mcap::write(
             path,
             &Recording {
                 samples: &run.samples,
                 steps: &run.steps,
-                joint_names: &names,
+                scene,
+                robot: &Robot::panda(),
                 images: recorded,
                 camera_frame: "camera",
             },
+            compression,
         )?;
     }
     if let Some(dir) = &args.frames {

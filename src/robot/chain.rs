@@ -81,6 +81,9 @@ pub struct LinkPlacement {
     pub frame: usize,
     /// Link pose in that frame.
     pub offset: Pose,
+    /// Index into [`Chain::links`] of the link its URDF joint hangs it from; `None` for the
+    /// root. Kinematics never needs it (frames are folded); viewers drawing the link tree do.
+    pub parent: Option<usize>,
 }
 
 /// The serial chain between a base link and a tip link, with its side links.

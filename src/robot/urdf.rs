@@ -377,6 +377,7 @@ pub(crate) fn build(robot: &urdf_rs::Robot, tip: Option<&str>) -> Result<Parsed,
             name: link.name.clone(),
             frame,
             offset,
+            parent: None,
         });
         for collision in &link.collision {
             geometry.push(LinkGeometry {
@@ -384,6 +385,17 @@ pub(crate) fn build(robot: &urdf_rs::Robot, tip: Option<&str>) -> Result<Parsed,
                 shape: shape_of(&link.name, collision)?,
             });
         }
+    }
+    // Every link but the root is some joint's child (checked above: all are placed).
+    let parents: Vec<Option<usize>> = links
+        .iter()
+        .map(|link| {
+            let joint = robot.joints.iter().find(|j| j.child.link == link.name)?;
+            links.iter().position(|l| l.name == joint.parent.link)
+        })
+        .collect();
+    for (link, parent) in links.iter_mut().zip(parents) {
+        link.parent = parent;
     }
 
     Ok(Parsed {
