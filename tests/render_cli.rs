@@ -259,6 +259,8 @@ fn a_run_is_filmed_recorded_and_summed_up_in_a_contact_sheet() {
         .filter(|m| m.channel.topic == "/camera/image")
         .count();
     assert_eq!(images, index.len());
+    // With images, the chunks are zstd unless `--compression none` says otherwise.
+    assert_eq!(chunk_compressions(&bytes), ["zstd"]);
     python_reads_images(&dir.join("run.mcap"), index.len());
 
     // `render --state` draws the end of the run: the cube is no longer where it started.
@@ -281,6 +283,75 @@ fn a_run_is_filmed_recorded_and_summed_up_in_a_contact_sheet() {
     let end = RgbImage::from_png(&std::fs::read(dir.join("end.png")).unwrap()).unwrap();
     assert!(vlamotor::render::differing_fraction(&last, &end, 10) < 0.02);
     assert!(vlamotor::render::differing_fraction(&first, &end, 10) > 0.01);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The compressions of a recording's chunks, each named once.
+fn chunk_compressions(bytes: &[u8]) -> Vec<String> {
+    let summary = mcap::Summary::read(bytes).unwrap().unwrap();
+    let names: std::collections::BTreeSet<String> = summary
+        .chunk_indexes
+        .iter()
+        .map(|c| c.compression.clone())
+        .collect();
+    names.into_iter().collect()
+}
+
+#[test]
+fn run_compresses_recordings_as_asked() {
+    let dir = temp_dir("compression");
+    let record = |name: &str, extra: &[&str]| {
+        let path = dir.join(name);
+        let mut args = vec![
+            "run",
+            "examples/pick_up/missed_cube.repair",
+            "--scene",
+            "examples/pick_up/cube.scene.json",
+            "--record",
+            path.to_str().unwrap(),
+        ];
+        args.extend_from_slice(extra);
+        let out = vlamotor(&args);
+        // Whatever the verdict (0 or 1), the recording is written.
+        assert!(
+            out.status.code().is_some_and(|c| c < 2),
+            "{extra:?}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        std::fs::read(path).unwrap()
+    };
+    let plain = record("plain.mcap", &["--no-images"]);
+    let zstd = record("zstd.mcap", &["--no-images", "--compression", "zstd"]);
+    let images = record(
+        "none.mcap",
+        &["--width", "32", "--height", "24", "--compression", "none"],
+    );
+    assert_eq!(
+        chunk_compressions(&plain),
+        [""],
+        "no images: uncompressed by default"
+    );
+    assert_eq!(chunk_compressions(&zstd), ["zstd"]);
+    assert_eq!(chunk_compressions(&images), [""]);
+    assert!(
+        zstd.len() * 3 < plain.len(),
+        "{} vs {}",
+        zstd.len(),
+        plain.len()
+    );
+    let messages = |bytes: &[u8]| -> Vec<(String, u64, Vec<u8>)> {
+        mcap::MessageStream::new(bytes)
+            .unwrap()
+            .map(|m| {
+                let m = m.unwrap();
+                (m.channel.topic.clone(), m.log_time, m.data.into_owned())
+            })
+            .collect()
+    };
+    assert!(
+        messages(&zstd) == messages(&plain),
+        "zstd changed the messages"
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }
 
@@ -352,6 +423,11 @@ fn bad_frame_options_are_usage_errors() {
             "at least 1",
         ),
         (vec!["--no-images"], "--record"),
+        (vec!["--compression", "zstd"], "--record"),
+        (
+            vec!["--record", frames.as_str(), "--compression", "lz4"],
+            "possible values: none, zstd",
+        ),
     ] {
         let out = run(&extra);
         let stderr = String::from_utf8_lossy(&out.stderr);

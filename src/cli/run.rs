@@ -204,7 +204,8 @@ fn write_pictures(
     };
     if let Some(path) = &args.record {
         let recorded: &[CameraImage] = if args.no_images { &[] } else { &frames };
-        // Images are most of a recording's bytes, and zstd takes a quarter off even PNGs.
+        // Images are most of a recording's bytes, and zstd takes a third off even PNGs;
+        // without them, an uncompressed file suits any reader.
         let compression = match args.compression {
             Some(CompressionArg::None) => Compression::None,
             Some(CompressionArg::Zstd) => Compression::Zstd,

@@ -99,7 +99,7 @@ pub enum Compression {
     #[default]
     None,
     /// zstd, which every Foxglove and MCAP reader supports: base64 PNGs shrink by about a
-    /// quarter and the repetitive JSON of `/tf` and `/joint_states` by far more.
+    /// third and the repetitive JSON of `/tf` and `/joint_states` about eightfold.
     Zstd,
 }
 
