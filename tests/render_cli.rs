@@ -339,17 +339,8 @@ fn run_compresses_recordings_as_asked() {
         zstd.len(),
         plain.len()
     );
-    let messages = |bytes: &[u8]| -> Vec<(String, u64, Vec<u8>)> {
-        mcap::MessageStream::new(bytes)
-            .unwrap()
-            .map(|m| {
-                let m = m.unwrap();
-                (m.channel.topic.clone(), m.log_time, m.data.into_owned())
-            })
-            .collect()
-    };
     assert!(
-        messages(&zstd) == messages(&plain),
+        cli_support::mcap_messages(&zstd) == cli_support::mcap_messages(&plain),
         "zstd changed the messages"
     );
     let _ = std::fs::remove_dir_all(&dir);

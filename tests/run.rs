@@ -2,6 +2,8 @@
 //! hand (or slip out when friction cannot carry them), and variants fail for the right
 //! reason with the right error signal.
 
+mod cli_support;
+
 use std::path::Path;
 
 use base64::Engine as _;
@@ -311,17 +313,8 @@ fn a_recording_reads_back_as_mcap() {
     let bytes = vlamotor::export::mcap::encode(&recording, Compression::None).unwrap();
     let zstd = vlamotor::export::mcap::encode(&recording, Compression::Zstd).unwrap();
     assert!(zstd.len() < bytes.len(), "{} ≥ {}", zstd.len(), bytes.len());
-    let messages = |bytes: &[u8]| -> Vec<(String, u64, Vec<u8>)> {
-        mcap::MessageStream::new(bytes)
-            .unwrap()
-            .map(|m| {
-                let m = m.unwrap();
-                (m.channel.topic.clone(), m.log_time, m.data.into_owned())
-            })
-            .collect()
-    };
     assert!(
-        messages(&zstd) == messages(&bytes),
+        cli_support::mcap_messages(&zstd) == cli_support::mcap_messages(&bytes),
         "zstd changed the messages"
     );
     let mut topics = std::collections::BTreeMap::<String, usize>::new();

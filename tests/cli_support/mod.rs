@@ -101,3 +101,15 @@ pub fn count_files(dir: &std::path::Path, suffix: &str) -> usize {
         })
         .count()
 }
+
+/// An MCAP recording's messages as topic, log time and data, whatever its chunk compression:
+/// what two recordings of one run must agree on.
+pub fn mcap_messages(bytes: &[u8]) -> Vec<(String, u64, Vec<u8>)> {
+    mcap::MessageStream::new(bytes)
+        .unwrap()
+        .map(|m| {
+            let m = m.unwrap();
+            (m.channel.topic.clone(), m.log_time, m.data.into_owned())
+        })
+        .collect()
+}
