@@ -5,7 +5,7 @@
 //!   … → panda_hand → fingers` (each link in its URDF parent), the end effector and every
 //!   object in `world`, at every sample; and, at each image's time, the camera in `world`.
 //! - `/scene` (`foxglove.SceneUpdate`), once at the start: the table in `world`, each object's
-//!   shape in its own frame and each link's collision shapes in the link's frame, all
+//!   shape in its own frame and each link's collision shapes in the link's frame, those two
 //!   frame-locked, so they move with `/tf` and one update suffices.
 //! - `/camera/image` (`foxglove.CompressedImage`, PNG, base64 as JSON requires), when frames
 //!   were rendered.
