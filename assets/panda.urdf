@@ -3,8 +3,8 @@
   Franka Emika Panda with the Franka Hand, written for vlamotor from the published
   kinematic parameters (joint origins, limits) of franka_description.
 
-  Collision geometry is primitive on purpose: capsules for the arm (the capsule model
-  of REFERENCE.md), boxes for the fingers, so that distance queries are closed-form.
+  Collision geometry is primitive on purpose: capsules for the arm (the published capsule
+  model), boxes for the fingers, so that distance queries are closed-form.
   URDF 1.2 is used for <capsule> and for joint acceleration limits.
 
   The reference model's second hand capsule (z = 0.10, radius 0.02, along y) stands in

@@ -7,10 +7,10 @@
 
 What it does, per problem:
 - Robot: Panda FK in numpy from the joint origins, axes and limits of assets/panda.urdf (parsed
-  here; checked against REFERENCE.md: the TCP is at (0.3069, 0, 0.4869) m at the ready pose),
+  here; checked against vlamotor's FK: the TCP is at (0.3069, 0, 0.4869) m at the ready pose),
   and the collision elements of the same URDF: 11 capsules on the arm and hand, 4 boxes on
   the fingers (gripper open, 0.08 m, as vlamotor's default). This is vlamotor's model; it
-  drops REFERENCE.md's second hand capsule for the finger boxes, and so does this script.
+  drops the published model's second hand capsule for the finger boxes, and so does this script.
 - Scene: the table (box under `top_z`, defaults centre [0.35, 0], size [1.3, 1.6], top 0,
   thickness 0.05), boxes (yawed), upright cylinders, spheres, containers (floor + 4 walls),
   every object an obstacle, `robot.base` subtracted, as in src/motion/scene.rs.

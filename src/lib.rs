@@ -16,6 +16,7 @@ pub mod check;
 pub mod diag;
 pub mod exec;
 pub mod export;
+pub mod formats;
 pub mod fsio;
 pub mod lang;
 pub mod motion;

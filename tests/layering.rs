@@ -30,6 +30,7 @@ const LAYERS: &[(&str, u32)] = &[
     ("export", 8),
     ("pipeline", 10),
     ("report", 9),
+    ("formats", 11),
 ];
 
 /// The top-level modules `text` refers to through `crate::`.

@@ -49,7 +49,9 @@ const GRASP_REACH: f64 = PANDA_REACH - 0.05;
 const OPEN: f64 = 0.5;
 
 /// What kind of failure a causal relation names. Stable spellings (kebab-case).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize, schemars::JsonSchema,
+)]
 #[serde(rename_all = "kebab-case")]
 pub enum FailureKind {
     /// The gripper never came near the object.
@@ -96,7 +98,7 @@ impl FailureKind {
 }
 
 /// One cause of the failure.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct CausalRelation {
     /// What kind of cause.
@@ -108,7 +110,7 @@ pub struct CausalRelation {
 }
 
 /// One object attribute that changed over the episode.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct StateChange {
     /// The object's id.
@@ -124,7 +126,7 @@ pub struct StateChange {
 }
 
 /// One subgoal of the task.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Subgoal {
     /// 1-based.
@@ -138,7 +140,7 @@ pub struct Subgoal {
 }
 
 /// One object at the end of the episode.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct ObjectAbstraction {
     /// The object's id.
@@ -164,7 +166,7 @@ pub struct ObjectAbstraction {
 }
 
 /// The fingers closed at a control step.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct CloseEvent {
     /// The control step of the close command.
@@ -178,7 +180,7 @@ pub struct CloseEvent {
 }
 
 /// The measurements the sentences are made of.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Facts {
     /// Closest distance of the TCP to A's centre, metres.
@@ -206,7 +208,7 @@ pub struct Facts {
 }
 
 /// Whether a repair from the final state can mean anything.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Recoverability {
     /// `true` when the arm can still do the task from here.
@@ -216,7 +218,7 @@ pub struct Recoverability {
 }
 
 /// The abstraction of one episode.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Abstraction {
     /// Must be [`ABSTRACTION_FORMAT`].

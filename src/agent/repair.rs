@@ -40,7 +40,9 @@ pub const REPAIR_FORMAT: u32 = 1;
 pub const IMAGE_SIZE: u32 = 224;
 
 /// Which demonstrations a repaired case keeps.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default, schemars::JsonSchema,
+)]
 #[serde(rename_all = "kebab-case")]
 pub enum DemoMode {
     /// The repair itself, from the failure's final state.
@@ -97,7 +99,7 @@ impl Default for RepairOptions {
 }
 
 /// How a case ended.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "kebab-case")]
 pub enum RepairStatus {
     /// A program succeeded.
@@ -123,7 +125,7 @@ impl RepairStatus {
 }
 
 /// One answer and its check.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct Exchange {
     /// The messages sent (image bytes replaced by their digest).
     pub messages: Vec<serde_json::Value>,
@@ -142,7 +144,7 @@ pub struct Exchange {
 }
 
 /// Token counts in a record.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct TokensRecord {
     /// Prompt tokens.
     pub prompt: u64,
@@ -160,7 +162,7 @@ impl From<Tokens> for TokensRecord {
 }
 
 /// What a run of a program reported, for the record.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct RunOutcome {
     /// The program succeeded.
     pub success: bool,
@@ -177,7 +179,7 @@ pub struct RunOutcome {
 }
 
 /// An error signal in a record.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct SignalRecord {
     /// `grasp-missed`, `placement-misaligned`, …
     pub kind: String,
@@ -198,7 +200,7 @@ impl From<&ErrorSignal> for SignalRecord {
 }
 
 /// One attempt.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct Attempt {
     /// 1-based.
     pub index: usize,
@@ -215,7 +217,7 @@ pub struct Attempt {
 }
 
 /// A demonstration kept from a repaired case.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct Demo {
     /// `from-failure` or `from-start`.
     pub origin: DemoMode,
@@ -226,7 +228,7 @@ pub struct Demo {
 }
 
 /// The record of one repaired (or not) case: `REPAIRS/<id>.repair.json`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct RepairRecord {
     /// Must be [`REPAIR_FORMAT`].
     pub format: u32,

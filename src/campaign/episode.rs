@@ -46,7 +46,7 @@ pub fn default_horizon(kind: TaskKind) -> usize {
 }
 
 /// One control command.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, serde::Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, serde::Deserialize, schemars::JsonSchema)]
 pub struct Action {
     /// TCP translation (x, y, z, metres) then rotation (roll, pitch, yaw about the base
     /// axes, radians), applied to the current TCP pose.

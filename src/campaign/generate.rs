@@ -97,7 +97,7 @@ const IMAGE_SIDE: u32 = 224;
 const FOV_DEG: f64 = 60.0;
 
 /// Which distribution the scenes are drawn from.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum Profile {
     /// VLATest's full ranges: many distractors, random yaw, strong lighting and camera changes.
@@ -248,7 +248,7 @@ impl GeneratedScene {
 }
 
 /// The parameters that fix a pool; two runs with equal parameters write identical files.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct IndexParams {
     /// [`GENERATOR_VERSION`] of the run that wrote the pool.
     pub generator_version: u32,
@@ -289,7 +289,7 @@ impl IndexParams {
 }
 
 /// One case in `index.json`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct IndexEntry {
     /// The case id.
     pub id: String,
@@ -315,7 +315,7 @@ pub struct IndexEntry {
 }
 
 /// `index.json` of a generated pool: its parameters and every case.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct PoolIndex {
     /// What fixes the pool.
     #[serde(flatten)]

@@ -168,7 +168,7 @@ pub fn target(action: &Action) -> [f32; OUTPUTS] {
 }
 
 /// The trained network, as saved.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Weights {
     /// Must be [`WEIGHTS_FORMAT`].
@@ -271,7 +271,7 @@ impl Weights {
 }
 
 /// Options of [`train`] and [`train_episodes`].
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, schemars::JsonSchema)]
 pub struct TrainOptions {
     /// Passes over the data.
     pub epochs: usize,
@@ -298,7 +298,7 @@ impl Default for TrainOptions {
 }
 
 /// The losses after one epoch.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct EpochLoss {
     /// From 1.
     pub epoch: usize,
@@ -309,7 +309,7 @@ pub struct EpochLoss {
 }
 
 /// What [`train_episodes`] produced.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct TrainReport {
     /// The weights.
     #[serde(skip)]
@@ -697,7 +697,7 @@ pub const DATASET_ACTIONS: &str = "actions.npy";
 pub const DATASET_META: &str = "meta.json";
 
 /// `meta.json` of a training dataset.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct DatasetMeta {
     /// [`Weights::fingerprint`] of the network whose latents these are.
@@ -717,7 +717,7 @@ pub fn training_log_file(weights: &std::path::Path) -> std::path::PathBuf {
 }
 
 /// How weights were trained: what [`write_trained`] keeps beside them.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, schemars::JsonSchema)]
 pub struct TrainingLog<'a> {
     /// [`Weights::fingerprint`] of the result.
     pub weights: String,

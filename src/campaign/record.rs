@@ -12,7 +12,7 @@ use crate::task::TaskKind;
 pub const RECORD_FORMAT: u32 = 1;
 
 /// The record of one test case.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct RunRecord {
     /// Must be [`RECORD_FORMAT`].
@@ -179,7 +179,7 @@ impl RunRecord {
 /// It is not a failure of the policy: it lies beside the run records as
 /// `RUNS/<id>.error.json` ([`error_file`]), is counted as `errored`, and the next run of
 /// the campaign tries the case again (and removes this record when it succeeds).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct ErrorRecord {
     /// Must be [`RECORD_FORMAT`].
@@ -229,7 +229,7 @@ pub fn read_error_folder(dir: &std::path::Path) -> Result<Vec<ErrorRecord>, RunF
 
 /// What a runs folder holds: `RUNS/campaign.json`, written by `vlamotor test` before its
 /// first record, so a report knows how many cases the campaign has.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct CampaignInfo {
     /// Must be [`RECORD_FORMAT`].

@@ -25,7 +25,7 @@ pub const TRACE_FORMAT: u32 = 1;
 pub const MAX_TRACE_BYTES: u64 = 256 << 20;
 
 /// The world at one control step (before the step's action, or after the last one).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct TraceFrame {
     /// Simulated time, seconds.
@@ -81,7 +81,7 @@ impl TraceFrame {
 
 /// An episode at the control rate: `frames[k]` is the world before action `k`, and the last
 /// frame the world after the last action (`frames.len() == actions.len() + 1`).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct EpisodeTrace {
     /// Must be [`TRACE_FORMAT`].

@@ -74,7 +74,7 @@ pub enum Command {
     Snapshot(snapshot::SnapshotArgs),
     /// List the skill registry.
     Skills(skills::SkillsListArgs),
-    /// Print the JSON Schema of the program form, built from the registry.
+    /// Print the JSON Schema of the program form or of any file format (`--of list`).
     Schema(skills::SchemaArgs),
     /// Explain a diagnostic code.
     Explain(skills::ExplainArgs),

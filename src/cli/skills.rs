@@ -8,6 +8,7 @@ use serde_json::json;
 
 use vlamotor::check::schema::{Profile, program_schema};
 use vlamotor::diag::{Code, ErrorKind};
+use vlamotor::formats::{self, FORMATS};
 use vlamotor::skills::def::COVERS_DOC;
 use vlamotor::skills::{Covers, Registry};
 use vlamotor::task::TaskKind;
@@ -123,11 +124,25 @@ pub enum ProfileArg {
 
 /// Arguments of `vlamotor schema`.
 #[derive(Debug, Args)]
+#[command(
+    after_help = "Without --of, the schema of the program form (`--of program`), built \
+from the skill registry: --profile, --scene and --skills apply to it only. `--of list` names \
+every file format vlamotor reads or writes; `--of NAME` prints that format's JSON Schema \
+(draft 2020-12), derived from the types that read and write it. The scene format is \
+documented field by field in docs/scene-format.md."
+)]
 pub struct SchemaArgs {
-    /// Which schema to print.
+    /// The file format whose schema to print (`scene`, `record`, `pool`, …), or `list` to
+    /// list them all.
+    #[arg(long, value_name = "NAME", default_value = "program")]
+    pub of: String,
+    /// List the file formats (the same as `--of list`).
+    #[arg(long, conflicts_with = "of")]
+    pub list: bool,
+    /// Which program schema to print.
     #[arg(long, value_enum, default_value_t)]
     pub profile: ProfileArg,
-    /// Restrict object parameters to this scene's object ids.
+    /// Restrict the program's object parameters to this scene's object ids.
     #[arg(long, value_name = "SCENE")]
     pub scene: Option<PathBuf>,
     #[command(flatten)]
@@ -136,6 +151,35 @@ pub struct SchemaArgs {
 
 /// Run `vlamotor schema`.
 pub fn schema(args: SchemaArgs) -> Result<Outcome> {
+    if args.list || args.of == "list" {
+        for format in FORMATS {
+            outln!("{:14} {}", format.name, format.summary);
+            outln!("{:14} {}", "", format.files);
+        }
+        return Ok(Outcome::Ok);
+    }
+    if args.of != "program" {
+        let format = formats::find(&args.of).ok_or_else(|| {
+            let hint = vlamotor::diag::did_you_mean(&args.of, FORMATS.iter().map(|f| f.name));
+            miette!(
+                help = if hint.is_empty() {
+                    "`vlamotor schema --of list` names every format".to_string()
+                } else {
+                    format!("did you mean `{}`?", hint.join("`, `"))
+                },
+                "`{}` is not a file format of vlamotor",
+                args.of
+            )
+        })?;
+        if args.scene.is_some() || !args.skills.dirs.is_empty() {
+            return Err(miette!(
+                "--scene and --skills shape the program's schema only, not `{}`'s",
+                format.name
+            ));
+        }
+        print_json(&format.schema())?;
+        return Ok(Outcome::Ok);
+    }
     let (registry, errors) = args.skills.load()?;
     let scene = load_scene(args.scene.as_ref())?;
     let profile = match args.profile {

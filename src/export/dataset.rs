@@ -89,7 +89,7 @@ pub enum ExportError {
 
 /// One camera of a dataset: its name in vlamotor (`front`: the scene camera, `wrist`: the
 /// hand camera) and the size its frames are rendered at.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct CameraSpec {
     /// `front` or `wrist`.
     pub name: String,
@@ -102,7 +102,7 @@ pub struct CameraSpec {
 /// The column (LeRobot), feature (RLDS) or field (JSONL) names a dataset uses for its parts,
 /// so one dataset serves trainers that expect LeRobot's names and those (openpi's LIBERO
 /// configs) that expect others.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct KeyMap {
     /// Proprioception, e.g. `observation.state` or `state`.
@@ -179,7 +179,7 @@ impl KeyMap {
 }
 
 /// What a dataset holds, the same for every episode in it.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct DatasetSpec {
     /// The dataset's name (RLDS shard names, LeRobot's repo id).
     pub name: String,
@@ -233,7 +233,7 @@ impl DatasetSpec {
 }
 
 /// Where an episode came from.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct Provenance {
     /// `original` (a policy's or the expert's own successful episode) or `repaired`.
     pub kind: String,
@@ -348,7 +348,7 @@ pub struct DatasetSummary {
 }
 
 /// Statistics of one feature, per component, as LeRobot's `stats.json` holds them.
-#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct FeatureStats {
     /// Smallest value.
     pub min: Vec<f64>,

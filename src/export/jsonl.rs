@@ -42,7 +42,7 @@ const MAX_IMAGE_BYTES: u64 = 64 << 20;
 const MAX_INFO_BYTES: u64 = 64 << 20;
 
 /// `info.json`.
-#[derive(Debug, Clone, Serialize, Deserialize)]
+#[derive(Debug, Clone, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct JsonlInfo {
     /// [`JSONL_FORMAT`].
@@ -60,7 +60,7 @@ pub struct JsonlInfo {
 }
 
 /// One line of `episodes.jsonl`.
-#[derive(Debug, Clone, Serialize, Deserialize)]
+#[derive(Debug, Clone, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct EpisodeLine {
     /// From 0.

@@ -18,7 +18,7 @@ use crate::robot::{Ik, IkOptions, JointConfig, Pose, Robot};
 use crate::scene::Scene;
 
 /// A tip pose target.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct PoseTarget {
     /// Position, metres, base frame.
@@ -45,7 +45,7 @@ impl PoseTarget {
 }
 
 /// A planning goal: a configuration or a tip pose.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(untagged)]
 pub enum Goal {
     /// Joint positions.
@@ -55,15 +55,28 @@ pub enum Goal {
 }
 
 /// One planning problem.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct PlanProblem {
     /// The scene, inline or as a path relative to the problem file.
+    #[schemars(with = "SceneOrPath")]
     pub scene: serde_json::Value,
     /// Start configuration.
     pub start: Vec<f64>,
     /// Goal.
     pub goal: Goal,
+}
+
+/// What a problem's `scene` may hold, for its JSON Schema only (the field stays a
+/// `serde_json::Value` because a path is resolved against the problem file later).
+#[derive(schemars::JsonSchema)]
+#[serde(untagged)]
+#[allow(dead_code)] // never built: it only describes the field
+enum SceneOrPath {
+    /// The scene itself.
+    Scene(crate::scene::Scene),
+    /// A scene file, relative to the problem file.
+    Path(String),
 }
 
 /// Summary of a benchmark run.

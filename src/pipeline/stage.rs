@@ -22,7 +22,7 @@ pub const STAGE_FILE: &str = "stage.json";
 pub const STAGE_FORMAT: u32 = 1;
 
 /// `WORK/<stage>/stage.json`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct StageRecord {
     /// [`STAGE_FORMAT`].
     pub format: u32,

@@ -9,7 +9,7 @@ use crate::rng::SplitMix64;
 use serde::{Deserialize, Serialize};
 
 /// A rigid jitter of the camera, in the camera's own frame (x right, y down, z forward).
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct CameraPerturbation {
     /// Translation of the optical centre in metres, along the camera's x, y, z.
     pub shift: [f64; 3],

@@ -7,7 +7,7 @@
 use serde::{Deserialize, Serialize};
 
 /// Everything one pipeline run reports, section by section.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct PipelineReport {
     /// The vlamotor version that wrote the report.
     pub vlamotor: String,
@@ -31,7 +31,7 @@ pub struct PipelineReport {
 }
 
 /// One stage of the pipeline.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct StageInfo {
     /// The stage's name (`generate`, `test`, `select`, ...).
     pub name: String,
@@ -39,24 +39,27 @@ pub struct StageInfo {
     pub status: String,
     /// Wall-clock seconds it took (0 for a resumed stage).
     #[serde(deserialize_with = "nan_if_null")]
+    #[schemars(with = "Option<f64>")]
     pub seconds: f64,
     /// One line saying what it produced.
     pub summary: String,
 }
 
 /// A mean and standard deviation over repeated runs.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct Stat {
     /// The mean.
     #[serde(deserialize_with = "nan_if_null")]
+    #[schemars(with = "Option<f64>")]
     pub mean: f64,
     /// The standard deviation (0 for a single run).
     #[serde(deserialize_with = "nan_if_null")]
+    #[schemars(with = "Option<f64>")]
     pub std: f64,
 }
 
 /// How the tests to repair were chosen and how the strategies compare.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct SelectionSection {
     /// Candidate tests in the pool.
     pub pool: usize,
@@ -79,7 +82,7 @@ pub struct SelectionSection {
 }
 
 /// One task's share of the selection.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct TaskSelection {
     /// The task.
     pub task: String,
@@ -92,7 +95,7 @@ pub struct TaskSelection {
 }
 
 /// One strategy's figures at the report's budget.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct StrategyFigures {
     /// The strategy's name.
     pub strategy: String,
@@ -103,7 +106,7 @@ pub struct StrategyFigures {
 }
 
 /// One point of the failure-rate-versus-budget curve.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct CurvePoint {
     /// The strategy's name.
     pub strategy: String,
@@ -114,13 +117,15 @@ pub struct CurvePoint {
 }
 
 /// One sample in the 2-D projection of the latents.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct ProjectedPoint {
     /// First coordinate.
     #[serde(deserialize_with = "nan_if_null")]
+    #[schemars(with = "Option<f64>")]
     pub x: f64,
     /// Second coordinate.
     #[serde(deserialize_with = "nan_if_null")]
+    #[schemars(with = "Option<f64>")]
     pub y: f64,
     /// A training sample (not a candidate).
     pub training: bool,
@@ -131,7 +136,7 @@ pub struct ProjectedPoint {
 }
 
 /// How the selected failures were repaired.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct RepairSection {
     /// The planner that wrote the repair programs.
     pub planner: String,
@@ -158,7 +163,7 @@ pub struct RepairSection {
 }
 
 /// One task's repair counts.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct TaskRepair {
     /// The task.
     pub task: String,
@@ -171,7 +176,7 @@ pub struct TaskRepair {
 }
 
 /// The policy fine-tuned on the repaired data, tested before and after on unseen cases.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct FineTuningSection {
     /// Unseen test cases both policies ran.
     pub unseen_cases: usize,
@@ -190,7 +195,7 @@ pub struct FineTuningSection {
 }
 
 /// One task's result before and after fine-tuning.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct TaskBeforeAfter {
     /// The task.
     pub task: String,
@@ -203,7 +208,7 @@ pub struct TaskBeforeAfter {
 }
 
 /// One repaired failure, shown in full.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct Example {
     /// The test case's id.
     pub id: String,

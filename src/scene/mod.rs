@@ -29,7 +29,7 @@ pub const READY_JOINTS: [f64; 7] = [
 ];
 
 /// A whole scene as read from a `*.scene.json` file.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Scene {
     /// File format version; must be [`SCENE_FORMAT`].
@@ -55,7 +55,7 @@ pub struct Scene {
 }
 
 /// The task of a scene: kind, manipulated object, target and the instruction given to the policy.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct TaskSpec {
     /// Which of the four tasks.
@@ -71,7 +71,7 @@ pub struct TaskSpec {
 }
 
 /// One object of the scene.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct SceneObject {
     /// Unique identifier used by programs (`coke_can`): letters, digits and `_`, not starting with a digit.
@@ -98,7 +98,7 @@ pub struct SceneObject {
 }
 
 /// Object geometry, upright along z in the object frame.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "snake_case", deny_unknown_fields)]
 pub enum Shape {
     /// A cuboid with full extents `size` = [x, y, z].
@@ -160,7 +160,7 @@ impl Shape {
 }
 
 /// Position and heading of an object.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct ObjectPose {
     /// Centre of the bounding box, metres, robot base frame.
@@ -171,7 +171,7 @@ pub struct ObjectPose {
 }
 
 /// The table top: a box whose upper face is the plane `z = top_z`.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Table {
     /// Centre of the top face in x, y.
@@ -200,7 +200,7 @@ impl Default for Table {
 }
 
 /// Where the robot stands and how it starts.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct RobotPlacement {
     /// A URDF path to use instead of the embedded Panda, relative to the scene file's
@@ -225,7 +225,7 @@ impl RobotPlacement {
 }
 
 /// A pinhole camera looking at a point.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Camera {
     /// Eye position, metres.
@@ -244,7 +244,7 @@ pub struct Camera {
 }
 
 /// Global lighting.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Lighting {
     /// Multiplier on the default light intensity (VLATest samples it in [1/20, 20]).

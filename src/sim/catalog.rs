@@ -13,7 +13,7 @@ use crate::scene::{ObjectPose, SceneObject, Shape};
 pub const CATALOG_JSON: &str = include_str!("../../assets/objects.json");
 
 /// One kind of object with its default physical properties.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct CatalogEntry {
     /// Canonical kind name (`can`), the `kind` written into scenes.
@@ -60,7 +60,7 @@ impl CatalogEntry {
 }
 
 /// The whole catalog file.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Catalog {
     /// File format version (1).

@@ -68,7 +68,7 @@ pub fn motor_damping(stiffness: f64) -> f64 {
 /// Fields added after the first state files default when missing, so those files load: the
 /// fingers then sit symmetrically at half the width each and the setpoints follow from the
 /// command (see [`Gripper::setpoints`]).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct Gripper {
     /// Current opening between the pads, metres (the sum of both fingers' positions).
     pub width: f64,

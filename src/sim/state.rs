@@ -13,7 +13,7 @@ use super::gripper::Gripper;
 pub const STATE_FORMAT: u32 = 1;
 
 /// Pose and motion of one object, in the scene frame (metres, radians, seconds).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct ObjectState {
     /// The object's id in the scene.
@@ -32,7 +32,7 @@ pub struct ObjectState {
 }
 
 /// A saved simulation, enough to continue it with `World::from_state`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct SimState {
     /// Format version; must be [`STATE_FORMAT`].

@@ -89,7 +89,7 @@ impl TaskSnapshot {
 }
 
 /// One sub-predicate at one step.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct Predicate {
     /// Stable name (`lifted`, `near_target`…).
     pub name: String,
@@ -115,7 +115,7 @@ impl Predicate {
 }
 
 /// The checker's verdict so far.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct TaskReport {
     /// Which task.
     pub kind: TaskKind,

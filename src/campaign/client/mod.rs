@@ -113,7 +113,9 @@ pub fn with_retries<T>(
 }
 
 /// What the robot's proprioception looks like on the wire.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema,
+)]
 #[serde(rename_all = "kebab-case")]
 pub enum StateLayout {
     /// vlamotor's 8 values: TCP position, TCP rotation vector from the top-down grasp,
@@ -127,7 +129,7 @@ pub enum StateLayout {
 
 /// Which observation key carries what (`--obs-keys libero|droid|FILE.json`). A key left out
 /// is not sent; the wrist camera is rendered only when `wrist_image` is named.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct ObsKeys {
     /// The scene camera's RGB image (uint8, height × width × 3).
