@@ -57,13 +57,16 @@ fn assert_valid_and_mutants_not(
             "{origin}: an unknown field passes `{name}`"
         );
     }
-    // The first required field, given a value of another JSON type.
+    // The first required field (else the first field), given a value of another JSON type.
     let required = schema["required"].as_array().cloned().unwrap_or_default();
-    let field = required
+    let fields = required
         .iter()
         .filter_map(Value::as_str)
+        .chain(object.keys().map(String::as_str));
+    let field = fields
+        .into_iter()
         .find(|f| object.contains_key(*f) && schema["properties"][*f] != json!(true))
-        .unwrap_or_else(|| panic!("`{name}` has no required field to change"));
+        .unwrap_or_else(|| panic!("{origin}: no field of `{name}` to change"));
     let mut bad = value.clone();
     bad[field] = if value[field].is_string() {
         json!(7)
