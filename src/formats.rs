@@ -232,11 +232,15 @@ mod tests {
     }
 
     #[test]
-    fn every_schema_is_an_object_schema_with_a_title() {
-        for format in FORMATS {
+    fn every_derived_schema_is_draft_2020_12_and_names_its_type() {
+        for format in FORMATS.iter().filter(|f| f.name != "program") {
             let schema = format.schema();
-            assert!(schema.is_object(), "{}", format.name);
-            assert!(schema.get("title").is_some(), "{}: no title", format.name);
+            assert_eq!(
+                schema["$schema"], "https://json-schema.org/draft/2020-12/schema",
+                "{}",
+                format.name
+            );
+            assert!(schema["title"].is_string(), "{}: no title", format.name);
         }
     }
 

@@ -27,8 +27,9 @@ fn read_json(path: &Path) -> Value {
     serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
 }
 
-/// `value` (from `origin`) is valid under `v`, and two changed copies are not: one with a
-/// wrong type, and one with an unknown field where the schema closes the object.
+/// `value` (from `origin`) is valid under `v` and read by vlamotor; a copy with a wrong type
+/// is refused by both; a copy with an unknown field is refused by both where the reader
+/// refuses unknown fields, and taken by both where it does not.
 fn assert_valid_and_mutants_not(
     name: &str,
     v: &jsonschema::Validator,
@@ -49,12 +50,26 @@ fn assert_valid_and_mutants_not(
         return;
     };
     let schema = schema_of(name);
-    if schema["additionalProperties"] == json!(false) {
-        let mut bad = value.clone();
-        bad["surely_not_a_field"] = json!(1);
+    if let Some(takes) = reader_takes(name, value) {
         assert!(
-            !v.is_valid(&bad),
-            "{origin}: an unknown field passes `{name}`"
+            takes,
+            "{origin}: vlamotor does not read it back as `{name}`"
+        );
+    }
+    // An unknown field: refused where the schema closes the object, and then by the reader
+    // too; taken by both where it is open.
+    let mut unknown = value.clone();
+    unknown["surely_not_a_field"] = json!(1);
+    let closed = schema["additionalProperties"] == json!(false);
+    assert_eq!(
+        v.is_valid(&unknown),
+        !closed,
+        "{origin}: an unknown field under `{name}`"
+    );
+    if let Some(takes) = reader_takes(name, &unknown) {
+        assert_eq!(
+            takes, !closed,
+            "{origin}: the reader and the `{name}` schema disagree on an unknown field"
         );
     }
     // The first required field (else the first field), given a value of another JSON type.
@@ -77,6 +92,38 @@ fn assert_valid_and_mutants_not(
         !v.is_valid(&bad),
         "{origin}: `{field}` of the wrong type passes `{name}`"
     );
+    assert_ne!(
+        reader_takes(name, &bad),
+        Some(true),
+        "{origin}: the reader takes `{field}` of the wrong type"
+    );
+}
+
+/// Whether vlamotor's own reader of `name` takes `value`, for the formats whose reader the
+/// test can call.
+fn reader_takes(name: &str, value: &Value) -> Option<bool> {
+    use vlamotor::{agent, campaign, pipeline};
+    let text = value.to_string();
+    let of = |v: &Value| v.clone();
+    Some(match name {
+        "scene" => vlamotor::scene::Scene::from_json_str(&text, "t").is_ok(),
+        "record" => campaign::record::RunRecord::from_json_str(&text).is_ok(),
+        "trace" => campaign::trace::EpisodeTrace::from_json_str(&text).is_ok(),
+        "repair" => agent::repair::RepairRecord::from_json_str(&text).is_ok(),
+        "report" => vlamotor::report::from_json(&text).is_ok(),
+        "pool" => serde_json::from_value::<campaign::generate::PoolIndex>(of(value)).is_ok(),
+        "campaign" => serde_json::from_value::<campaign::record::CampaignInfo>(of(value)).is_ok(),
+        "stage" => serde_json::from_value::<pipeline::stage::StageRecord>(of(value)).is_ok(),
+        "weights" => serde_json::from_value::<campaign::learned::Weights>(of(value)).is_ok(),
+        "dataset-meta" => {
+            serde_json::from_value::<campaign::learned::DatasetMeta>(of(value)).is_ok()
+        }
+        "dataset-spec" => {
+            serde_json::from_value::<vlamotor::export::dataset::DatasetSpec>(of(value)).is_ok()
+        }
+        "catalog" => serde_json::from_value::<vlamotor::sim::catalog::Catalog>(of(value)).is_ok(),
+        _ => return None,
+    })
 }
 
 /// The schemas, fetched once per name.
@@ -343,6 +390,28 @@ fn every_file_a_small_pipeline_writes_matches_its_schema() {
         );
     }
     assert_eq!(seen["stage"], 12, "one stage.json per stage");
+
+    // Unknown fields deep inside a trace, where its reader refuses them too.
+    let trace_path = files
+        .iter()
+        .find(|p| p.to_string_lossy().ends_with(".episode.json"))
+        .unwrap();
+    let trace = read_json(trace_path);
+    let v = &validators["trace"];
+    for pointer in [
+        "/frames/0",
+        "/start_state",
+        "/final_state/objects/0",
+        "/scene/objects/0/pose",
+    ] {
+        let mut bad = trace.clone();
+        bad.pointer_mut(pointer).unwrap()["surely_not_a_field"] = json!(1);
+        assert!(
+            !v.is_valid(&bad),
+            "an unknown field at {pointer} passes `trace`"
+        );
+        assert_eq!(reader_takes("trace", &bad), Some(false), "{pointer}");
+    }
 
     // A JSONL export of the repairs: its info, episode lines and statistics.
     let jsonl = dir.path().join("jsonl");

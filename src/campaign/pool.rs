@@ -58,7 +58,9 @@ pub enum PoolError {
     #[error("`{path}`: {problem}")]
     #[diagnostic(
         code(pool::index),
-        help("regenerate the pool with `vlamotor generate`")
+        help(
+            "regenerate the pool with `vlamotor generate`; `vlamotor schema --of pool` is the index's format"
+        )
     )]
     BadIndex {
         /// The index file.

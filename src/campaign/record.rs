@@ -276,7 +276,9 @@ pub enum RunFolderError {
     #[error("{path}: not a run record: {message}")]
     #[diagnostic(
         code(campaign::bad_record),
-        help("run the campaign again with `vlamotor test`, or remove the file")
+        help(
+            "run the campaign again with `vlamotor test`, or remove the file (`vlamotor schema --of record` is the format)"
+        )
     )]
     BadRecord {
         /// The file.

@@ -41,7 +41,7 @@ pub enum SceneError {
     #[diagnostic(
         code(scene::parse),
         help(
-            "compare with the example scenes under examples/ (README: Generate test scenes), or make one with `vlamotor generate`"
+            "docs/scene-format.md describes every field and `vlamotor schema --of scene` prints the schema; examples/ has scenes and `vlamotor generate` makes them"
         )
     )]
     Parse {
