@@ -74,7 +74,7 @@ pub struct PlanProblem {
 #[allow(dead_code)] // never built: it only describes the field
 enum SceneOrPath {
     /// The scene itself.
-    Scene(crate::scene::Scene),
+    Scene(Box<crate::scene::Scene>),
     /// A scene file, relative to the problem file.
     Path(String),
 }
