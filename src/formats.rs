@@ -134,6 +134,18 @@ pub const FORMATS: &[Format] = &[
         schema: read::<crate::campaign::trace::EpisodeTrace>,
     },
     Format {
+        name: "selected",
+        files: "WORK/selection/selected.json (`pipeline`)",
+        summary: "The tests the pipeline's selection picked for repair, with their uncertainty.",
+        schema: written::<crate::pipeline::SelectedFile>,
+    },
+    Format {
+        name: "evaluation",
+        files: "WORK/selection/evaluation.json (`pipeline`)",
+        summary: "Selection strategies compared at the budget and along the budget curve.",
+        schema: written::<crate::pipeline::EvaluationFile>,
+    },
+    Format {
         name: "repair",
         files: "REPAIRS/<id>.repair.json (`repair`)",
         summary: "What the repair of one failed case kept: abstraction, attempts, program, demos.",

@@ -172,6 +172,8 @@ fn format_of(path: &Path) -> Option<&'static str> {
         "meta.json" => "dataset-meta",
         "vlamotor.json" => "dataset-spec",
         "report.json" => "report",
+        "selected.json" => "selected",
+        "evaluation.json" => "evaluation",
         _ => return None,
     })
 }
@@ -383,6 +385,8 @@ fn every_file_a_small_pipeline_writes_matches_its_schema() {
         "dataset-meta",
         "dataset-spec",
         "report",
+        "selected",
+        "evaluation",
     ] {
         assert!(
             seen.contains_key(name),

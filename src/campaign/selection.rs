@@ -273,7 +273,7 @@ impl RunInputs {
 }
 
 /// Mean and (population) standard deviation over repeats.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct Stat {
     /// The mean.
     pub mean: f64,
@@ -295,7 +295,7 @@ impl Stat {
 }
 
 /// One strategy's figures over the repeats.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct StrategyScore {
     /// The strategy.
     pub strategy: Strategy,
@@ -308,7 +308,7 @@ pub struct StrategyScore {
 }
 
 /// Every strategy at one budget, scored by the pool's outcomes.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct Evaluation {
     /// Candidates.
     pub pool: usize,

@@ -31,7 +31,9 @@ use crate::campaign::pool::{
     CaseDone, Pool, PoolError, PoolRunOptions, Shard, run_pool, write_pool,
 };
 use crate::campaign::record::{RunFolderError, read_run_folder};
-use crate::campaign::selection::{EvaluationRequest, RunInputs, SelectionError, evaluate};
+use crate::campaign::selection::{
+    Evaluation, EvaluationRequest, RunInputs, SelectionError, evaluate,
+};
 use crate::campaign::{GenerateRequest, Profile};
 use crate::export::convert::builtin_spec;
 use crate::export::dataset::{ExportError, KeyMap};
@@ -461,6 +463,52 @@ pub const CURVE_PERCENTS: [f64; 5] = [5.0, 10.0, 20.0, 30.0, 50.0];
 /// Strategies the report compares.
 pub const COMPARED: [Strategy; 3] = [Strategy::Vlamotor, Strategy::Uncertainty, Strategy::Random];
 
+/// [`SELECTED_FILE`]: the tests the selection stage picked for repair.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, schemars::JsonSchema)]
+pub struct SelectedFile {
+    /// The strategy that picked them.
+    pub strategy: Strategy,
+    /// The budget of each task, as given (`50%`, `10`).
+    pub budget_per_task: String,
+    /// Every pick, tasks in order.
+    pub selected: Vec<SelectedCase>,
+    /// What each task's selection holds.
+    pub per_task: Vec<TaskPicks>,
+}
+
+/// One picked test of [`SelectedFile`].
+#[derive(Debug, Clone, PartialEq, serde::Serialize, schemars::JsonSchema)]
+pub struct SelectedCase {
+    /// The case id.
+    pub id: String,
+    /// Its task.
+    pub task: TaskKind,
+    /// Its uncertainty U, the score it was picked by.
+    pub uncertainty: f64,
+}
+
+/// One task's share of [`SelectedFile`].
+#[derive(Debug, Clone, PartialEq, serde::Serialize, schemars::JsonSchema)]
+pub struct TaskPicks {
+    /// The task.
+    pub task: TaskKind,
+    /// Its cases in the pool.
+    pub candidates: usize,
+    /// How many were picked.
+    pub selected: usize,
+    /// How many of those failed in the runs.
+    pub failed: usize,
+}
+
+/// [`EVALUATION_FILE`]: the strategies compared at the budget and along the budget curve.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, schemars::JsonSchema)]
+pub struct EvaluationFile {
+    /// At the number of tests the selection picked.
+    pub at_budget: Evaluation,
+    /// At each of [`CURVE_PERCENTS`] the pool allows.
+    pub curve: Vec<Evaluation>,
+}
+
 /// Select `budget` tests per task with the paper's strategy, and compare strategies over
 /// the pool; writes [`SELECTED_FILE`] and [`EVALUATION_FILE`]. The summary line.
 fn selection_stage(
@@ -505,22 +553,28 @@ fn selection_stage(
             .iter()
             .filter(|p| !inputs.records[rows[p.index]].success_final)
             .count();
-        per_task.push(json!({"task": task.as_str(), "candidates": rows.len(),
-                             "selected": ids.len(), "failed": failed}));
-        selected.extend(picks.picks.iter().map(|p| {
-            json!({"id": inputs.records[rows[p.index]].id, "task": task.as_str(),
-                   "uncertainty": p.uncertainty})
+        per_task.push(TaskPicks {
+            task,
+            candidates: rows.len(),
+            selected: ids.len(),
+            failed,
+        });
+        selected.extend(picks.picks.iter().map(|p| SelectedCase {
+            id: inputs.records[rows[p.index]].id.clone(),
+            task,
+            uncertainty: p.uncertainty,
         }));
     }
     let picked = selected.len();
-    let failed: usize = per_task
-        .iter()
-        .filter_map(|t| t["failed"].as_u64())
-        .sum::<u64>() as usize;
+    let failed: usize = per_task.iter().map(|t| t.failed).sum();
     write_json(
         &out.join(SELECTED_FILE),
-        &json!({"strategy": Strategy::Vlamotor, "budget_per_task": budget.to_string(),
-                "selected": selected, "per_task": per_task}),
+        &SelectedFile {
+            strategy: Strategy::Vlamotor,
+            budget_per_task: budget.to_string(),
+            selected,
+            per_task,
+        },
     )?;
     let compare = |budget: Budget| {
         evaluate(
@@ -546,7 +600,7 @@ fn selection_stage(
     }
     write_json(
         &out.join(EVALUATION_FILE),
-        &json!({"at_budget": at_budget, "curve": curve}),
+        &EvaluationFile { at_budget, curve },
     )?;
     Ok(format!(
         "{picked} tests selected ({} per task), {failed} of them failed",
@@ -555,7 +609,7 @@ fn selection_stage(
 }
 
 /// Write `value` as pretty JSON, atomically.
-fn write_json(path: &Path, value: &serde_json::Value) -> Result<(), PipelineError> {
+fn write_json<T: serde::Serialize>(path: &Path, value: &T) -> Result<(), PipelineError> {
     let text = serde_json::to_string_pretty(value).map_err(|e| FileError::Io {
         action: "serialise",
         path: path.to_path_buf(),

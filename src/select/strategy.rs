@@ -18,7 +18,9 @@ use super::{datis, diversity};
 use crate::rng::SplitMix64;
 
 /// How β tests are chosen from the pool.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, serde::Deserialize)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Serialize, serde::Deserialize, schemars::JsonSchema,
+)]
 #[serde(rename_all = "lowercase")]
 pub enum Strategy {
     /// Algorithm 1: top-β by U, redundancy refinement within it, fill by U.
