@@ -108,6 +108,7 @@ fn reader_takes(name: &str, value: &Value) -> Option<bool> {
     Some(match name {
         "scene" => vlamotor::scene::Scene::from_json_str(&text, "t").is_ok(),
         "record" => campaign::record::RunRecord::from_json_str(&text).is_ok(),
+        "error-record" => campaign::record::ErrorRecord::from_json_str(&text).is_ok(),
         "trace" => campaign::trace::EpisodeTrace::from_json_str(&text).is_ok(),
         "repair" => agent::repair::RepairRecord::from_json_str(&text).is_ok(),
         "report" => vlamotor::report::from_json(&text).is_ok(),
@@ -452,4 +453,44 @@ fn every_file_a_small_pipeline_writes_matches_its_schema() {
             &line,
         );
     }
+}
+
+#[test]
+fn a_case_a_policy_server_could_not_serve_leaves_an_error_record_of_its_schema() {
+    let dir = tempfile::tempdir().unwrap();
+    let pool = dir.path().join("pool");
+    let runs = dir.path().join("runs");
+    let out = vlamotor(&[
+        "generate",
+        "--task",
+        "pick_up",
+        "--count",
+        "1",
+        "--seed",
+        "3",
+        "-o",
+        pool.to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "{}", cli_support::stderr(&out));
+    // Nothing listens on the discard port: the case errors at once.
+    let out = vlamotor(&[
+        "test",
+        pool.to_str().unwrap(),
+        "--policy",
+        "openvla+http://127.0.0.1:9/act",
+        "-o",
+        runs.to_str().unwrap(),
+    ]);
+    assert!(out.status.code().is_some(), "{}", cli_support::stderr(&out));
+    let path = runs.join("pick_up_00000.error.json");
+    assert!(path.is_file(), "{}", cli_support::stderr(&out));
+    let v = validator("error-record");
+    assert_valid_and_mutants_not("error-record", &v, "the error record", &read_json(&path));
+    let v = validator("campaign");
+    assert_valid_and_mutants_not(
+        "campaign",
+        &v,
+        "campaign.json",
+        &read_json(&runs.join("campaign.json")),
+    );
 }
