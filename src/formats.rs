@@ -146,6 +146,12 @@ pub const FORMATS: &[Format] = &[
         schema: written::<crate::pipeline::EvaluationFile>,
     },
     Format {
+        name: "state",
+        files: "a saved simulation (`run --save-state`; read by `--state`, `--from-state`)",
+        summary: "The simulator's state: time, arm joints, gripper, every object's pose and motion.",
+        schema: read::<crate::sim::SimState>,
+    },
+    Format {
         name: "repair",
         files: "REPAIRS/<id>.repair.json (`repair`)",
         summary: "What the repair of one failed case kept: abstraction, attempts, program, demos.",

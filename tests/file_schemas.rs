@@ -110,6 +110,7 @@ fn reader_takes(name: &str, value: &Value) -> Option<bool> {
         "record" => campaign::record::RunRecord::from_json_str(&text).is_ok(),
         "error-record" => campaign::record::ErrorRecord::from_json_str(&text).is_ok(),
         "trace" => campaign::trace::EpisodeTrace::from_json_str(&text).is_ok(),
+        "state" => vlamotor::sim::SimState::from_json_str(&text).is_ok(),
         "repair" => agent::repair::RepairRecord::from_json_str(&text).is_ok(),
         "report" => vlamotor::report::from_json(&text).is_ok(),
         "pool" => serde_json::from_value::<campaign::generate::PoolIndex>(of(value)).is_ok(),
@@ -417,6 +418,9 @@ fn every_file_a_small_pipeline_writes_matches_its_schema() {
         );
         assert_eq!(reader_takes("trace", &bad), Some(false), "{pointer}");
     }
+    // A trace's final state is what `run --save-state` writes.
+    let v = validator("state");
+    assert_valid_and_mutants_not("state", &v, "a final state", &trace["final_state"]);
 
     // A JSONL export of the repairs: its info, episode lines and statistics.
     let jsonl = dir.path().join("jsonl");
