@@ -50,7 +50,28 @@ fn derived<T: JsonSchema>(contract: Contract) -> Value {
     };
     let schema = SchemaGenerator::new(settings).into_root_schema_for::<T>();
     // A derived schema is plain JSON; turning it into a `Value` cannot fail.
-    serde_json::to_value(schema).unwrap_or(Value::Null)
+    let mut schema = serde_json::to_value(schema).unwrap_or(Value::Null);
+    plain_descriptions(&mut schema);
+    schema
+}
+
+/// Descriptions come from doc comments: their intra-doc links (``[`Scene`]``) mean nothing
+/// to a schema's reader, so they keep only the code span.
+fn plain_descriptions(value: &mut Value) {
+    match value {
+        Value::Object(map) => {
+            for (key, v) in map.iter_mut() {
+                match v {
+                    Value::String(text) if key == "description" => {
+                        *text = text.replace("[`", "`").replace("`]", "`");
+                    }
+                    _ => plain_descriptions(v),
+                }
+            }
+        }
+        Value::Array(items) => items.iter_mut().for_each(plain_descriptions),
+        _ => {}
+    }
 }
 
 fn read<T: JsonSchema>() -> Value {
@@ -291,6 +312,18 @@ mod tests {
                 }
             }
             _ => {}
+        }
+    }
+
+    #[test]
+    fn descriptions_have_no_rustdoc_links() {
+        for format in FORMATS {
+            let text = format.schema().to_string();
+            assert!(
+                !text.contains("[`"),
+                "{}: a description keeps an intra-doc link",
+                format.name
+            );
         }
     }
 }

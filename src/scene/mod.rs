@@ -33,6 +33,7 @@ pub const READY_JOINTS: [f64; 7] = [
 #[serde(deny_unknown_fields)]
 pub struct Scene {
     /// File format version; must be [`SCENE_FORMAT`].
+    #[schemars(extend("const" = SCENE_FORMAT))]
     pub format: u32,
     /// What the robot is asked to do; optional so obstacle-only scenes can be planned in.
     #[serde(default, skip_serializing_if = "Option::is_none")]

@@ -36,6 +36,7 @@ pub struct ObjectState {
 #[serde(deny_unknown_fields)]
 pub struct SimState {
     /// Format version; must be [`STATE_FORMAT`].
+    #[schemars(extend("const" = STATE_FORMAT))]
     pub format: u32,
     /// Simulated time, seconds.
     pub time: f64,
