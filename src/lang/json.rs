@@ -157,10 +157,13 @@ fn read_task(value: &Json, diagnostics: &mut Vec<Diagnostic>) -> Option<TaskHead
     let mut field = |name: &str, required: bool| -> Option<Ident> {
         let at = format!("/task/{name}");
         match map.get(name) {
-            Some(Json::String(s)) => Some(Ident {
-                name: s.clone(),
-                location: Some(Location::Pointer(at)),
-            }),
+            Some(Json::String(s)) => {
+                check_name(s, "a name", &at, diagnostics);
+                Some(Ident {
+                    name: s.clone(),
+                    location: Some(Location::Pointer(at)),
+                })
+            }
             None | Some(Json::Null) if !required => None,
             None => {
                 diagnostics.push(
@@ -218,10 +221,14 @@ fn read_step(value: &Json, at: &str, diagnostics: &mut Vec<Diagnostic>) -> Optio
         return None;
     };
     let skill = match map.get("skill") {
-        Some(Json::String(s)) => Ident {
-            name: s.clone(),
-            location: Some(Location::Pointer(format!("{at}/skill"))),
-        },
+        Some(Json::String(s)) => {
+            let pointer = format!("{at}/skill");
+            check_name(s, "a skill", &pointer, diagnostics);
+            Ident {
+                name: s.clone(),
+                location: Some(Location::Pointer(pointer)),
+            }
+        }
         Some(other) => {
             diagnostics.push(
                 Diagnostic::new(Code::Schema, "`skill` must be a string")
@@ -257,6 +264,7 @@ fn read_step(value: &Json, at: &str, diagnostics: &mut Vec<Diagnostic>) -> Optio
         Some(Json::Object(arguments)) => {
             for (name, value) in arguments {
                 let pointer = format!("{at}/arguments/{}", pointer_token(name));
+                check_name(name, "a parameter", &pointer, diagnostics);
                 match read_value(value) {
                     Some(kind) => args.push(Arg {
                         name: Some(Ident {
@@ -320,6 +328,22 @@ fn read_step(value: &Json, at: &str, diagnostics: &mut Vec<Diagnostic>) -> Optio
         trailing_comment,
         number,
     })
+}
+
+/// Names of skills, parameters, task kinds and objects are identifiers in both forms: one
+/// that is not (`"0uccess"`, `"red cube"`) could not be written as DSL, so it is an error
+/// here, while the checker still says which skill or object was probably meant.
+fn check_name(name: &str, what: &str, pointer: &str, diagnostics: &mut Vec<Diagnostic>) {
+    if !crate::scene::is_identifier(name) {
+        diagnostics.push(
+            Diagnostic::new(
+                Code::Schema,
+                format!("`{name}` is not {what} name: names are letters, digits and `_`, not starting with a digit"),
+            )
+            .at(Location::Pointer(pointer.to_string()))
+            .expected("a name such as `coke_can`"),
+        );
+    }
 }
 
 /// A JSON scalar as a literal; `None` for arrays and objects.
