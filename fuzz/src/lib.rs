@@ -37,11 +37,14 @@ pub fn scene(data: &[u8]) {
     }
 }
 
-/// A `.skill` declaration file, parsed alone and then loaded beside the built-ins (where
-/// it may override one).
+/// A `.skill` declaration file, parsed alone and, when it parses, loaded beside the
+/// built-ins (where it may override one). Loading re-reads every built-in declaration, so
+/// it is kept for the inputs that get that far.
 pub fn skill_file(data: &[u8]) {
     let Some(text) = text(data) else { return };
-    let _ = vlamotor::lang::decl::parse_skill_file(text);
+    if vlamotor::lang::decl::parse_skill_file(text).is_err() {
+        return;
+    }
     let (registry, _reports) = Registry::from_sources(vec![SkillSource {
         origin: "fuzz.skill".to_string(),
         text: text.to_string(),
