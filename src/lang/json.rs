@@ -377,11 +377,7 @@ fn parse_quantity(t: &str) -> Option<Quantity> {
     if number.is_empty() || !unit.chars().all(|c| c.is_ascii_alphabetic()) {
         return None;
     }
-    // Only a plain decimal number: "1e" must not look like a quantity.
-    if !number
-        .chars()
-        .all(|c| c.is_ascii_digit() || matches!(c, '.' | '-' | '+'))
-    {
+    if !super::units::is_plain_decimal(number) {
         return None;
     }
     let value: f64 = number.parse().ok()?;

@@ -16,7 +16,7 @@ use serde_json::{Map, Value as Json, json};
 
 use super::ast::{Arg, Form, Program, Step, Value, ValueKind};
 use super::parser::escape;
-use super::units::{Dimension, Unit, format_number, format_si};
+use super::units::{Dimension, Unit, format_number, format_si, is_plain_decimal};
 
 /// What the printer needs to know about one parameter.
 #[derive(Debug, Clone, PartialEq)]
@@ -326,11 +326,7 @@ fn value_to_json(
         ValueKind::Quantity(q) => match Unit::from_symbol(&q.unit) {
             Some(u) if Some(u.dimension()) == dimension => json_number(u.to_si(q.value)),
             Some(u) => {
-                let plain = q
-                    .number_text
-                    .chars()
-                    .all(|c| c.is_ascii_digit() || matches!(c, '.' | '-' | '+'));
-                let number = if plain {
+                let number = if is_plain_decimal(&q.number_text) {
                     q.number_text.clone()
                 } else {
                     format_number(q.value)

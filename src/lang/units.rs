@@ -127,6 +127,15 @@ impl fmt::Display for Unit {
     }
 }
 
+/// Whether `text` is a plain decimal number (`6`, `-1.5`, `+0.25`): no exponent, so a
+/// quantity written as text (`"6 cm"`) cannot be mistaken for one (`"1e"` is not `1 e`).
+pub fn is_plain_decimal(text: &str) -> bool {
+    !text.is_empty()
+        && text
+            .chars()
+            .all(|c| c.is_ascii_digit() || matches!(c, '.' | '-' | '+'))
+}
+
 /// Format a number with at most 9 decimals and no trailing zeros (`0.06`, `6`, `-1.5`).
 pub fn format_number(value: f64) -> String {
     if value == 0.0 {
