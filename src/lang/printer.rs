@@ -186,15 +186,21 @@ pub fn step_to_dsl(step: &Step, form: Form, sigs: &dyn Signatures) -> String {
 }
 
 /// Match arguments to parameters in declared order; `None` if they do not fit cleanly
-/// (unknown names, duplicates, too many), in which case the step prints as written.
+/// (unknown names, duplicates, too many, a positional argument after a named one), in
+/// which case the step prints as written.
 fn order_args<'a>(
     step: &'a Step,
     params: &'a [ParamSig],
 ) -> Option<Vec<(&'a ParamSig, &'a Arg, bool)>> {
     let mut slots: Vec<Option<&Arg>> = vec![None; params.len()];
     let mut next_positional = 0;
+    let mut named_seen = false;
     for arg in &step.args {
+        named_seen |= arg.name.is_some();
         let index = match &arg.name {
+            // Which parameter it was meant for is the checker's question; naming one here
+            // would answer it.
+            None if named_seen => return None,
             None => {
                 let i = next_positional;
                 next_positional += 1;
@@ -448,5 +454,11 @@ mod tests {
                 name: "width".into()
             })
         );
+    }
+
+    #[test]
+    fn a_positional_argument_after_a_named_one_prints_as_written() {
+        let p = parse_program("place_with_offset(plate, dy: -1, cm)\n").program;
+        assert_eq!(to_dsl(&p, &Sigs), "place_with_offset(plate, dy: -1, cm)\n");
     }
 }
