@@ -1,44 +1,17 @@
 //! The language commands run as a user runs them: the built binary, real files, exit codes.
 
 use std::path::PathBuf;
-use std::process::{Command, Output, Stdio};
+use std::process::Output;
 
-fn vlamotor(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_vlamotor"))
-        .args(args)
-        .env("NO_COLOR", "1")
-        .output()
-        .expect("run vlamotor")
-}
-
-fn vlamotor_stdin(args: &[&str], input: &str) -> Output {
-    use std::io::Write;
-    let mut child = Command::new(env!("CARGO_BIN_EXE_vlamotor"))
-        .args(args)
-        .env("NO_COLOR", "1")
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("spawn vlamotor");
-    child
-        .stdin
-        .take()
-        .unwrap()
-        .write_all(input.as_bytes())
-        .unwrap();
-    child.wait_with_output().unwrap()
-}
+mod cli_support;
+use cli_support::{vlamotor, vlamotor_stdin};
 
 fn stdout(o: &Output) -> String {
     String::from_utf8_lossy(&o.stdout).into_owned()
 }
 
 fn temp_dir(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("vlamotor-cli-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
+    cli_support::temp_dir("cli", name)
 }
 
 #[test]
@@ -111,7 +84,7 @@ fn vlm_check_reads_stdin_and_prompts() {
     let answer = "Here you go:\n```json\n{\"steps\": [{\"step\": 1, \"skill\": \"retry_grasp\", \"arguments\": {\"object\": \"red_cube\"}},]}\n```";
     let o = vlamotor_stdin(
         &["vlm-check", "--task", "pick_up", "--format", "json"],
-        answer,
+        answer.as_bytes(),
     );
     assert_eq!(o.status.code(), Some(0), "{}", stdout(&o));
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
@@ -124,9 +97,12 @@ fn vlm_check_reads_stdin_and_prompts() {
             .iter()
             .all(|d| d["code"] == "lenient-fix" && d["severity"] == "warning")
     );
-    let o = vlamotor_stdin(&["vlm-check", "--strict", "--format", "json"], answer);
+    let o = vlamotor_stdin(
+        &["vlm-check", "--strict", "--format", "json"],
+        answer.as_bytes(),
+    );
     assert_eq!(o.status.code(), Some(1));
-    let o = vlamotor_stdin(&["vlm-check", "--format", "prompt"], "release_object()\n");
+    let o = vlamotor_stdin(&["vlm-check", "--format", "prompt"], b"release_object()\n");
     assert_eq!(o.status.code(), Some(1));
     let text = stdout(&o);
     assert!(text.starts_with("The program has 1 error"), "{text}");
