@@ -161,6 +161,18 @@ pub const FORMATS: &[Format] = &[
         schema: written::<crate::pipeline::SelectedFile>,
     },
     Format {
+        name: "selection",
+        files: "the file `select --output FILE` writes",
+        summary: "The tests `select` picked, how, from which inputs, and how long it took.",
+        schema: written::<crate::select::SelectionReport>,
+    },
+    Format {
+        name: "ids",
+        files: "a file given to `repair --ids` (a list, or `select`'s output or `selected.json`)",
+        summary: "Which cases to repair: a JSON list of case ids, or a document with a `selected` list.",
+        schema: read::<crate::agent::folder::IdsFile>,
+    },
+    Format {
         name: "evaluation",
         files: "WORK/selection/evaluation.json (`pipeline`)",
         summary: "Selection strategies compared at the budget and along the budget curve.",

@@ -124,6 +124,7 @@ fn reader_takes(name: &str, value: &Value) -> Option<bool> {
             serde_json::from_value::<vlamotor::export::dataset::DatasetSpec>(of(value)).is_ok()
         }
         "catalog" => serde_json::from_value::<vlamotor::sim::catalog::Catalog>(of(value)).is_ok(),
+        "ids" => agent::folder::IdsFile::from_json_str(&text).is_ok(),
         _ => return None,
     })
 }
@@ -421,6 +422,63 @@ fn every_file_a_small_pipeline_writes_matches_its_schema() {
     // A trace's final state is what `run --save-state` writes.
     let v = validator("state");
     assert_valid_and_mutants_not("state", &v, "a final state", &trace["final_state"]);
+
+    // What `select --output` writes is a `selection`, and both it and the pipeline's own
+    // `selected.json` are ids files that `repair --ids` takes.
+    let selection_path = dir.path().join("selection.json");
+    let out = vlamotor(&[
+        "select",
+        work.join("runs").to_str().unwrap(),
+        "--train",
+        work.join("policy").join("dataset").to_str().unwrap(),
+        "--budget",
+        "2",
+        "--output",
+        selection_path.to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "{}", cli_support::stderr(&out));
+    let selection = read_json(&selection_path);
+    assert_valid_and_mutants_not(
+        "selection",
+        &validator("selection"),
+        "select --output",
+        &selection,
+    );
+    let ids = validator("ids");
+    let selected = read_json(&work.join("selection").join("selected.json"));
+    for (origin, value) in [
+        ("select --output", &selection),
+        ("selected.json", &selected),
+    ] {
+        assert!(ids.is_valid(value), "{origin} is not an `ids` file");
+        assert_eq!(reader_takes("ids", value), Some(true), "{origin}");
+    }
+    let first_id = selection["selected"][0]["id"].clone();
+    for good in [json!([first_id]), json!([{"id": first_id}]), json!([])] {
+        assert!(ids.is_valid(&good), "{good}");
+        assert_eq!(reader_takes("ids", &good), Some(true), "{good}");
+    }
+    for bad in [json!({}), json!("a"), json!([1]), json!({"selected": "a"})] {
+        assert!(!ids.is_valid(&bad), "{bad} passes `ids`");
+        assert_eq!(reader_takes("ids", &bad), Some(false), "{bad}");
+    }
+    let out = vlamotor(&[
+        "repair",
+        work.join("runs").to_str().unwrap(),
+        "--ids",
+        selection_path.to_str().unwrap(),
+        "--planner",
+        "builtin",
+        "-o",
+        dir.path().join("repairs").to_str().unwrap(),
+        "--format",
+        "json",
+    ]);
+    assert!(
+        matches!(out.status.code(), Some(0 | 1)),
+        "repair --ids on select's output: {}",
+        cli_support::stderr(&out)
+    );
 
     // A JSONL export of the repairs: its info, episode lines and statistics.
     let jsonl = dir.path().join("jsonl");

@@ -90,36 +90,63 @@ pub enum FolderError {
     Repair(#[from] RepairError),
 }
 
-/// The ids in an ids file: a JSON list of strings, or `vlamotor select`'s output
-/// (`{"selected": [{"id": …}, …]}`).
-pub fn read_ids(path: &Path) -> Result<Vec<String>, FolderError> {
-    let bad = |problem: String| FolderError::BadIds {
-        path: path.to_path_buf(),
-        problem,
-    };
-    let text = fsio::read_text(path, MAX_IDS_BYTES)?;
-    let value: serde_json::Value =
-        serde_json::from_str(&text).map_err(|e| bad(format!("not JSON: {e}")))?;
-    let list = match &value {
-        serde_json::Value::Array(items) => items.clone(),
-        serde_json::Value::Object(o) => match o.get("selected") {
-            Some(serde_json::Value::Array(items)) => items.clone(),
-            _ => Vec::new(),
-        },
-        _ => Vec::new(),
-    };
-    let ids: Option<Vec<String>> = list
-        .iter()
-        .map(|v| match v {
-            serde_json::Value::String(s) => Some(s.clone()),
-            serde_json::Value::Object(o) => o.get("id")?.as_str().map(str::to_string),
-            _ => None,
-        })
-        .collect();
-    match ids {
-        Some(ids) if !ids.is_empty() || list.is_empty() => Ok(ids),
-        _ => Err(bad("no list of case ids".into())),
+/// An ids file, as `repair --ids` reads it: a JSON list of case ids (strings, or objects with
+/// an `id`), or a document with a `selected` list of such entries — what `vlamotor select
+/// --output` and the pipeline's `selected.json` write. Other fields are ignored.
+#[derive(Debug, Clone, PartialEq, serde::Deserialize, schemars::JsonSchema)]
+#[serde(untagged)]
+pub enum IdsFile {
+    /// A plain list.
+    List(Vec<IdEntry>),
+    /// A selection: its `selected` list.
+    Selection {
+        /// The selected cases.
+        selected: Vec<IdEntry>,
+    },
+}
+
+/// One case of an [`IdsFile`].
+#[derive(Debug, Clone, PartialEq, serde::Deserialize, schemars::JsonSchema)]
+#[serde(untagged)]
+pub enum IdEntry {
+    /// The id itself.
+    Id(String),
+    /// An object naming the case in its `id` field (a pick of `select`).
+    Pick {
+        /// The case id.
+        id: String,
+    },
+}
+
+impl IdsFile {
+    /// Parse an ids file's text; the error says what is wrong in a sentence.
+    pub fn from_json_str(text: &str) -> Result<IdsFile, String> {
+        let value: serde_json::Value =
+            serde_json::from_str(text).map_err(|e| format!("not JSON: {e}"))?;
+        serde_json::from_value(value).map_err(|_| "no list of case ids".to_string())
     }
+
+    /// The ids, in the file's order.
+    pub fn into_ids(self) -> Vec<String> {
+        let (IdsFile::List(entries) | IdsFile::Selection { selected: entries }) = self;
+        entries
+            .into_iter()
+            .map(|e| match e {
+                IdEntry::Id(id) | IdEntry::Pick { id } => id,
+            })
+            .collect()
+    }
+}
+
+/// The ids of an ids file ([`IdsFile`]).
+pub fn read_ids(path: &Path) -> Result<Vec<String>, FolderError> {
+    let text = fsio::read_text(path, MAX_IDS_BYTES)?;
+    IdsFile::from_json_str(&text)
+        .map(IdsFile::into_ids)
+        .map_err(|problem| FolderError::BadIds {
+            path: path.to_path_buf(),
+            problem,
+        })
 }
 
 /// A case's episode trace, read from beside its record in `runs`.
@@ -262,4 +289,41 @@ pub fn repair_failures(
         records,
         resumed,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn ids(text: &str) -> Result<Vec<String>, String> {
+        IdsFile::from_json_str(text).map(IdsFile::into_ids)
+    }
+
+    #[test]
+    fn an_ids_file_is_a_list_or_a_selection() {
+        assert_eq!(ids(r#"["a", "b"]"#).unwrap(), ["a", "b"]);
+        assert_eq!(
+            ids(r#"[{"id": "a", "index": 3}, "b"]"#).unwrap(),
+            ["a", "b"]
+        );
+        let selection = r#"{"selected": [{"id": "c", "uncertainty": 1.0}], "budget": 1}"#;
+        assert_eq!(ids(selection).unwrap(), ["c"]);
+        assert_eq!(ids("[]").unwrap(), Vec::<String>::new());
+    }
+
+    #[test]
+    fn anything_else_is_refused_not_read_as_no_ids() {
+        for text in [
+            r#"{}"#,
+            r#""a""#,
+            "3",
+            r#"{"selected": 3}"#,
+            r#"[1]"#,
+            r#"[{"name": "a"}]"#,
+        ] {
+            let err = ids(text).unwrap_err();
+            assert_eq!(err, "no list of case ids", "{text}");
+        }
+        assert!(ids("[").unwrap_err().starts_with("not JSON"));
+    }
 }

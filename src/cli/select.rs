@@ -14,13 +14,12 @@ use std::time::{Duration, Instant};
 
 use clap::{Args, ValueEnum};
 use miette::{IntoDiagnostic, Result};
-use serde::Serialize;
 
 use vlamotor::campaign::selection::{EvaluationRequest, RunInputs, evaluate};
 use vlamotor::fsio;
 use vlamotor::select::{
-    self, Actions, ArrayFile, Budget, Effective, Params, Pick, RefineStrength, Request,
-    SelectError, Selection, Stage, Strategy,
+    self, ActionKind, Actions, ArrayFile, Budget, Params, RefineStrength, ReportContext,
+    ReportInputs, Request, SelectError, SelectionReport, Strategy,
 };
 
 use super::Format;
@@ -244,18 +243,21 @@ pub fn run(args: SelectArgs) -> Result<Outcome> {
     let selection = select::select(&train, &candidates, &request)?;
     let [train_features, train_actions, candidates, predictions] =
         paths.map(|p| p.display().to_string());
-    let inputs = Inputs {
+    let inputs = ReportInputs {
         train_features,
         train_actions,
         candidates,
         predictions,
     };
-    let report = Report::new(&selection, &args, inputs, None, load, started.elapsed());
+    let report = SelectionReport::new(
+        &selection,
+        report_context(&args, inputs, None, load, started.elapsed()),
+    );
     finish(&args, &report)
 }
 
 /// Write and print the report.
-fn finish(args: &SelectArgs, report: &Report) -> Result<Outcome> {
+fn finish(args: &SelectArgs, report: &SelectionReport) -> Result<Outcome> {
     if let Some(path) = &args.output {
         let mut text = serde_json::to_string_pretty(report).into_diagnostic()?;
         text.push('\n');
@@ -281,15 +283,41 @@ fn run_on_records(args: &SelectArgs, runs: &Path, train: &Path) -> Result<Outcom
     let load = started.elapsed();
     let request = args.request();
     let selection = select::select(&train_samples, &candidates, &request)?;
-    let files = Inputs {
+    let files = ReportInputs {
         train_features: inputs.latents_path.display().to_string(),
         train_actions: inputs.actions_path.display().to_string(),
         candidates: inputs.runs_name.clone(),
         predictions: inputs.runs_name.clone(),
     };
     let ids: Vec<String> = inputs.records.iter().map(|r| r.id.clone()).collect();
-    let report = Report::new(&selection, args, files, Some(&ids), load, started.elapsed());
+    let report = SelectionReport::new(
+        &selection,
+        report_context(args, files, Some(&ids), load, started.elapsed()),
+    );
     finish(args, &report)
+}
+
+/// What the report says beyond the selection: the arguments as given, the inputs, timings.
+fn report_context<'a>(
+    args: &SelectArgs,
+    inputs: ReportInputs,
+    ids: Option<&'a [String]>,
+    load: Duration,
+    total: Duration,
+) -> ReportContext<'a> {
+    ReportContext {
+        actions: if args.discrete {
+            ActionKind::Discrete
+        } else {
+            ActionKind::Continuous
+        },
+        budget: args.budget.to_string(),
+        seed: args.seed,
+        inputs,
+        ids,
+        load,
+        total,
+    }
 }
 
 /// Arguments of `vlamotor select-eval`.
@@ -418,135 +446,10 @@ impl OwnedActions {
     }
 }
 
-/// The JSON document `select` writes.
-#[derive(Debug, Serialize)]
-struct Report {
-    selected: Vec<Selected>,
-    strategy: Strategy,
-    budget: usize,
-    pool: usize,
-    params: ReportParams,
-    effective: Effective,
-    inputs: Inputs,
-    timings_ms: TimingsMs,
-}
-
-#[derive(Debug, Serialize)]
-struct Selected {
-    id: String,
-    index: usize,
-    uncertainty: f64,
-    redundancy: Option<f64>,
-    stage: Stage,
-}
-
-#[derive(Debug, Serialize)]
-struct ReportParams {
-    actions: &'static str,
-    budget: String,
-    tau: f64,
-    k_train: usize,
-    k_redundancy: usize,
-    gamma: f64,
-    epsilon: f64,
-    refine_strength: RefineStrength,
-    seed: u64,
-}
-
-#[derive(Debug, Serialize)]
-struct Inputs {
-    train_features: String,
-    train_actions: String,
-    candidates: String,
-    predictions: String,
-}
-
-#[derive(Debug, Serialize)]
-struct TimingsMs {
-    load: f64,
-    check: f64,
-    knn: f64,
-    uncertainty: f64,
-    strategy: f64,
-    total: f64,
-}
-
-fn ms(d: Duration) -> f64 {
-    (d.as_secs_f64() * 1e6).round() / 1e3
-}
-
-impl Report {
-    /// `ids` name the candidates (run records); without them a pick's id is its row.
-    fn new(
-        selection: &Selection,
-        args: &SelectArgs,
-        inputs: Inputs,
-        ids: Option<&[String]>,
-        load: Duration,
-        total: Duration,
-    ) -> Self {
-        let p = &selection.params;
-        let t = &selection.timings;
-        Report {
-            selected: selection
-                .picks
-                .iter()
-                .map(|pick| {
-                    let mut s = Selected::from(pick);
-                    if let Some(id) = ids.and_then(|ids| ids.get(pick.index)) {
-                        s.id = id.clone();
-                    }
-                    s
-                })
-                .collect(),
-            strategy: selection.strategy,
-            budget: selection.budget,
-            pool: selection.pool,
-            params: ReportParams {
-                actions: if args.discrete {
-                    "discrete"
-                } else {
-                    "continuous"
-                },
-                budget: args.budget.to_string(),
-                tau: p.tau,
-                k_train: p.k_train,
-                k_redundancy: p.k_redundancy,
-                gamma: p.gamma,
-                epsilon: p.epsilon,
-                refine_strength: p.refine,
-                seed: args.seed,
-            },
-            effective: selection.effective,
-            inputs,
-            timings_ms: TimingsMs {
-                load: ms(load),
-                check: ms(t.check),
-                knn: ms(t.knn),
-                uncertainty: ms(t.uncertainty),
-                strategy: ms(t.strategy),
-                total: ms(total),
-            },
-        }
-    }
-}
-
-impl From<&Pick> for Selected {
-    fn from(p: &Pick) -> Self {
-        Selected {
-            id: p.index.to_string(),
-            index: p.index,
-            uncertainty: p.uncertainty,
-            redundancy: p.redundancy,
-            stage: p.stage,
-        }
-    }
-}
-
 /// Rows of the human summary before it points to the JSON file.
 const HUMAN_ROWS: usize = 20;
 
-fn print_human(report: &Report, output: Option<&Path>) {
+fn print_human(report: &SelectionReport, output: Option<&Path>) {
     let share = 100.0 * report.budget as f64 / report.pool as f64;
     outln!(
         "selected {} of {} candidates ({share:.1} %) with strategy {}",

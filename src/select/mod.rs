@@ -75,6 +75,7 @@ pub mod npy;
 pub mod params;
 pub mod projection;
 pub mod redundancy;
+pub mod report;
 pub mod strategy;
 pub mod synth;
 pub mod topk;
@@ -90,6 +91,7 @@ pub use knn::{KnnOptions, Neighbors};
 pub use load::{ArrayFile, DType};
 pub use params::{Budget, Params, RefineStrength};
 pub use projection::{Projection2d, ProjectionError, pca_2d};
+pub use report::{ActionKind, ReportContext, ReportInputs, SelectionReport};
 pub use strategy::{Effective, Pick, Stage, Strategy};
 
 /// Samples with their latents and actions: the training set (actions taken)

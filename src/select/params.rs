@@ -159,6 +159,23 @@ impl Serialize for RefineStrength {
     }
 }
 
+/// Written as `"auto"` or as the number ρ, as `--refine-strength` takes it.
+impl schemars::JsonSchema for RefineStrength {
+    fn schema_name() -> std::borrow::Cow<'static, str> {
+        "RefineStrength".into()
+    }
+
+    fn json_schema(_: &mut schemars::SchemaGenerator) -> schemars::Schema {
+        schemars::json_schema!({
+            "description": "ρ: `auto` (from the budget fraction) or a fixed fraction in 0..=1.",
+            "oneOf": [
+                { "const": "auto" },
+                { "type": "number", "minimum": 0.0, "maximum": 1.0 }
+            ]
+        })
+    }
+}
+
 /// The test budget β: a count, or a percentage of the candidate pool.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Budget {

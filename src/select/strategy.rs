@@ -77,7 +77,7 @@ impl FromStr for Strategy {
 }
 
 /// Which step of a strategy chose a test.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, schemars::JsonSchema)]
 #[serde(rename_all = "kebab-case")]
 pub enum Stage {
     /// Kept from the U ranking (D'_s after refinement, or plain top-β).
@@ -121,7 +121,7 @@ pub struct Pick {
 }
 
 /// The values a strategy derived from the parameters and the budget.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, schemars::JsonSchema)]
 pub struct Effective {
     /// ρ, the largest fraction of D'_s the refinement could remove (vlamotor).
     pub refine_strength: Option<f64>,
