@@ -358,12 +358,14 @@ fn read_value(value: &Json) -> Option<ValueKind> {
 }
 
 /// Interpret a JSON string: `"6 cm"` is a quantity, `"coke_can"` a name, anything else text.
+/// `"true"` and `"false"` are text: in the DSL they are booleans, not names, so reading them
+/// as names would print a program whose meaning changed.
 pub fn parse_string_value(s: &str) -> ValueKind {
     let t = s.trim();
     if let Some(q) = parse_quantity(t) {
         return ValueKind::Quantity(q);
     }
-    if crate::scene::is_identifier(t) {
+    if crate::scene::is_identifier(t) && !matches!(t, "true" | "false") {
         return ValueKind::Ident(t.to_string());
     }
     ValueKind::Str(s.to_string())
@@ -456,5 +458,15 @@ mod tests {
             ValueKind::Str("the can".into())
         );
         assert_eq!(parse_string_value("1e5"), ValueKind::Str("1e5".into()));
+        // Booleans in the DSL, so not names: a quoted one stays text in both forms.
+        assert_eq!(parse_string_value("true"), ValueKind::Str("true".into()));
+        assert_eq!(
+            parse_string_value(" false"),
+            ValueKind::Str(" false".into())
+        );
+        assert_eq!(
+            parse_string_value("truely"),
+            ValueKind::Ident("truely".into())
+        );
     }
 }

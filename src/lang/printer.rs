@@ -444,6 +444,19 @@ mod tests {
     }
 
     #[test]
+    fn a_quoted_boolean_stays_text_in_both_forms() {
+        let json = json!({"steps": [
+            {"step": 1, "skill": "mystery", "arguments": {"on": "true", "off": false}}
+        ]});
+        let (p, d) = read_json_program(&json);
+        assert!(d.is_empty(), "{d:?}");
+        let dsl = to_dsl(&p, &Sigs);
+        assert_eq!(dsl, "mystery(on: \"true\", off: false)\n");
+        let again = parse_program(&dsl).program;
+        assert_eq!(to_dsl(&again, &Sigs), dsl);
+    }
+
+    #[test]
     fn a_parameter_given_twice_has_no_json_form() {
         let p = parse_program("change_gripper_width(6 cm, width: 5 cm)\n").program;
         assert_eq!(

@@ -105,6 +105,12 @@ pub fn coerce(value: &Value, ty: &Type, form: Form, what: &str) -> Result<TypedV
         {
             Err(mismatch(Some("write `true` or `false`".into())))
         }
+        (Type::Bool, ValueKind::Str(word)) if matches!(word.trim(), "true" | "false") => {
+            Err(mismatch(Some(format!(
+                "a boolean is written without quotes: `{}`",
+                word.trim()
+            ))))
+        }
         (Type::Object, ValueKind::Number(_) | ValueKind::Quantity(_)) => Err(mismatch(Some(
             "name an object of the scene, e.g. `coke_can`".into(),
         ))),
@@ -272,6 +278,18 @@ mod tests {
                 .unwrap_err()
                 .code,
             Code::TypeMismatch
+        );
+        let e = coerce(
+            &v(ValueKind::Str("true".into())),
+            &Type::Bool,
+            Form::Json,
+            "b",
+        )
+        .unwrap_err();
+        assert_eq!(e.code, Code::TypeMismatch);
+        assert_eq!(
+            e.help.as_deref(),
+            Some("a boolean is written without quotes: `true`")
         );
         let members = Type::OneOf(vec!["top".into(), "front".into()]);
         let e = coerce(
