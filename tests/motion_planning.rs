@@ -158,6 +158,68 @@ fn shipped_tabletop_problems_load_and_plan() {
 }
 
 #[test]
+fn problems_whose_shortcuts_clipped_the_wall_are_valid_everywhere() {
+    // Problems 34 and 53 ended with a finger through the wall's edge between two samples of
+    // a shortcut edge spaced by joint angle; certified edges keep every configuration free.
+    let text = std::fs::read_to_string("benches/problems/tabletop_plan.json").unwrap();
+    let problems: Vec<PlanProblem> = serde_json::from_str(&text).unwrap();
+    let loaded: Vec<_> = [34, 53]
+        .iter()
+        .map(|&i| {
+            load_problem(
+                &problems[i],
+                i,
+                std::path::Path::new("benches/problems"),
+                0.0,
+            )
+            .unwrap()
+        })
+        .collect();
+    let options = PlannerOptions::default();
+    let summary = run_plan(&loaded, &options);
+    assert_eq!(summary.valid_paths, Some(2), "{:?}", summary.failures);
+    for p in &loaded {
+        let planner = Planner::new(&p.world, options.clone());
+        let goal = match &p.goal {
+            vlamotor::motion::bench::Goal::Pose(t) => t.to_pose().unwrap(),
+            vlamotor::motion::bench::Goal::Joints(_) => unreachable!("pose goals"),
+        };
+        let path = planner.plan_to_pose(&p.start, &goal).unwrap();
+        let resolution = options.rrt.resolution;
+        assert_eq!(planner.validate(&path.waypoints, resolution / 40.0), None);
+    }
+}
+
+#[test]
+fn a_start_closer_than_the_pad_still_plans() {
+    // The interpreter plans from where a motion left the hand: free at the margin, but maybe
+    // nearer than the edges' pad (here 0.5–1.5 mm). Such a start is tolerated as the joint-
+    // spaced check tolerates it, so the planner does not give up on it.
+    let w = walled();
+    let robot = w.robot().clone();
+    let pad = PlannerOptions::default().rrt.edge_pad;
+    let clearance_at = |z: f64| w.clearance(ik_at(&robot, &down_at(0.35, 0.3, z)).as_slice(), 0.05);
+    let (mut lo, mut hi) = (0.0, 0.3);
+    for _ in 0..60 {
+        let mid = 0.5 * (lo + hi);
+        if clearance_at(mid) < 0.001 {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    let start = ik_at(&robot, &down_at(0.35, 0.3, hi));
+    let c = w.clearance(start.as_slice(), 0.05);
+    assert!(c > 0.0005 && c < 0.0015 && c < pad, "clearance {c}");
+    let planner = Planner::new(&w, PlannerOptions::default());
+    for goal in [down_at(0.35, 0.15, 0.2), down_at(0.5, -0.25, 0.15)] {
+        let path = planner.plan_to_pose(&start, &goal).unwrap();
+        let resolution = planner.options().rrt.resolution;
+        assert_eq!(planner.validate(&path.waypoints, resolution / 4.0), None);
+    }
+}
+
+#[test]
 fn contacts_read_as_sentences() {
     let w = walled();
     let robot = w.robot().clone();

@@ -598,6 +598,63 @@ impl CollisionWorld {
         Some(id)
     }
 
+    /// An upper bound on how far any point of the robot (and of the held object) moves,
+    /// metres, along the straight joint-space motion from `a` to `b`: the sum over joints of
+    /// |Δq| times the joint's lever arm (a prismatic joint moves everything by |Δq|).
+    ///
+    /// A joint's lever arm bounds the distance of every solid it carries from its axis: the
+    /// chain's joint offsets up to the solid's frame, plus the solid's bounding sphere (the
+    /// fingers' slide at its widest). Joint angles enter linearly, so the bound holds for
+    /// every part of the motion in proportion. With [`CollisionWorld::clearance`] it certifies
+    /// the motion between two checks ([`crate::motion::rrt::edge_free`]).
+    pub fn sweep_bound(&self, a: &[f64], b: &[f64]) -> f64 {
+        let chain = self.robot.chain();
+        let dof = chain.dof();
+        let offset = |j: usize| chain.joints[j].origin.translation.vector.norm();
+        // The farthest a solid attached to frame `f` (chain frames 0..=dof, side frames after)
+        // reaches from the origin of chain frame `i + 1` (on joint i's axis), for f carried by
+        // joint i; None when joint i does not carry frame f.
+        let along = |i: usize, f: usize| -> Option<f64> {
+            let (chain_frame, extra) = if f <= dof {
+                (f, 0.0)
+            } else {
+                let side = &chain.side_frames[f - dof - 1];
+                let slide = side.slide.map_or(0.0, |(_, lo, hi)| lo.abs().max(hi.abs()));
+                (side.parent, side.origin.translation.vector.norm() + slide)
+            };
+            (chain_frame > i).then(|| (i + 1..chain_frame).map(offset).sum::<f64>() + extra)
+        };
+        let mut lever = vec![0.0_f64; dof];
+        for (i, arm) in lever.iter_mut().enumerate() {
+            for p in &self.prims {
+                if let Some(d) = along(i, p.frame) {
+                    let (c, r) = p.local.bounding_sphere();
+                    *arm = arm.max(d + c.coords.norm() + r);
+                }
+            }
+            if let Some(held) = &self.held {
+                let tip = chain.tip_offset.translation.vector.norm();
+                let d = (i + 1..dof).map(offset).sum::<f64>() + tip;
+                for p in &held.local {
+                    let (c, r) = p.bounding_sphere();
+                    *arm = arm.max(d + c.coords.norm() + r);
+                }
+            }
+        }
+        a.iter()
+            .zip(b)
+            .zip(&chain.joints)
+            .zip(&lever)
+            .map(|(((x, y), joint), arm)| {
+                let dq = (y - x).abs();
+                match joint.kind {
+                    crate::robot::JointKind::Prismatic => dq,
+                    crate::robot::JointKind::Revolute => dq * arm,
+                }
+            })
+            .sum()
+    }
+
     /// The id of the held object, if any.
     pub fn held(&self) -> Option<&str> {
         self.held.as_ref().map(|h| h.id.as_str())
@@ -654,6 +711,20 @@ impl CollisionWorld {
             false
         });
         free
+    }
+
+    /// How much clearance `q` has beyond the margin, metres, up to `cap`: the smallest
+    /// distance of any checked pair minus the margin (negative when something is closer than
+    /// the margin, `-margin` when it overlaps), or `cap` when nothing is within
+    /// `margin + cap`.
+    pub fn clearance(&self, q: &[f64], cap: f64) -> f64 {
+        let mut least = cap;
+        let margin = self.margin;
+        self.visit_padded(q, cap, &mut |_, _, _, d| {
+            least = least.min(d - margin);
+            true
+        });
+        least
     }
 
     /// The closest contact at `q`, or `None` when `q` is collision-free.

@@ -39,11 +39,25 @@ impl Default for RrtOptions {
     }
 }
 
-/// Whether the straight joint-space edge `a`–`b` is collision-free, checking configurations
-/// no more than `resolution` apart in any joint. `b` is checked with the world's margin, the
-/// configurations strictly between the ends with `pad` metres more: a discrete check cannot
-/// see between its samples, and the pad keeps the path valid when it is re-checked at a finer
-/// resolution (`a` is assumed checked already: it is a tree node or the previous waypoint).
+/// Whether the straight joint-space edge `a`–`b` is collision-free. Configurations no more
+/// than `resolution` apart in any joint are checked first: `b` with the world's margin, those
+/// strictly between the ends with `pad` metres more (`a` is assumed checked already: it is a
+/// tree node or the previous waypoint).
+///
+/// With a positive `pad` the edge is then certified, not only sampled: samples spaced by
+/// joint angle alone let a finger swing 2 cm between two checks and clip a wall's edge. The
+/// edge is halved, coarse to fine, until each stretch between two samples is covered by their
+/// clearances: no solid moves further along it ([`CollisionWorld::sweep_bound`], doubled since
+/// two links of the arm can approach each other) than the clearances at its ends add up to,
+/// every new sample keeping `pad`. So the motion keeps the margin everywhere and a re-check at
+/// any finer resolution passes; open space needs few samples, its clearances being large.
+///
+/// An end closer than `pad` (a start resting against what it leaves, a goal next to what it
+/// reaches) cannot be certified from: every sample near it is as close. Such an end is
+/// tolerated as the discrete check tolerates it, its stretch to the nearest joint-spaced
+/// sample (which keeps `pad`) checked only at the ends; the rest of the edge is certified.
+///
+/// With `pad` 0 (re-validation, Cartesian lines) only the joint-spaced samples are checked.
 pub fn edge_free(world: &CollisionWorld, a: &[f64], b: &[f64], resolution: f64, pad: f64) -> bool {
     let span = a
         .iter()
@@ -75,6 +89,70 @@ pub fn edge_free(world: &CollisionWorld, a: &[f64], b: &[f64], resolution: f64, 
             k += 2 * step;
         }
         step /= 2;
+    }
+    pad <= 0.0 || certified_free(world, a, b, n, pad)
+}
+
+/// Clearances are asked up to this distance, metres: beyond it a sample's neighbourhood is
+/// wide open and a larger number would only save a few samples.
+const CLEARANCE_CAP: f64 = 0.05;
+
+/// Most samples one certified edge may take; an edge that needs more is refused.
+const MAX_EDGE_SAMPLES: usize = 1 << 14;
+
+/// The certification of [`edge_free`], after its `n` joint-spaced samples passed.
+fn certified_free(world: &CollisionWorld, a: &[f64], b: &[f64], n: usize, pad: f64) -> bool {
+    let sweep = 2.0 * world.sweep_bound(a, b);
+    if !sweep.is_finite() {
+        return false;
+    }
+    // Nothing within the whole sweep of a sample can be reached from it: no need to look
+    // further.
+    let cap = CLEARANCE_CAP.min(sweep).max(pad);
+    let mut q = vec![0.0; a.len()];
+    let mut clearance_at = |t: f64| {
+        for i in 0..a.len() {
+            q[i] = a[i] + (b[i] - a[i]) * t;
+        }
+        world.clearance(&q, cap)
+    };
+    let (mut t0, mut c0) = (0.0, clearance_at(0.0));
+    let (mut t1, mut c1) = (1.0, clearance_at(1.0));
+    // An end in (or near) contact by design: start or stop certifying at its neighbouring
+    // joint-spaced sample, which the discrete pass found `pad` clear.
+    if c0 < pad {
+        if n == 1 {
+            return true;
+        }
+        t0 = 1.0 / n as f64;
+        c0 = clearance_at(t0);
+    }
+    if c1 < pad {
+        if n == 1 || (c0 < pad && n == 2) {
+            return true;
+        }
+        t1 = (n - 1) as f64 / n as f64;
+        c1 = clearance_at(t1);
+    }
+    let (c0, c1) = (c0.max(0.0), c1.max(0.0));
+    let mut budget = MAX_EDGE_SAMPLES;
+    // Stretches still to cover, (t0, c0, t1, c1); a stack, so the coarse samples come first.
+    let mut todo = vec![(t0, c0, t1, c1)];
+    while let Some((t0, c0, t1, c1)) = todo.pop() {
+        if sweep * (t1 - t0) <= c0 + c1 {
+            continue;
+        }
+        if budget == 0 {
+            return false;
+        }
+        budget -= 1;
+        let tm = 0.5 * (t0 + t1);
+        let cm = clearance_at(tm);
+        if cm < pad {
+            return false;
+        }
+        todo.push((tm, cm, t1, c1));
+        todo.push((t0, c0, tm, cm));
     }
     true
 }
@@ -135,7 +213,11 @@ fn extend(world: &CollisionWorld, tree: &mut Tree, target: &[f64], o: &RrtOption
             false,
         )
     };
-    if !edge_free(world, from, &new, o.resolution, o.edge_pad) {
+    // A new node keeps the pad itself: only the roots (the query's start and goals) may be
+    // closer, and [`edge_free`] certifies edges up to every other node.
+    if !world.is_free_padded(&new, o.edge_pad)
+        || !edge_free(world, from, &new, o.resolution, o.edge_pad)
+    {
         return Extend::Trapped;
     }
     tree.nodes.push(new);
