@@ -198,7 +198,10 @@ fn a_start_closer_than_the_pad_still_plans() {
     let w = walled();
     let robot = w.robot().clone();
     let pad = PlannerOptions::default().rrt.edge_pad;
-    let clearance_at = |z: f64| w.clearance(ik_at(&robot, &down_at(0.35, 0.3, z)).as_slice(), 0.05);
+    let clearance_at = |z: f64| {
+        w.clearance(ik_at(&robot, &down_at(0.35, 0.3, z)).as_slice(), 0.05)
+            .least()
+    };
     let (mut lo, mut hi) = (0.0, 0.3);
     for _ in 0..60 {
         let mid = 0.5 * (lo + hi);
@@ -209,7 +212,7 @@ fn a_start_closer_than_the_pad_still_plans() {
         }
     }
     let start = ik_at(&robot, &down_at(0.35, 0.3, hi));
-    let c = w.clearance(start.as_slice(), 0.05);
+    let c = w.clearance(start.as_slice(), 0.05).least();
     assert!(c > 0.0005 && c < 0.0015 && c < pad, "clearance {c}");
     let planner = Planner::new(&w, PlannerOptions::default());
     for goal in [down_at(0.35, 0.15, 0.2), down_at(0.5, -0.25, 0.15)] {

@@ -164,6 +164,22 @@ pub enum ContactKind {
     HeldRobot,
 }
 
+/// The clearance of a configuration beyond the margin, metres ([`CollisionWorld::clearance`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Clearance {
+    /// To the scene's obstacles, from the robot and the held object.
+    pub obstacles: f64,
+    /// Between the robot's own links, and between them and the held object.
+    pub robot: f64,
+}
+
+impl Clearance {
+    /// The smaller of the two.
+    pub fn least(self) -> f64 {
+        self.obstacles.min(self.robot)
+    }
+}
+
 /// Smallest contact threshold: overlap (distance 0) counts as contact even at margin 0.
 const CONTACT_EPSILON: f64 = 1e-9;
 
@@ -701,9 +717,8 @@ impl CollisionWorld {
         self.is_free_padded(q, 0.0)
     }
 
-    /// Whether `q` is free with `pad` metres of clearance beyond the margin. Edge checks pad
-    /// the configurations between their ends, so that the motion between two checked
-    /// configurations (which the discrete check does not see) keeps the margin.
+    /// Whether `q` is free with `pad` metres of clearance beyond the margin (tree nodes and
+    /// shortcut corners keep a pad, so the edges from them can be certified).
     pub fn is_free_padded(&self, q: &[f64], pad: f64) -> bool {
         let mut free = true;
         self.visit_padded(q, pad, &mut |_, _, _, _| {
@@ -716,12 +731,21 @@ impl CollisionWorld {
     /// How much clearance `q` has beyond the margin, metres, up to `cap`: the smallest
     /// distance of any checked pair minus the margin (negative when something is closer than
     /// the margin, `-margin` when it overlaps), or `cap` when nothing is within
-    /// `margin + cap`.
-    pub fn clearance(&self, q: &[f64], cap: f64) -> f64 {
-        let mut least = cap;
+    /// `margin + cap`. Split by how the pair moves: against the scene's obstacles (only the
+    /// robot's side moves), and between two parts of the robot and what it holds (both sides
+    /// move, so a motion closes such a gap up to twice as fast).
+    pub fn clearance(&self, q: &[f64], cap: f64) -> Clearance {
+        let mut least = Clearance {
+            obstacles: cap,
+            robot: cap,
+        };
         let margin = self.margin;
-        self.visit_padded(q, cap, &mut |_, _, _, d| {
-            least = least.min(d - margin);
+        self.visit_padded(q, cap, &mut |_, _, kind, d| {
+            let gap = match kind {
+                ContactKind::Obstacle | ContactKind::HeldObstacle => &mut least.obstacles,
+                ContactKind::SelfCollision | ContactKind::HeldRobot => &mut least.robot,
+            };
+            *gap = gap.min(d - margin);
             true
         });
         least

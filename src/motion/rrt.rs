@@ -7,7 +7,7 @@
 //! resolution. Nearest neighbours are a linear scan: tabletop trees stay at tens to hundreds
 //! of nodes, where a scan beats any index.
 
-use super::collision::CollisionWorld;
+use super::collision::{Clearance, CollisionWorld};
 use crate::rng::SplitMix64 as Rng;
 use crate::robot::JointConfig;
 
@@ -16,12 +16,13 @@ use crate::robot::JointConfig;
 pub struct RrtOptions {
     /// Largest extension per iteration, radians (Euclidean in joint space).
     pub step: f64,
-    /// Largest joint change between two collision-checked configurations on an edge, radians.
+    /// Largest joint change between two collision-checked configurations on a sampled edge
+    /// (no pad), and the step from an end in contact to the first certified sample, radians.
     pub resolution: f64,
     /// Iterations before giving up.
     pub max_iterations: usize,
-    /// Extra clearance (metres) required of the configurations between an edge's ends, to
-    /// cover the motion between two checks (see [`edge_free`]).
+    /// Clearance beyond the margin, metres, that tree nodes and the samples next to an end in
+    /// contact keep; positive, it also makes [`edge_free`] certify edges instead of sampling.
     pub edge_pad: f64,
     /// Seed of the sampler.
     pub seed: u64,
@@ -39,25 +40,25 @@ impl Default for RrtOptions {
     }
 }
 
-/// Whether the straight joint-space edge `a`–`b` is collision-free. Configurations no more
-/// than `resolution` apart in any joint are checked first: `b` with the world's margin, those
-/// strictly between the ends with `pad` metres more (`a` is assumed checked already: it is a
-/// tree node or the previous waypoint).
+/// Whether the straight joint-space edge `a`–`b` is collision-free (`a` is assumed checked
+/// already: it is a tree node or the previous waypoint).
 ///
-/// With a positive `pad` the edge is then certified, not only sampled: samples spaced by
-/// joint angle alone let a finger swing 2 cm between two checks and clip a wall's edge. The
-/// edge is halved, coarse to fine, until each stretch between two samples is covered by their
-/// clearances: no solid moves further along it ([`CollisionWorld::sweep_bound`], doubled since
-/// two links of the arm can approach each other) than the clearances at its ends add up to,
-/// every new sample keeping `pad`. So the motion keeps the margin everywhere and a re-check at
-/// any finer resolution passes; open space needs few samples, its clearances being large.
+/// With `pad` 0 (re-validation, Cartesian lines) configurations no more than `resolution`
+/// apart in any joint are checked, coarse to fine.
+///
+/// With a positive `pad` the edge is certified, not only sampled: samples spaced by joint
+/// angle alone let a finger swing 2 cm between two checks and clip a wall's edge. The edge is
+/// halved, coarse to fine, until each stretch between two samples is covered by their
+/// clearances: no solid moves further along it ([`CollisionWorld::sweep_bound`]; twice that
+/// for two parts of the robot, which both move) than the clearances at its ends add up to.
+/// So the whole motion keeps the margin and a re-check at any resolution passes; open space
+/// needs few samples, its clearances being large, and a blocked edge fails at its first
+/// sample inside the margin.
 ///
 /// An end closer than `pad` (a start resting against what it leaves, a goal next to what it
-/// reaches) cannot be certified from: every sample near it is as close. Such an end is
-/// tolerated as the discrete check tolerates it, its stretch to the nearest joint-spaced
-/// sample (which keeps `pad`) checked only at the ends; the rest of the edge is certified.
-///
-/// With `pad` 0 (re-validation, Cartesian lines) only the joint-spaced samples are checked.
+/// reaches) cannot be certified from: every sample near it is as close. Its stretch to the
+/// first sample `resolution` away is only checked at that sample, which must keep `pad`; the
+/// rest of the edge is certified.
 pub fn edge_free(world: &CollisionWorld, a: &[f64], b: &[f64], resolution: f64, pad: f64) -> bool {
     let span = a
         .iter()
@@ -65,17 +66,20 @@ pub fn edge_free(world: &CollisionWorld, a: &[f64], b: &[f64], resolution: f64, 
         .map(|(x, y)| (x - y).abs())
         .fold(0.0, f64::max);
     let n = (span / resolution.max(1e-6)).ceil().max(1.0) as usize;
+    if pad > 0.0 {
+        return certified_free(world, a, b, n, pad);
+    }
     let mut q = vec![0.0; a.len()];
     let mut free_at = |k: usize| {
         let t = k as f64 / n as f64;
         for i in 0..a.len() {
             q[i] = a[i] + (b[i] - a[i]) * t;
         }
-        world.is_free_padded(&q, if k == n { 0.0 } else { pad })
+        world.is_free_slice(&q)
     };
-    // The start is a tree node (already free). The end first, then the interior coarse to
-    // fine: every k in 1..n is an odd multiple of exactly one power of two, visited at that
-    // level. Collisions in the middle of an edge are found after few checks.
+    // The end first, then the interior coarse to fine: every k in 1..n is an odd multiple of
+    // exactly one power of two, visited at that level. Collisions in the middle of an edge
+    // are found after few checks.
     if !free_at(n) {
         return false;
     }
@@ -90,25 +94,28 @@ pub fn edge_free(world: &CollisionWorld, a: &[f64], b: &[f64], resolution: f64, 
         }
         step /= 2;
     }
-    pad <= 0.0 || certified_free(world, a, b, n, pad)
+    true
 }
 
 /// Clearances are asked up to this distance, metres: beyond it a sample's neighbourhood is
 /// wide open and a larger number would only save a few samples.
-const CLEARANCE_CAP: f64 = 0.05;
+const CLEARANCE_CAP: f64 = 0.10;
 
 /// Most samples one certified edge may take; an edge that needs more is refused.
 const MAX_EDGE_SAMPLES: usize = 1 << 14;
 
-/// The certification of [`edge_free`], after its `n` joint-spaced samples passed.
+/// The certification of [`edge_free`]; `n` is its number of `resolution` steps.
 fn certified_free(world: &CollisionWorld, a: &[f64], b: &[f64], n: usize, pad: f64) -> bool {
-    let sweep = 2.0 * world.sweep_bound(a, b);
+    if !world.is_free_slice(b) {
+        return false;
+    }
+    let sweep = world.sweep_bound(a, b);
     if !sweep.is_finite() {
         return false;
     }
     // Nothing within the whole sweep of a sample can be reached from it: no need to look
     // further.
-    let cap = CLEARANCE_CAP.min(sweep).max(pad);
+    let cap = CLEARANCE_CAP.min(2.0 * sweep).max(pad);
     let mut q = vec![0.0; a.len()];
     let mut clearance_at = |t: f64| {
         for i in 0..a.len() {
@@ -118,28 +125,47 @@ fn certified_free(world: &CollisionWorld, a: &[f64], b: &[f64], n: usize, pad: f
     };
     let (mut t0, mut c0) = (0.0, clearance_at(0.0));
     let (mut t1, mut c1) = (1.0, clearance_at(1.0));
-    // An end in (or near) contact by design: start or stop certifying at its neighbouring
-    // joint-spaced sample, which the discrete pass found `pad` clear.
-    if c0 < pad {
+    // An end in (or near) contact by design: certify from the first sample a step away,
+    // which must keep the pad.
+    if c0.least() < pad {
         if n == 1 {
             return true;
         }
         t0 = 1.0 / n as f64;
         c0 = clearance_at(t0);
+        if c0.least() < pad {
+            return false;
+        }
     }
-    if c1 < pad {
-        if n == 1 || (c0 < pad && n == 2) {
+    if c1.least() < pad {
+        if n == 1 {
             return true;
         }
-        t1 = (n - 1) as f64 / n as f64;
-        c1 = clearance_at(t1);
+        let t = (n - 1) as f64 / n as f64;
+        if t <= t0 {
+            return true;
+        }
+        (t1, c1) = (t, clearance_at(t));
+        if c1.least() < pad {
+            return false;
+        }
     }
-    let (c0, c1) = (c0.max(0.0), c1.max(0.0));
+    let open = |c: Clearance| Clearance {
+        obstacles: c.obstacles.max(0.0),
+        robot: c.robot.max(0.0),
+    };
+    // A stretch is covered when no solid can move across the gaps at its ends: against the
+    // obstacles a solid moves at most `sweep` over the whole edge; two moving parts close
+    // their gap at most twice as fast.
+    let covered = |dt: f64, c0: Clearance, c1: Clearance| {
+        sweep * dt <= c0.obstacles + c1.obstacles && 2.0 * sweep * dt <= c0.robot + c1.robot
+    };
     let mut budget = MAX_EDGE_SAMPLES;
-    // Stretches still to cover, (t0, c0, t1, c1); a stack, so the coarse samples come first.
-    let mut todo = vec![(t0, c0, t1, c1)];
-    while let Some((t0, c0, t1, c1)) = todo.pop() {
-        if sweep * (t1 - t0) <= c0 + c1 {
+    // Stretches still to cover, first in first out: the coarse samples come first, so a
+    // blocked edge is found after few.
+    let mut todo = std::collections::VecDeque::from([(t0, open(c0), t1, open(c1))]);
+    while let Some((t0, c0, t1, c1)) = todo.pop_front() {
+        if covered(t1 - t0, c0, c1) {
             continue;
         }
         if budget == 0 {
@@ -148,11 +174,11 @@ fn certified_free(world: &CollisionWorld, a: &[f64], b: &[f64], n: usize, pad: f
         budget -= 1;
         let tm = 0.5 * (t0 + t1);
         let cm = clearance_at(tm);
-        if cm < pad {
+        if cm.least() <= 0.0 {
             return false;
         }
-        todo.push((tm, cm, t1, c1));
-        todo.push((t0, c0, tm, cm));
+        todo.push_back((t0, c0, tm, cm));
+        todo.push_back((tm, cm, t1, c1));
     }
     true
 }

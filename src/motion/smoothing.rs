@@ -57,8 +57,9 @@ pub fn shortcut(
         let (t1, t2) = (rng.next_f64(), rng.next_f64());
         let p1 = &path[s1] + (&path[s1 + 1] - &path[s1]) * t1;
         let p2 = &path[s2] + (&path[s2 + 1] - &path[s2]) * t2;
-        // The shortcut's corners are new waypoints on checked edges; they must keep the
-        // padded margin themselves, as the configurations between edge ends do.
+        // The shortcut's corners are new waypoints on certified edges; they keep the pad, as
+        // every waypoint but the path's ends does, so the edges from them certify from their
+        // clearance instead of being taken as they are up to a joint step.
         if world.is_free_padded(p1.as_slice(), pad)
             && world.is_free_padded(p2.as_slice(), pad)
             && edge_free(world, p1.as_slice(), p2.as_slice(), resolution, pad)
