@@ -56,25 +56,7 @@ fn test_expert(pool: &str, runs: &str, horizon: &str, extra: &[&str]) -> serde_j
 #[test]
 fn a_pool_is_tested_case_by_case_resumably_and_in_shards() {
     let dir = temp_dir("pool");
-    let pool = dir.join("pool").display().to_string();
-    let out = vlamotor(&[
-        "generate",
-        "--task",
-        "all",
-        "--count",
-        "2",
-        "--seed",
-        "5",
-        "--profile",
-        "narrow",
-        "-o",
-        &pool,
-    ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let pool = cli_support::generate_pool(&dir.join("pool"), "all", 2, 5, "narrow");
 
     let runs = dir.join("runs");
     let runs_arg = runs.display().to_string();
@@ -212,25 +194,7 @@ fn bad_arguments_are_usage_errors() {
 #[test]
 fn the_learned_policy_is_trained_from_the_expert_and_records_latents() {
     let dir = temp_dir("learned");
-    let pool = dir.join("pool").display().to_string();
-    let out = vlamotor(&[
-        "generate",
-        "--task",
-        "pick_up",
-        "--count",
-        "3",
-        "--seed",
-        "11",
-        "--profile",
-        "narrow",
-        "-o",
-        &pool,
-    ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let pool = cli_support::generate_pool(&dir.join("pool"), "pick_up", 3, 11, "narrow");
     // Training: the expert's successful episodes on the pool, a few epochs.
     let weights = dir.join("w.json").display().to_string();
     let dataset = dir.join("ds").display().to_string();

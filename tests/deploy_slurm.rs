@@ -522,20 +522,7 @@ fn a_pool_runs_as_a_slurm_job_array_resumes_and_an_unserved_one_fails() {
     let up = started.elapsed();
 
     let pool = cluster.path("pool");
-    let out = cli_support::vlamotor(&[
-        "generate",
-        "--task",
-        "all",
-        "--count",
-        "2",
-        "--seed",
-        "7",
-        "--profile",
-        "narrow",
-        "-o",
-        &pool.display().to_string(),
-    ]);
-    assert!(out.status.success(), "{}", cli_support::stderr(&out));
+    cli_support::generate_pool(&pool, "all", 2, 7, "narrow");
     let index: Value =
         serde_json::from_str(&std::fs::read_to_string(pool.join("index.json")).unwrap()).unwrap();
     let ids: Vec<String> = index["cases"]

@@ -20,21 +20,7 @@ fn campaign() -> &'static (PathBuf, PathBuf, PathBuf, PathBuf) {
         let [pool, demos, runs, repairs] =
             ["pool", "demos", "runs", "repairs"].map(|n| root.join(n));
         let s = |p: &Path| p.to_str().unwrap().to_string();
-        json_ok(&[
-            "generate",
-            "--task",
-            "all",
-            "--count",
-            "3",
-            "--seed",
-            "5",
-            "--profile",
-            "wide",
-            "-o",
-            &s(&pool),
-            "--format",
-            "json",
-        ]);
+        cli_support::generate_pool(&pool, "all", 3, 5, "wide");
         let d = json_ok(&["demos", &s(&pool), "-o", &s(&demos), "--format", "json"]);
         assert!(d["success_final"].as_u64().unwrap() >= 6, "{d}");
         let out = vlamotor(&[

@@ -522,18 +522,7 @@ fn a_case_a_policy_server_could_not_serve_leaves_an_error_record_of_its_schema()
     let dir = tempfile::tempdir().unwrap();
     let pool = dir.path().join("pool");
     let runs = dir.path().join("runs");
-    let out = vlamotor(&[
-        "generate",
-        "--task",
-        "pick_up",
-        "--count",
-        "1",
-        "--seed",
-        "3",
-        "-o",
-        pool.to_str().unwrap(),
-    ]);
-    assert!(out.status.success(), "{}", cli_support::stderr(&out));
+    cli_support::generate_pool(&pool, "pick_up", 1, 3, "wide");
     // Nothing listens on the discard port: the case errors at once.
     let out = vlamotor(&[
         "test",

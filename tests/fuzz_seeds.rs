@@ -184,6 +184,7 @@ fn the_format_seeds_are_files_the_tool_accepts() {
             "index" => serde_json::from_str::<vlamotor::campaign::generate::PoolIndex>(&text)
                 .err()
                 .map(|e| e.to_string()),
+            "ids" => vlamotor::agent::folder::IdsFile::from_json_str(&text).err(),
             // A crash kept as a regression need not be a valid record.
             _ => continue,
         };
@@ -191,5 +192,5 @@ fn the_format_seeds_are_files_the_tool_accepts() {
         kinds.push(kind);
     }
     kinds.sort();
-    assert_eq!(kinds, ["episode", "index", "repair", "run", "state"]);
+    assert_eq!(kinds, ["episode", "ids", "index", "repair", "run", "state"]);
 }

@@ -486,18 +486,7 @@ fn every_command_checks_its_outputs_before_any_work() {
     let dir = temp_dir("fail-fast");
     // A real pool, so commands that read one would start working without the check.
     let pool = dir.join("pool");
-    let made = vlamotor(&[
-        "generate",
-        "--task",
-        "put_on",
-        "--count",
-        "2",
-        "--seed",
-        "1",
-        "-o",
-        pool.to_str().unwrap(),
-    ]);
-    assert!(made.status.success(), "{}", stderr(&made));
+    cli_support::generate_pool(&pool, "put_on", 2, 1, "wide");
     let out_dir = dir.join("out");
     std::fs::create_dir(&out_dir).unwrap();
     let listing = |d: &Path| {

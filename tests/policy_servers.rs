@@ -132,22 +132,7 @@ impl Server {
 
 /// A narrow pick-up pool of `count` cases in `dir/pool`.
 fn pool(dir: &Path, count: usize) -> String {
-    let pool = dir.join("pool").display().to_string();
-    let out = vlamotor(&[
-        "generate",
-        "--task",
-        "pick_up",
-        "--count",
-        &count.to_string(),
-        "--seed",
-        "11",
-        "--profile",
-        "narrow",
-        "-o",
-        &pool,
-    ]);
-    assert!(out.status.success(), "{}", stderr(&out));
-    pool
+    cli_support::generate_pool(&dir.join("pool"), "pick_up", count, 11, "narrow")
 }
 
 fn test(pool: &str, runs: &Path, policy: &str, extra: &[&str]) -> Output {

@@ -27,21 +27,7 @@ fn campaign() -> &'static (PathBuf, PathBuf, PathBuf) {
         let runs = root.join("runs");
         let repairs = root.join("repairs");
         let p = pool.to_str().unwrap();
-        json_ok(&[
-            "generate",
-            "--task",
-            "all",
-            "--count",
-            "4",
-            "--seed",
-            "5",
-            "--profile",
-            "wide",
-            "-o",
-            p,
-            "--format",
-            "json",
-        ]);
+        cli_support::generate_pool(&pool, "all", 4, 5, "wide");
         let out = vlamotor(&[
             "test",
             p,

@@ -160,18 +160,7 @@ fn a_deep_overlap_or_an_object_under_the_table_is_refused() {
 fn test_refuses_a_pool_with_a_meaningless_scene_before_running() {
     let dir = temp_dir("scene_checks", "pool");
     let pool = dir.join("pool");
-    let out = vlamotor(&[
-        "generate",
-        "--task",
-        "pick_up",
-        "--count",
-        "1",
-        "--seed",
-        "3",
-        "--output",
-        &s(&pool),
-    ]);
-    assert!(out.status.success(), "{}", stderr(&out));
+    cli_support::generate_pool(&pool, "pick_up", 1, 3, "wide");
     let scene = std::fs::read_dir(&pool)
         .unwrap()
         .flatten()

@@ -75,7 +75,7 @@ pub fn arrays(data: &[u8]) {
 }
 
 /// The JSON records the tool writes and reads back: run and error records, episode traces,
-/// simulator states, repair records and pool indexes.
+/// simulator states, repair records, pool indexes, and the ids files `repair --ids` reads.
 pub fn records(data: &[u8]) {
     let Some(text) = text(data) else { return };
     let _ = vlamotor::campaign::record::RunRecord::from_json_str(text);
@@ -84,6 +84,7 @@ pub fn records(data: &[u8]) {
     let _ = vlamotor::sim::state::SimState::from_json_str(text);
     let _ = vlamotor::agent::repair::RepairRecord::from_json_str(text);
     let _ = serde_json::from_str::<vlamotor::campaign::generate::PoolIndex>(text);
+    let _ = vlamotor::agent::folder::IdsFile::from_json_str(text);
 }
 
 /// The checker's errors, as sorted codes, and `missing-unit` whatever its severity: what a

@@ -83,6 +83,34 @@ pub fn stderr_line(o: &Output) -> String {
         .join(" ")
 }
 
+/// `vlamotor generate --task TASK --count COUNT --seed SEED --profile PROFILE -o POOL`
+/// (`wide` is the command's own default), which must succeed; the pool's path as an argument.
+pub fn generate_pool(
+    pool: &std::path::Path,
+    task: &str,
+    count: usize,
+    seed: u64,
+    profile: &str,
+) -> String {
+    let path = pool.display().to_string();
+    let (count, seed) = (count.to_string(), seed.to_string());
+    let out = vlamotor(&[
+        "generate",
+        "--task",
+        task,
+        "--count",
+        &count,
+        "--seed",
+        &seed,
+        "--profile",
+        profile,
+        "-o",
+        &path,
+    ]);
+    assert!(out.status.success(), "generate: {}", stderr(&out));
+    path
+}
+
 /// A fresh, empty scratch folder for the test `name` of the suite `suite`.
 pub fn temp_dir(suite: &str, name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("vlamotor-{suite}-{name}-{}", std::process::id()));
