@@ -234,12 +234,27 @@ fn value_to_dsl(value: &Value, dimension: Option<Dimension>) -> String {
         ValueKind::Quantity(q) => format!("{} {}", q.number_text, q.unit),
         ValueKind::Number(n) => match dimension {
             Some(d) => format_si(*n, d),
-            None => format_number(*n),
+            None => number_literal(*n),
         },
         ValueKind::Ident(s) => s.clone(),
         ValueKind::Str(s) => escape(s),
         ValueKind::Bool(b) => b.to_string(),
         ValueKind::Null => "null".to_string(),
+    }
+}
+
+/// A bare DSL number, written so that it reads back as the same value: the shortest decimal
+/// that does, in exponent form when it is very large or very small, and an overflowing
+/// literal for infinity (what an overflowing literal was read as).
+fn number_literal(n: f64) -> String {
+    if n.is_infinite() {
+        return if n > 0.0 { "1e999" } else { "-1e999" }.to_string();
+    }
+    let a = n.abs();
+    if a != 0.0 && !(1e-6..1e16).contains(&a) {
+        format!("{n:e}")
+    } else {
+        format!("{n}")
     }
 }
 
@@ -441,6 +456,29 @@ mod tests {
         let (back, d) = read_json_program(&json);
         assert!(d.is_empty(), "{d:?}");
         assert_eq!(to_json(&back, &Sigs).unwrap(), json);
+    }
+
+    #[test]
+    fn a_bare_number_prints_as_the_same_value() {
+        for (written, printed) in [
+            ("0.06", "0.06"),
+            ("1.23456789012", "1.23456789012"),
+            ("1e-12", "1e-12"),
+            ("1e300", "1e300"),
+            ("-2.5E3", "-2500"),
+            ("2e2222222", "1e999"),
+            ("-2e2222222", "-1e999"),
+        ] {
+            let p = parse_program(&format!("mystery(x: {written})\n")).program;
+            let dsl = to_dsl(&p, &Sigs);
+            assert_eq!(dsl, format!("mystery(x: {printed})\n"));
+            let again = parse_program(&dsl).program;
+            let value = |p: &Program| match p.steps[0].args[0].value.kind {
+                ValueKind::Number(n) => n,
+                _ => panic!("not a number"),
+            };
+            assert_eq!(value(&again).to_bits(), value(&p).to_bits(), "{written}");
+        }
     }
 
     #[test]
