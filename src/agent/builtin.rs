@@ -9,8 +9,13 @@
 //! is skipped. What changes between attempts follows the feedback:
 //!
 //! - a missed or slipped grasp: a narrower opening (the object's width plus 1 cm), a
-//!   longer settle, and for round objects (balls, cans, bottles) a grasp from the side, the
-//!   hand moving outward from the base (when the object is far enough from it);
+//!   longer settle, the object perceived again once the hand has opened at the pre-grasp
+//!   pose, and for round objects (balls, cans, bottles) a grasp from the side, the hand
+//!   moving outward from the base (when the object is far enough from it); a slipped
+//!   object still in the hand is set down on the table before the hand lets go of it
+//!   (where it is, after that way down was blocked);
+//! - an object between the open fingers at the start (a ball wedged there) is not lifted
+//!   along: the approach opens the fingers first, and the object is perceived again there;
 //! - an unreachable or blocked approach: the other way in (side or top), higher clearances;
 //! - a blocked first lift: a lift that also moves the hand along the base's radial
 //!   direction, then none;
@@ -48,6 +53,8 @@ pub struct BuiltinPlanner {
     place_from: Option<usize>,
     /// The 1-based steps of the last program's releases.
     releases: [Option<usize>; 2],
+    /// The 1-based step that set a slipped object down before letting go, if there was one.
+    set_down_step: Option<usize>,
 }
 
 /// The TCP is lifted clear before a new approach when it starts lower than this above the
@@ -87,6 +94,14 @@ const NEAR_CLEARANCE: f64 = 0.025;
 
 /// The gap the interpreter leaves under a placed object (`place_pose`), metres.
 const PLACE_GAP: f64 = 0.005;
+
+/// A slipped object held with its bottom higher than this above the table is set down
+/// before the hand lets go of it, metres.
+const SET_DOWN_ABOVE: f64 = 0.03;
+
+/// How high above the table that object is let go, metres: the straight line down stops
+/// this far short so the held object stays outside the planning margin of the table.
+const SET_DOWN_GAP: f64 = 0.015;
 
 /// B's top and the height A would rest at on (or in) B, from B's pose at the end.
 fn support_of(scene: &Scene, state: &[ObjectAbstraction], b: &str) -> (f64, f64) {
@@ -133,6 +148,12 @@ struct Knobs {
     low_place: bool,
     /// How far the hand backs up after letting go, metres (`None`: the skill's 10 cm).
     retreat: Option<f64>,
+    /// Set a slipped object the hand holds down on the table before letting go of it for
+    /// a fresh grasp (off only after that way down was blocked).
+    set_down: bool,
+    /// Perceive A again once the hand has opened at the pre-grasp pose: it may have come
+    /// along with the fingers (a ball wedged between them) or rolled since.
+    late_recenter: bool,
 }
 
 fn horizontal_width(shape: &Shape) -> f64 {
@@ -186,6 +207,8 @@ struct Steps {
     place_from: Option<usize>,
     /// Its `release_object` steps (letting go of a slipped grip, and of the placed object).
     releases: [Option<usize>; 2],
+    /// The step that set a slipped object down before letting go of it.
+    set_down: Option<usize>,
 }
 
 /// The knobs for this attempt: the last attempt's (or the defaults), changed by what the
@@ -215,6 +238,8 @@ fn knobs(
             regrasp: false,
             low_place: false,
             retreat: None,
+            set_down: true,
+            late_recenter: false,
         },
     };
     let Some(signal) = previous.and_then(|p| p.error_signal.as_ref()) else {
@@ -232,6 +257,11 @@ fn knobs(
         }
         return k;
     }
+    if steps.set_down.is_some() && steps.set_down == Some(signal.step) {
+        // Something lies under the held object: let go where it is, as before.
+        k.set_down = false;
+        return k;
+    }
     let side = if round(shape) && position[2] >= SIDE_HEIGHT {
         radial_side(position)
     } else {
@@ -241,6 +271,7 @@ fn knobs(
     match signal.kind {
         ErrorKind::GraspMissed | ErrorKind::GraspSlipped | ErrorKind::ObjectDropped => {
             k.regrasp = true;
+            k.late_recenter = true;
             k.width = Some(narrow);
             k.settle = Some(1.0);
             if side.is_some() {
@@ -412,6 +443,7 @@ impl BuiltinPlanner {
                 grasp: self.grasp_steps,
                 place_from: self.place_from,
                 releases: self.releases,
+                set_down: self.set_down_step,
             },
             &object.shape,
             [
@@ -447,16 +479,31 @@ impl BuiltinPlanner {
             }
         }
         let mut holding = context.holding == Some(a);
+        // A in the open hand's fingers (a ball wedged between them) would come along with a
+        // lift: `move_to_pregrasp` opens the fingers first and backs out of contact itself.
+        let touched = !holding && a_state.in_contact_with.iter().any(|c| c == "gripper");
         let tcp_height = context.abstraction.facts.final_tcp[2] - context.scene.table.top_z;
         self.lift_step = None;
         self.grasp_steps = None;
         self.place_from = None;
         self.releases = [None; 2];
+        self.set_down_step = None;
         if holding && k.regrasp {
             // The grip the episode left slipped: let go (the hand backs up) and grasp anew.
+            // Let go from high up and the object falls, rolls or tips: set it down first.
+            let bottom =
+                a_state.position[2] - context.scene.table.top_z - object.shape.half_extents()[2];
+            if k.set_down && bottom > SET_DOWN_ABOVE {
+                self.set_down_step = Some(p.lines().filter(|l| is_step(l)).count() + 1);
+                let _ = writeln!(
+                    p,
+                    "adjust_end_effector_pose(dz: -{})",
+                    cm((bottom - SET_DOWN_GAP).min(0.2))
+                );
+            }
             self.release(&mut p, &k);
             holding = false;
-        } else if tcp_height < LOW_TCP && k.lift_first {
+        } else if tcp_height < LOW_TCP && k.lift_first && !touched {
             // Clear of the table (and of what the hand may press on) first: a straight line
             // up starts from contact, where a planned motion would refuse to start.
             let lift = (LOW_TCP - tcp_height + 0.05)
@@ -499,6 +546,9 @@ impl BuiltinPlanner {
                 None => writeln!(p, "move_to_pregrasp({a})"),
             }
             .ok();
+            if k.late_recenter || touched {
+                let _ = writeln!(p, "recenter_grasp_point({a})");
+            }
             let turned = matches!(object.shape, Shape::Box { .. })
                 && (a_state.yaw_deg.rem_euclid(90.0)).min(90.0 - a_state.yaw_deg.rem_euclid(90.0))
                     > 10.0;
@@ -848,5 +898,191 @@ mod tests {
             TaskKind::PutInto,
         );
         assert_eq!((next.retreat, next.low_place), (None, true));
+    }
+
+    #[test]
+    fn a_blocked_set_down_lets_go_where_the_object_is() {
+        let at = [0.4, -0.3, 0.18];
+        let first = knobs(None, None, Steps::default(), &CAN, at, TaskKind::MoveTo);
+        assert!(first.set_down && !first.late_recenter);
+        let slipped = failed(ErrorKind::GraspSlipped, 4);
+        let second = knobs(
+            Some(&first),
+            Some(&slipped),
+            Steps::default(),
+            &CAN,
+            at,
+            TaskKind::MoveTo,
+        );
+        assert!(second.regrasp && second.set_down);
+        // A missed or slipped grasp also looks at the object again at the pre-grasp pose.
+        assert!(second.late_recenter);
+        let steps = Steps {
+            set_down: Some(3),
+            releases: [Some(4), Some(12)],
+            ..Steps::default()
+        };
+        let blocked = failed(ErrorKind::Collision, 3);
+        let third = knobs(
+            Some(&second),
+            Some(&blocked),
+            steps,
+            &CAN,
+            at,
+            TaskKind::MoveTo,
+        );
+        assert!(!third.set_down);
+        // Nothing else changes: the collision was the way down, not the approach.
+        assert_eq!(
+            Knobs {
+                set_down: true,
+                ..third
+            },
+            second
+        );
+    }
+
+    fn object(id: &str, shape: serde_json::Value, at: [f64; 3]) -> crate::scene::SceneObject {
+        serde_json::from_value(serde_json::json!({
+            "id": id, "kind": id, "shape": shape, "pose": {"position": at}
+        }))
+        .unwrap()
+    }
+
+    fn state(id: &str, at: [f64; 3], held: bool, touching: &[&str]) -> serde_json::Value {
+        serde_json::json!({
+            "id": id, "label": id, "position": at, "yaw_deg": 0.0, "upright": true,
+            "held": held, "supported_by": null, "in_contact_with": touching,
+            "on_table": true, "reachable": true
+        })
+    }
+
+    /// The built-in planner's first program for `a` ending as `a_state`, with `tcp` where
+    /// the episode left the hand, a bowl as the target.
+    fn first_program(
+        a: crate::scene::SceneObject,
+        a_state: serde_json::Value,
+        tcp: [f64; 3],
+    ) -> String {
+        let bowl = object(
+            "bowl",
+            serde_json::json!({"container": {"size": [0.16, 0.16, 0.06], "wall": 0.008}}),
+            [0.6, -0.2, 0.03],
+        );
+        let task = crate::scene::TaskSpec {
+            kind: TaskKind::PutInto,
+            object: a.id.clone(),
+            target: Some("bowl".to_string()),
+            instruction: String::new(),
+        };
+        let holding = a_state["held"].as_bool() == Some(true);
+        let abstraction: super::super::abstraction::Abstraction =
+            serde_json::from_value(serde_json::json!({
+                "format": super::super::abstraction::ABSTRACTION_FORMAT,
+                "task": task, "success": false, "failure": "grasp-slipped",
+                "causal_relations": [], "state_changes": [], "subgoals": [],
+                "state": [a_state, state("bowl", [0.6, -0.2, 0.03], false, &["table"])],
+                "recoverability": {"recoverable": true, "reason": null},
+                "facts": {
+                    "closest_approach": 0.0, "closes": [], "touched": true, "held": holding,
+                    "max_lift": 0.0, "lost_at": null, "released_at": null,
+                    "offset_to_target": null, "target_moved": null, "arm_contact_at": null,
+                    "final_tcp": tcp
+                }
+            }))
+            .unwrap();
+        let id = a.id.clone();
+        let scene = Scene::with_objects(vec![a, bowl]);
+        let registry = crate::skills::Registry::builtin();
+        let slipped = failed(ErrorKind::GraspSlipped, 4);
+        let mut planner = BuiltinPlanner::default();
+        let context = |previous| PlanContext {
+            scene: &scene,
+            task: &task,
+            registry: &registry,
+            abstraction: &abstraction,
+            holding: holding.then_some(id.as_str()),
+            image_png: None,
+            attempt: 1,
+            previous,
+        };
+        let first = planner.compose(&context(None)).unwrap();
+        if !holding {
+            return first;
+        }
+        // Held: the first program carries it; after its slip the second lets go of it.
+        planner.compose(&context(Some(&slipped))).unwrap()
+    }
+
+    fn steps_of(program: &str) -> Vec<&str> {
+        program.lines().filter(|l| is_step(l)).collect()
+    }
+
+    #[test]
+    fn a_slipped_object_held_high_is_set_down_before_the_hand_lets_go() {
+        let can = serde_json::json!({"cylinder": {"radius": 0.033, "height": 0.122}});
+        let high = [0.4, -0.3, 0.18];
+        let program = first_program(
+            object("can", can.clone(), [0.4, -0.3, 0.061]),
+            state("can", high, true, &["gripper"]),
+            [0.4, -0.3, 0.23],
+        );
+        let steps = steps_of(&program);
+        // Its bottom is 11.9 cm up: down to 1.5 cm above the table, then let go.
+        let down = steps
+            .iter()
+            .position(|l| *l == "adjust_end_effector_pose(dz: -10.4 cm)")
+            .unwrap();
+        assert_eq!(steps[down + 1], "release_object()");
+        // Held just above the table, it is let go where it is.
+        let low = first_program(
+            object("can", can, [0.4, -0.3, 0.061]),
+            state("can", [0.4, -0.3, 0.08], true, &["gripper"]),
+            [0.4, -0.3, 0.13],
+        );
+        let steps = steps_of(&low);
+        let release = steps.iter().position(|l| *l == "release_object()").unwrap();
+        assert!(!steps[release - 1].starts_with("adjust_end_effector_pose"));
+    }
+
+    #[test]
+    fn a_ball_between_the_open_fingers_is_not_lifted_along_and_is_looked_at_again() {
+        let ball = || {
+            object(
+                "sphere",
+                serde_json::json!({"sphere": {"radius": 0.03}}),
+                [0.55, 0.25, 0.03],
+            )
+        };
+        let wedged = first_program(
+            ball(),
+            state("sphere", [0.55, 0.25, 0.023], false, &["gripper", "table"]),
+            [0.55, 0.25, 0.028],
+        );
+        let steps = steps_of(&wedged);
+        assert!(
+            !steps
+                .iter()
+                .any(|l| l.starts_with("adjust_end_effector_pose"))
+        );
+        let pregrasp = steps
+            .iter()
+            .position(|l| l.starts_with("move_to_pregrasp"))
+            .unwrap();
+        assert_eq!(steps[pregrasp + 1], "recenter_grasp_point(sphere)");
+        // Lying free with the hand low, the hand is lifted first and the grasp aims where
+        // the ball was seen before the approach.
+        let free = first_program(
+            ball(),
+            state("sphere", [0.55, 0.25, 0.03], false, &["table"]),
+            [0.55, 0.25, 0.028],
+        );
+        let steps = steps_of(&free);
+        assert!(steps[2].starts_with("adjust_end_effector_pose(dz:"));
+        let pregrasp = steps
+            .iter()
+            .position(|l| l.starts_with("move_to_pregrasp"))
+            .unwrap();
+        assert!(steps[pregrasp + 1].starts_with("retry_grasp"));
     }
 }
