@@ -13,9 +13,12 @@
 //!   pose, and for round objects (balls, cans, bottles) a grasp from the side, the hand
 //!   moving outward from the base (when the object is far enough from it); a slipped
 //!   object still in the hand is set down on the table before the hand lets go of it
-//!   (where it is, after that way down was blocked);
+//!   (where it is, after that way down was blocked), and its new grasp is chosen for where
+//!   it will rest; a grip that slipped while carrying carries higher (20 cm above the
+//!   placement), still holding an object held since the episode before letting go of it;
 //! - an object between the open fingers at the start (a ball wedged there) is not lifted
-//!   along: the approach opens the fingers first, and the object is perceived again there;
+//!   along: the approach opens the fingers first, and the object is perceived again there
+//!   (the hand lifts first again once that approach could not back out of contact);
 //! - an unreachable or blocked approach: the other way in (side or top), higher clearances;
 //! - a blocked first lift: a lift that also moves the hand along the base's radial
 //!   direction, then none;
@@ -95,6 +98,10 @@ const NEAR_CLEARANCE: f64 = 0.025;
 /// The gap the interpreter leaves under a placed object (`place_pose`), metres.
 const PLACE_GAP: f64 = 0.005;
 
+/// How high above the placement a grip that slipped while carrying carries the object
+/// next time, metres.
+const CARRY_HIGH: f64 = 0.2;
+
 /// A slipped object held with its bottom higher than this above the table is set down
 /// before the hand lets go of it, metres.
 const SET_DOWN_ABOVE: f64 = 0.03;
@@ -154,6 +161,10 @@ struct Knobs {
     /// Perceive A again once the hand has opened at the pre-grasp pose: it may have come
     /// along with the fingers (a ball wedged between them) or rolled since.
     late_recenter: bool,
+    /// When A lies between the open fingers at the start, leave the first lift out and let
+    /// the approach open them and back out of contact (off once that approach could not
+    /// start).
+    open_first: bool,
 }
 
 fn horizontal_width(shape: &Shape) -> f64 {
@@ -240,6 +251,7 @@ fn knobs(
             retreat: None,
             set_down: true,
             late_recenter: false,
+            open_first: true,
         },
     };
     let Some(signal) = previous.and_then(|p| p.error_signal.as_ref()) else {
@@ -270,6 +282,19 @@ fn knobs(
     let narrow = (horizontal_width(shape) + 0.01).min(MAX_OPENING);
     match signal.kind {
         ErrorKind::GraspMissed | ErrorKind::GraspSlipped | ErrorKind::ObjectDropped => {
+            let carrying = signal.kind != ErrorKind::GraspMissed
+                && steps.place_from.is_some_and(|s| signal.step >= s);
+            let carried_low = k.preplace_clearance.is_none_or(|c| c < CARRY_HIGH);
+            if carrying {
+                // The grip gave way while the hand carried the object over: carry it
+                // higher, where the planned motion sweeps less close to the table.
+                k.preplace_clearance = Some(k.preplace_clearance.unwrap_or(0.0).max(CARRY_HIGH));
+                if steps.grasp.is_none() && carried_low {
+                    // Held since the episode: carried high, it may well stay in the hand,
+                    // and letting go and grasping anew is left for when it does not.
+                    return k;
+                }
+            }
             k.regrasp = true;
             k.late_recenter = true;
             k.width = Some(narrow);
@@ -317,6 +342,10 @@ fn knobs(
             let grasping = steps
                 .grasp
                 .is_some_and(|(a, b)| (a..=b).contains(&signal.step));
+            if steps.grasp.is_some_and(|(a, _)| a == signal.step) {
+                // The approach could not back out of contact by itself: lift first.
+                k.open_first = false;
+            }
             if grasping && side.is_some() {
                 k.side = match k.side {
                     Some(_) => None,
@@ -435,6 +464,12 @@ impl BuiltinPlanner {
             .iter()
             .find(|s| s.id == a)
             .ok_or_else(|| PlannerError::GaveUp(format!("`{a}` is not in the abstraction")))?;
+        // Its centre's height above the table where it will be grasped: an object in the
+        // hand is grasped anew only once it was let go and rests on the table.
+        let mut grasp_height = a_state.position[2] - context.scene.table.top_z;
+        if context.holding == Some(a) {
+            grasp_height = grasp_height.min(object.shape.half_extents()[2]);
+        }
         let k = knobs(
             self.last.as_ref(),
             context.previous,
@@ -446,11 +481,7 @@ impl BuiltinPlanner {
                 set_down: self.set_down_step,
             },
             &object.shape,
-            [
-                a_state.position[0],
-                a_state.position[1],
-                a_state.position[2] - context.scene.table.top_z,
-            ],
+            [a_state.position[0], a_state.position[1], grasp_height],
             task.kind,
         );
         self.last = Some(k.clone());
@@ -503,7 +534,7 @@ impl BuiltinPlanner {
             }
             self.release(&mut p, &k);
             holding = false;
-        } else if tcp_height < LOW_TCP && k.lift_first && !touched {
+        } else if tcp_height < LOW_TCP && k.lift_first && !(touched && k.open_first) {
             // Clear of the table (and of what the hand may press on) first: a straight line
             // up starts from contact, where a planned motion would refuse to start.
             let lift = (LOW_TCP - tcp_height + 0.05)
@@ -605,8 +636,13 @@ impl BuiltinPlanner {
                         cm(shift.y / pieces)
                     );
                 }
-                let down = (clearance + support - table + PLACE_GAP - NEAR_DROP).clamp(0.0, 0.2);
-                let _ = writeln!(p, "adjust_end_effector_pose(dz: -{})", cm(down));
+                // In steps of at most 20 cm too: a pre-place pose high above a tall B may be
+                // farther above the table than one step reaches.
+                let down = (clearance + support - table + PLACE_GAP - NEAR_DROP).max(0.0);
+                let pieces = (down / 0.2).ceil().max(1.0);
+                for _ in 0..pieces as usize {
+                    let _ = writeln!(p, "adjust_end_effector_pose(dz: -{})", cm(down / pieces));
+                }
                 self.release(&mut p, &k);
                 let _ = writeln!(p, "verify_success({a}, {b}, move_to)");
             }
@@ -957,20 +993,23 @@ mod tests {
         })
     }
 
-    /// The built-in planner's first program for `a` ending as `a_state`, with `tcp` where
-    /// the episode left the hand, a bowl as the target.
-    fn first_program(
+    /// The built-in planner's programs for `a` ending as `a_state`, with `tcp` where the
+    /// episode left the hand and a bowl as the target: the first, and the second after the
+    /// first's grip slipped at the step `slip_at` finds in it.
+    fn programs(
         a: crate::scene::SceneObject,
         a_state: serde_json::Value,
         tcp: [f64; 3],
-    ) -> String {
+        kind: TaskKind,
+        slip_at: impl Fn(&[&str]) -> usize,
+    ) -> (String, String) {
         let bowl = object(
             "bowl",
             serde_json::json!({"container": {"size": [0.16, 0.16, 0.06], "wall": 0.008}}),
             [0.6, -0.2, 0.03],
         );
         let task = crate::scene::TaskSpec {
-            kind: TaskKind::PutInto,
+            kind,
             object: a.id.clone(),
             target: Some("bowl".to_string()),
             instruction: String::new(),
@@ -994,7 +1033,6 @@ mod tests {
         let id = a.id.clone();
         let scene = Scene::with_objects(vec![a, bowl]);
         let registry = crate::skills::Registry::builtin();
-        let slipped = failed(ErrorKind::GraspSlipped, 4);
         let mut planner = BuiltinPlanner::default();
         let context = |previous| PlanContext {
             scene: &scene,
@@ -1007,11 +1045,35 @@ mod tests {
             previous,
         };
         let first = planner.compose(&context(None)).unwrap();
-        if !holding {
-            return first;
-        }
-        // Held: the first program carries it; after its slip the second lets go of it.
-        planner.compose(&context(Some(&slipped))).unwrap()
+        let slipped = failed(ErrorKind::GraspSlipped, slip_at(&steps_of(&first)));
+        let second = planner.compose(&context(Some(&slipped))).unwrap();
+        (first, second)
+    }
+
+    /// The 1-based step of the first line starting with `prefix`.
+    fn step_of(steps: &[&str], prefix: &str) -> usize {
+        steps.iter().position(|l| l.starts_with(prefix)).unwrap() + 1
+    }
+
+    /// The second program for a held `a` whose grip slipped as the first re-squeezed it.
+    fn after_a_slip(
+        a: crate::scene::SceneObject,
+        a_state: serde_json::Value,
+        tcp: [f64; 3],
+    ) -> String {
+        programs(a, a_state, tcp, TaskKind::PutInto, |s| {
+            step_of(s, "stabilize_grasp")
+        })
+        .1
+    }
+
+    /// The first program for `a` ending as `a_state`.
+    fn first_program(
+        a: crate::scene::SceneObject,
+        a_state: serde_json::Value,
+        tcp: [f64; 3],
+    ) -> String {
+        programs(a, a_state, tcp, TaskKind::PutInto, |_| 1).0
     }
 
     fn steps_of(program: &str) -> Vec<&str> {
@@ -1022,7 +1084,7 @@ mod tests {
     fn a_slipped_object_held_high_is_set_down_before_the_hand_lets_go() {
         let can = serde_json::json!({"cylinder": {"radius": 0.033, "height": 0.122}});
         let high = [0.4, -0.3, 0.18];
-        let program = first_program(
+        let program = after_a_slip(
             object("can", can.clone(), [0.4, -0.3, 0.061]),
             state("can", high, true, &["gripper"]),
             [0.4, -0.3, 0.23],
@@ -1035,7 +1097,7 @@ mod tests {
             .unwrap();
         assert_eq!(steps[down + 1], "release_object()");
         // Held just above the table, it is let go where it is.
-        let low = first_program(
+        let low = after_a_slip(
             object("can", can, [0.4, -0.3, 0.061]),
             state("can", [0.4, -0.3, 0.08], true, &["gripper"]),
             [0.4, -0.3, 0.13],
@@ -1084,5 +1146,148 @@ mod tests {
             .position(|l| l.starts_with("move_to_pregrasp"))
             .unwrap();
         assert!(steps[pregrasp + 1].starts_with("retry_grasp"));
+    }
+
+    #[test]
+    fn a_grip_that_slips_while_carrying_carries_higher_and_a_held_one_first_stays_in_hand() {
+        let at = [0.5, 0.1, 0.06];
+        let first = knobs(None, None, Steps::default(), &CAN, at, TaskKind::PutOn);
+        let carrying = failed(ErrorKind::GraspSlipped, 5);
+        // Held since the episode (the program grasped nothing): carried high, still held.
+        let held = Steps {
+            place_from: Some(4),
+            ..Steps::default()
+        };
+        let second = knobs(
+            Some(&first),
+            Some(&carrying),
+            held,
+            &CAN,
+            at,
+            TaskKind::PutOn,
+        );
+        assert_eq!(second.preplace_clearance, Some(CARRY_HIGH));
+        assert!(!second.regrasp && !second.late_recenter);
+        // Slipping again up there: let go and grasp anew, still carried high.
+        let third = knobs(
+            Some(&second),
+            Some(&carrying),
+            held,
+            &CAN,
+            at,
+            TaskKind::PutOn,
+        );
+        assert!(third.regrasp && third.late_recenter);
+        assert_eq!(third.preplace_clearance, Some(CARRY_HIGH));
+        // Grasped by the program: the grasp is made anew at once, and carried high.
+        let grasped = Steps {
+            grasp: Some((3, 4)),
+            place_from: Some(6),
+            ..Steps::default()
+        };
+        let carrying = failed(ErrorKind::GraspSlipped, 6);
+        let next = knobs(
+            Some(&first),
+            Some(&carrying),
+            grasped,
+            &CAN,
+            at,
+            TaskKind::PutOn,
+        );
+        assert!(next.regrasp);
+        assert_eq!(next.preplace_clearance, Some(CARRY_HIGH));
+        // Slipping in the lift, before the carry: the carry keeps its height.
+        let lifting = failed(ErrorKind::GraspSlipped, 4);
+        let next = knobs(
+            Some(&first),
+            Some(&lifting),
+            grasped,
+            &CAN,
+            at,
+            TaskKind::PutOn,
+        );
+        assert!(next.regrasp);
+        assert_eq!(next.preplace_clearance, None);
+    }
+
+    #[test]
+    fn an_approach_that_cannot_start_in_contact_lifts_first_next_time() {
+        let ball = Shape::Sphere { radius: 0.03 };
+        let at = [0.3, 0.2, 0.03];
+        let first = knobs(None, None, Steps::default(), &ball, at, TaskKind::MoveTo);
+        assert!(first.open_first);
+        let steps = Steps {
+            grasp: Some((4, 6)),
+            ..Steps::default()
+        };
+        let stuck = failed(ErrorKind::Collision, 4);
+        let second = knobs(
+            Some(&first),
+            Some(&stuck),
+            steps,
+            &ball,
+            at,
+            TaskKind::MoveTo,
+        );
+        assert!(!second.open_first);
+        // A collision later in the grasp leaves it.
+        let later = failed(ErrorKind::Collision, 6);
+        let other = knobs(
+            Some(&first),
+            Some(&later),
+            steps,
+            &ball,
+            at,
+            TaskKind::MoveTo,
+        );
+        assert!(other.open_first);
+    }
+
+    #[test]
+    fn a_held_ball_is_grasped_anew_from_where_it_will_rest() {
+        let ball = object(
+            "sphere",
+            serde_json::json!({"sphere": {"radius": 0.03}}),
+            [0.5, 0.0, 0.03],
+        );
+        // Held 10 cm up, far enough out for a side grasp at that height; let go, it rests
+        // with its centre 3 cm up, too low for one: the grasp comes from the top.
+        let program = after_a_slip(
+            ball,
+            state("sphere", [0.5, 0.0, 0.13], true, &["gripper"]),
+            [0.5, 0.0, 0.15],
+        );
+        assert!(program.contains("retry_grasp(sphere)"));
+        assert!(!program.contains("change_approach_direction"));
+    }
+
+    #[test]
+    fn a_high_carry_beside_the_target_comes_down_in_steps_the_skill_reaches() {
+        let cube = object(
+            "cube",
+            serde_json::json!({"box": {"size": [0.05, 0.05, 0.05]}}),
+            [0.45, 0.1, 0.025],
+        );
+        let (first, second) = programs(
+            cube,
+            state("cube", [0.45, 0.1, 0.025], false, &["table"]),
+            [0.45, 0.1, 0.2],
+            TaskKind::MoveTo,
+            |s| step_of(s, "move_to_preplace"),
+        );
+        let downs = |p: &str| -> Vec<f64> {
+            steps_of(p)
+                .iter()
+                .filter_map(|l| l.strip_prefix("adjust_end_effector_pose(dz: -"))
+                .filter_map(|v| v.strip_suffix(" cm)")?.parse().ok())
+                .collect()
+        };
+        assert_eq!(downs(&first).len(), 1);
+        assert!(second.contains("move_to_preplace(bowl, clearance: 20 cm)"));
+        // 20 cm above where the cube would rest in the bowl, down to 1 cm above the table.
+        let second = downs(&second);
+        assert_eq!(second.len(), 2);
+        assert!(second.iter().all(|d| *d <= 20.0));
+        assert!((second.iter().sum::<f64>() - 20.3).abs() < 0.15);
     }
 }
