@@ -58,6 +58,22 @@ fn radial_yaw(position: &Vector3<f64>) -> f64 {
     }
 }
 
+/// Nearer the base axis than this, a top grasp of a ball tilts the fingers towards the base,
+/// metres.
+const TILT_FROM: f64 = 0.34;
+
+/// The most it tilts them (at [`TILT_FROM`] less [`TILT_RAMP`] and nearer), radians.
+const MAX_TILT: f64 = 0.5;
+
+/// Over how much nearer the tilt grows from nothing to [`MAX_TILT`], metres.
+const TILT_RAMP: f64 = 0.06;
+
+/// How far a top grasp of a ball at `position` tilts the fingers towards the base, radians.
+fn near_base_tilt(position: &Vector3<f64>) -> f64 {
+    let r = Vector3::new(position.x, position.y, 0.0).norm();
+    MAX_TILT * ((TILT_FROM - r) / TILT_RAMP).clamp(0.0, 1.0)
+}
+
 /// The horizontal axis across which an object is narrowest (for boxes), in the base frame.
 fn narrow_axis(object: &ObjectBelief) -> Option<Vector3<f64>> {
     let (c, s) = (object.yaw.cos(), object.yaw.sin());
@@ -107,9 +123,19 @@ pub fn grasp_pose(object: &ObjectBelief, belief: &Belief) -> Pose {
                 _ => TOP_GRASP_DEPTH.min(half_h),
             };
             let z = object.top() - depth;
+            // Near the base a hand looking straight down folds the elbow to its limit, so
+            // the straight way down leaves the workspace: a ball is taken with the fingers
+            // tilted towards the base about the closing axis, which moves the wrist outward.
+            // (Tilted over a can's rim the palm would hit it, and the fingertips would reach
+            // the table beside a flat object.)
+            let tilt = match object.shape {
+                Shape::Sphere { .. } => near_base_tilt(&centre),
+                _ => 0.0,
+            };
+            let tilt = UnitQuaternion::from_euler_angles(0.0, -tilt, 0.0);
             Pose::from_parts(
                 Vector3::new(centre.x, centre.y, z).into(),
-                top_down(grasp_yaw(object)),
+                top_down(grasp_yaw(object)) * tilt,
             )
         }
         side => {
@@ -326,5 +352,41 @@ mod tests {
         let object_at = place * b.held.as_ref().unwrap().1.inverse();
         assert!((object_at.translation.z - (0.02 + 0.025 + PLACE_CLEARANCE)).abs() < 1e-12);
         assert!((object_at.translation.y - (-0.21)).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_ball_near_the_base_is_taken_with_the_fingers_tilted_towards_it() {
+        let ball_at = |x: f64, y: f64| ObjectBelief {
+            id: "b".into(),
+            shape: Shape::Sphere { radius: 0.03 },
+            position: Vector3::new(x, y, 0.03),
+            yaw: 0.0,
+        };
+        let approach = |o: &ObjectBelief| grasp_pose(o, &belief_with(o)).rotation * Vector3::z();
+        // Out from the base the fingers point straight down.
+        assert!(approach(&ball_at(0.5, 0.0)).z < -0.999);
+        assert!(approach(&ball_at(0.34, 0.0)).z < -0.999);
+        // Near it they lean towards the base by up to 0.5 rad, the pads still closing
+        // horizontally and the grasp point unchanged.
+        for (x, y) in [(0.26, 0.05), (0.2, -0.1)] {
+            let ball = ball_at(x, y);
+            let pose = grasp_pose(&ball, &belief_with(&ball));
+            let z = approach(&ball);
+            let inward = -Vector3::new(x, y, 0.0).normalize();
+            assert!((z.z + MAX_TILT.cos()).abs() < 1e-9, "{z:?}");
+            assert!((z.dot(&inward) - MAX_TILT.sin()).abs() < 1e-9, "{z:?}");
+            assert!((pose.rotation * Vector3::y()).z.abs() < 1e-12);
+            assert!((pose.translation.vector.xy() - Vector3::new(x, y, 0.0).xy()).norm() < 1e-12);
+        }
+        // Halfway along the ramp, half the tilt.
+        let z = approach(&ball_at(TILT_FROM - TILT_RAMP / 2.0, 0.0));
+        assert!((z.z + (MAX_TILT / 2.0).cos()).abs() < 1e-9);
+        // Other shapes keep a straight top grasp wherever they are.
+        let mut can = ball_at(0.26, 0.05);
+        can.shape = Shape::Cylinder {
+            radius: 0.033,
+            height: 0.12,
+        };
+        assert!(approach(&can).z < -0.999);
     }
 }
