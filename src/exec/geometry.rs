@@ -200,7 +200,21 @@ pub fn place_pose(target: &ObjectBelief, belief: &Belief) -> Option<Pose> {
         .into(),
         UnitQuaternion::from_euler_angles(0.0, 0.0, held.yaw),
     );
-    Some(object_pose * tcp_in_object)
+    let tcp = object_pose * tcp_in_object;
+    if !matches!(held.shape, Shape::Sphere { .. }) || (tcp.rotation * Vector3::z()).z < -0.999 {
+        return Some(tcp);
+    }
+    // A ball taken with the fingers tilted near the base is set down with the hand looking
+    // straight down again, turned about the ball's centre (a ball looks the same any way
+    // round): tilted far out, the wrist would be beyond reach.
+    let closing = tcp.rotation * Vector3::y();
+    let upright = top_down(closing.x.atan2(-closing.y));
+    let turn = upright * tcp.rotation.inverse();
+    let centre = object_pose.translation.vector;
+    Some(Pose::from_parts(
+        (centre + turn * (tcp.translation.vector - centre)).into(),
+        upright,
+    ))
 }
 
 /// `pose` turned about world z so that a top-down gripper closes across `object`'s narrow axis.
@@ -388,5 +402,39 @@ mod tests {
             height: 0.12,
         };
         assert!(approach(&can).z < -0.999);
+    }
+
+    #[test]
+    fn a_ball_taken_tilted_is_set_down_with_the_hand_straight_again() {
+        let ball = ObjectBelief {
+            id: "b".into(),
+            shape: Shape::Sphere { radius: 0.03 },
+            position: Vector3::new(0.26, 0.05, 0.03),
+            yaw: 0.0,
+        };
+        let plate = ObjectBelief {
+            id: "p".into(),
+            shape: Shape::Box {
+                size: [0.2, 0.2, 0.02],
+            },
+            position: Vector3::new(0.6, -0.1, 0.01),
+            yaw: 0.0,
+        };
+        let mut b = belief_with(&ball);
+        b.objects.insert(plate.id.clone(), plate.clone());
+        let grasp = grasp_pose(&ball, &b);
+        assert!((grasp.rotation * Vector3::z()).z > -0.999);
+        b.held = Some((ball.id.clone(), ball.pose().inv_mul(&grasp)));
+        let place = place_pose(&plate, &b).unwrap();
+        assert!((place.rotation * Vector3::z()).z < -1.0 + 1e-12);
+        // The fingers still close along the same horizontal axis, and the hand turned about
+        // the ball's centre, which rests on the plate: the TCP is as far from it as at the
+        // grasp.
+        let closing = |p: &Pose| p.rotation * Vector3::y();
+        assert!(closing(&place).dot(&closing(&grasp)) > 1.0 - 1e-12);
+        let centre = Vector3::new(0.6, -0.1, 0.02 + 0.03 + PLACE_CLEARANCE);
+        let above = grasp.translation.z - ball.position.z;
+        assert!(((place.translation.vector - centre).norm() - above).abs() < 1e-9);
+        assert!(place.translation.z > centre.z);
     }
 }
