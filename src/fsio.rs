@@ -73,6 +73,14 @@ pub enum FileError {
 
 /// Read a UTF-8 text file of at most `max` bytes (`-` reads standard input).
 pub fn read_text(path: &Path, max: u64) -> Result<String, FileError> {
+    let bytes = read_bytes(path, max)?;
+    String::from_utf8(bytes).map_err(|_| FileError::NotText {
+        path: path.to_path_buf(),
+    })
+}
+
+/// Read a file of at most `max` bytes (`-` reads standard input).
+pub fn read_bytes(path: &Path, max: u64) -> Result<Vec<u8>, FileError> {
     let io = |action, source| FileError::Io {
         action,
         path: path.to_path_buf(),
@@ -97,9 +105,7 @@ pub fn read_text(path: &Path, max: u64) -> Result<String, FileError> {
             max,
         });
     }
-    String::from_utf8(bytes).map_err(|_| FileError::NotText {
-        path: path.to_path_buf(),
-    })
+    Ok(bytes)
 }
 
 /// Where an output path leads once `-` and symbolic links are resolved: how it is written.

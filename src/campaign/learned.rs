@@ -167,6 +167,20 @@ pub fn target(action: &Action) -> [f32; OUTPUTS] {
     ]
 }
 
+/// The action a network's scaled outputs stand for: the inverse of [`target`], with the
+/// gripper opening at 0.5 and above.
+pub fn action_from_output(y: &[f32; OUTPUTS]) -> Action {
+    let t = |i: usize| f64::from(y[i]) * MAX_STEP_TRANSLATION;
+    let r = |i: usize| f64::from(y[i]) * MAX_STEP_ROTATION;
+    // Keep the rotation a small, well-formed turn even if the net extrapolates.
+    let turn = UnitQuaternion::from_euler_angles(r(3), r(4), r(5));
+    let (roll, pitch, yaw) = turn.euler_angles();
+    Action {
+        delta: [t(0), t(1), t(2), roll, pitch, yaw],
+        gripper: if y[6] >= 0.5 { 1.0 } else { 0.0 },
+    }
+}
+
 /// The trained network, as saved.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
@@ -361,6 +375,47 @@ pub fn mean_squared_error(weights: &Weights, data: &[Sample]) -> Option<f32> {
     Some((sum / (data.len() * OUTPUTS) as f64) as f32)
 }
 
+/// Which episodes (of `count`) are held out for validation and which are trained on, each
+/// list in the seeded shuffled order: whole episodes, so a frame is never validated against
+/// its neighbours. Every policy trained here splits the same way for the same seed.
+pub fn split_episodes(count: usize, options: &TrainOptions) -> (Vec<usize>, Vec<usize>) {
+    let mut order: Vec<usize> = (0..count).collect();
+    let mut rng = SplitMix64::new(options.seed ^ 0x005e_ed0f_5b1e);
+    for i in (1..order.len()).rev() {
+        order.swap(i, rng.below(i + 1));
+    }
+    let held = if count >= 2 {
+        ((count as f32 * options.validation.clamp(0.0, 0.9)).round() as usize).min(count - 1)
+    } else {
+        0
+    };
+    let train = order.split_off(held);
+    (order, train)
+}
+
+/// Mean squared error on `validation` of the trivial policy that always predicts the mean
+/// of the `train` targets (`None` without validation targets).
+pub fn mean_action_error(train: &[[f32; OUTPUTS]], validation: &[[f32; OUTPUTS]]) -> Option<f32> {
+    if validation.is_empty() || train.is_empty() {
+        return None;
+    }
+    let mut mean_action = [0.0f32; OUTPUTS];
+    for y in train {
+        for o in 0..OUTPUTS {
+            mean_action[o] += y[o] / train.len() as f32;
+        }
+    }
+    let sum: f64 = validation
+        .iter()
+        .map(|y| {
+            (0..OUTPUTS)
+                .map(|o| f64::from(y[o] - mean_action[o]).powi(2))
+                .sum::<f64>()
+        })
+        .sum();
+    Some((sum / (validation.len() * OUTPUTS) as f64) as f32)
+}
+
 /// Train on episodes of samples, holding out whole episodes for validation (a frame of an
 /// episode is never validated against its neighbours), from `init` when given (fine-tuning
 /// keeps its input normalisation), calling `on_epoch` after each epoch. `None` when there
@@ -371,18 +426,8 @@ pub fn train_episodes(
     init: Option<&Weights>,
     on_epoch: &mut dyn FnMut(&EpochLoss),
 ) -> Option<TrainReport> {
-    let mut order: Vec<usize> = (0..episodes.len()).collect();
-    let mut rng = SplitMix64::new(options.seed ^ 0x005e_ed0f_5b1e);
-    for i in (1..order.len()).rev() {
-        order.swap(i, rng.below(i + 1));
-    }
-    let held = if episodes.len() >= 2 {
-        ((episodes.len() as f32 * options.validation.clamp(0.0, 0.9)).round() as usize)
-            .min(episodes.len() - 1)
-    } else {
-        0
-    };
-    let (val_eps, train_eps) = order.split_at(held);
+    let (val_eps, train_eps) = split_episodes(episodes.len(), options);
+    let (val_eps, train_eps) = (val_eps.as_slice(), train_eps.as_slice());
     let collect = |ids: &[usize]| -> Vec<Sample> {
         let mut ids = ids.to_vec();
         ids.sort_unstable();
@@ -395,23 +440,10 @@ pub fn train_episodes(
     if train_data.is_empty() {
         return None;
     }
-    let mut mean_action = [0.0f32; OUTPUTS];
-    for (_, y) in &train_data {
-        for o in 0..OUTPUTS {
-            mean_action[o] += y[o] / train_data.len() as f32;
-        }
-    }
-    let baseline = (!val_data.is_empty()).then(|| {
-        let sum: f64 = val_data
-            .iter()
-            .map(|(_, y)| {
-                (0..OUTPUTS)
-                    .map(|o| f64::from(y[o] - mean_action[o]).powi(2))
-                    .sum::<f64>()
-            })
-            .sum();
-        (sum / (val_data.len() * OUTPUTS) as f64) as f32
-    });
+    let baseline = mean_action_error(
+        &train_data.iter().map(|(_, y)| *y).collect::<Vec<_>>(),
+        &val_data.iter().map(|(_, y)| *y).collect::<Vec<_>>(),
+    );
     let mut epochs = Vec::new();
     let weights = fit(&train_data, options, init, &mut |w, epoch, train| {
         let e = EpochLoss {
@@ -435,20 +467,20 @@ pub fn train_episodes(
 }
 
 /// Adam state of one parameter vector.
-struct Adam {
+pub(crate) struct Adam {
     m: Vec<f32>,
     v: Vec<f32>,
 }
 
 impl Adam {
-    fn new(n: usize) -> Adam {
+    pub(crate) fn new(n: usize) -> Adam {
         Adam {
             m: vec![0.0; n],
             v: vec![0.0; n],
         }
     }
 
-    fn step(&mut self, p: &mut [f32], g: &[f32], lr: f32, t: i32) {
+    pub(crate) fn step(&mut self, p: &mut [f32], g: &[f32], lr: f32, t: i32) {
         let (b1, b2) = (0.9f32, 0.999f32);
         let (c1, c2) = (1.0 - b1.powi(t), 1.0 - b2.powi(t));
         for i in 0..p.len() {
@@ -673,16 +705,8 @@ impl Policy for LearnedPolicy {
     fn act(&mut self, observation: &Observation<'_>) -> Result<PolicyOutput, String> {
         let task = self.task.as_ref().ok_or("the policy was not reset")?;
         let (latent, y) = self.weights.predict(&features(observation, task));
-        let t = |i: usize| f64::from(y[i]) * MAX_STEP_TRANSLATION;
-        let r = |i: usize| f64::from(y[i]) * MAX_STEP_ROTATION;
-        // Keep the rotation a small, well-formed turn even if the net extrapolates.
-        let turn = UnitQuaternion::from_euler_angles(r(3), r(4), r(5));
-        let (roll, pitch, yaw) = turn.euler_angles();
         Ok(PolicyOutput {
-            action: Action {
-                delta: [t(0), t(1), t(2), roll, pitch, yaw],
-                gripper: if y[6] >= 0.5 { 1.0 } else { 0.0 },
-            },
+            action: action_from_output(&y),
             latent: Some(latent.to_vec()),
         })
     }
@@ -773,14 +797,28 @@ pub fn write_dataset(
         latents.extend_from_slice(&weights.predict(x).0);
         actions.extend_from_slice(y);
     }
+    write_latent_dataset(dir, &weights.fingerprint(), HIDDEN, &latents, &actions)
+}
+
+/// Write a training set for selection from flat arrays: `latents` [N, `width`] and
+/// `actions` [N, OUTPUTS] of the policy whose version is `policy_version` (see
+/// [`write_dataset`] for the files and their order).
+pub fn write_latent_dataset(
+    dir: &std::path::Path,
+    policy_version: &str,
+    width: usize,
+    latents: &[f32],
+    actions: &[f32],
+) -> Result<(), crate::fsio::FileError> {
+    let samples = actions.len() / OUTPUTS;
     std::fs::create_dir_all(dir).map_err(|source| crate::fsio::FileError::Io {
         action: "create the folder",
         path: dir.to_path_buf(),
         source,
     })?;
     for (name, shape, values) in [
-        (DATASET_LATENTS, [data.len(), HIDDEN], &latents),
-        (DATASET_ACTIONS, [data.len(), OUTPUTS], &actions),
+        (DATASET_LATENTS, [samples, width], latents),
+        (DATASET_ACTIONS, [samples, OUTPUTS], actions),
     ] {
         let path = dir.join(name);
         crate::fsio::write_atomic_with(&path, |out| {
@@ -794,8 +832,8 @@ pub fn write_dataset(
         })?;
     }
     let meta = DatasetMeta {
-        policy_version: weights.fingerprint(),
-        samples: data.len(),
+        policy_version: policy_version.to_string(),
+        samples,
     };
     let text = serde_json::to_string_pretty(&meta).unwrap_or_default();
     crate::fsio::write_atomic(&dir.join(DATASET_META), format!("{text}\n").as_bytes())

@@ -20,6 +20,7 @@ pub mod pool;
 pub mod record;
 pub mod selection;
 pub mod trace;
+pub mod vision;
 
 pub use generate::{
     GENERATOR_VERSION, GenerateError, GenerateRequest, GeneratedScene, IndexEntry, IndexParams,

@@ -1,6 +1,7 @@
 //! Which policy a campaign tests: the `--policy` argument, parsed, and the policy it makes.
 //!
-//! `expert` and `learned` are built in; `openpi://HOST:PORT` and
+//! `expert`, `learned` and `learned-vision` (the image-conditioned policy of
+//! [`super::vision`], which needs trained weights) are built in; `openpi://HOST:PORT` and
 //! `openvla+http://HOST:PORT/act` (or `https`) are clients of policy servers
 //! ([`super::client`]). Every command that runs a policy (`test`, `demos`, the pipeline)
 //! goes through [`PolicySpec::build`], so they accept the same policies.
@@ -13,6 +14,7 @@ use super::client::{ClientError, ClientOptions};
 use super::episode::Policy;
 use super::expert::ScriptedExpert;
 use super::learned::{LearnedPolicy, Weights, builtin_weights};
+use super::vision::{POLICY_NAME as VISION_NAME, VisionError, VisionPolicy, read_model};
 use crate::fsio;
 
 /// Largest weights file read.
@@ -28,6 +30,8 @@ pub enum PolicySpec {
     Expert,
     /// The built-in learned policy.
     Learned,
+    /// The image-conditioned learned policy (weights from `train-policy --model vision`).
+    LearnedVision,
     /// An openpi websocket server.
     OpenPi {
         /// Host name or address.
@@ -47,6 +51,7 @@ impl std::fmt::Display for PolicySpec {
         match self {
             PolicySpec::Expert => write!(f, "expert"),
             PolicySpec::Learned => write!(f, "learned"),
+            PolicySpec::LearnedVision => write!(f, "{VISION_NAME}"),
             PolicySpec::OpenPi { host, port } => write!(f, "openpi://{host}:{port}"),
             PolicySpec::OpenVla { url } => write!(f, "openvla+{url}"),
         }
@@ -54,13 +59,15 @@ impl std::fmt::Display for PolicySpec {
 }
 
 impl PolicySpec {
-    /// Parse `expert`, `learned`, `openpi://HOST[:PORT]` or `openvla+http(s)://HOST[:PORT][/PATH]`
+    /// Parse `expert`, `learned`, `learned-vision`, `openpi://HOST[:PORT]` or `openvla+http(s)://HOST[:PORT][/PATH]`
     /// (the path defaults to `/act`, the port to 8000).
     pub fn parse(text: &str) -> Result<PolicySpec, String> {
-        let usage = "choose expert, learned, openpi://HOST:PORT or openvla+http://HOST:PORT/act";
+        let usage = "choose expert, learned, learned-vision, openpi://HOST:PORT or \
+                     openvla+http://HOST:PORT/act";
         match text {
             "expert" => return Ok(PolicySpec::Expert),
             "learned" => return Ok(PolicySpec::Learned),
+            VISION_NAME => return Ok(PolicySpec::LearnedVision),
             _ => {}
         }
         if let Some(rest) = text.strip_prefix("openpi://") {
@@ -121,6 +128,13 @@ impl PolicySpec {
                     }
                 })?)
             }
+            PolicySpec::LearnedVision => {
+                let path = weights.ok_or_else(|| PolicyBuildError::Weights {
+                    origin: VISION_NAME.into(),
+                    problem: "no weights are embedded yet: give --weights NAME.safetensors".into(),
+                })?;
+                Box::new(VisionPolicy::new(read_model(path)?)?)
+            }
             PolicySpec::OpenPi { host, port } => {
                 Box::new(OpenPiPolicy::connect(host, *port, client.clone())?)
             }
@@ -161,6 +175,10 @@ pub enum PolicyBuildError {
         /// What is wrong.
         problem: String,
     },
+    /// The vision policy's files are not usable.
+    #[error(transparent)]
+    #[diagnostic(transparent)]
+    Vision(#[from] VisionError),
     /// The server could not be reached or the client is misconfigured.
     #[error("{0}")]
     #[diagnostic(
@@ -189,6 +207,11 @@ mod tests {
     #[test]
     fn policy_specs_parse() {
         assert_eq!(PolicySpec::parse("expert"), Ok(PolicySpec::Expert));
+        assert_eq!(
+            PolicySpec::parse("learned-vision"),
+            Ok(PolicySpec::LearnedVision)
+        );
+        assert_eq!(PolicySpec::LearnedVision.to_string(), "learned-vision");
         assert_eq!(
             PolicySpec::parse("openpi://gpu-1:8001"),
             Ok(PolicySpec::OpenPi {

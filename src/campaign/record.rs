@@ -364,8 +364,13 @@ pub fn read_record_folder<T>(
 /// A stable fingerprint of a scene file's text: 64-bit FNV-1a, in hex. Not cryptographic;
 /// it tells a rerun whether a record belongs to this very scene.
 pub fn scene_digest(text: &str) -> String {
+    bytes_digest(text.as_bytes())
+}
+
+/// [`scene_digest`] of any bytes (a weights file's, say).
+pub fn bytes_digest(bytes: &[u8]) -> String {
     let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for b in text.bytes() {
+    for &b in bytes {
         h ^= u64::from(b);
         h = h.wrapping_mul(0x0100_0000_01b3);
     }

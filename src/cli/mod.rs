@@ -25,6 +25,7 @@ pub mod skills;
 pub mod snapshot;
 pub mod test;
 pub mod train;
+pub mod train_vision;
 pub mod vlm;
 
 use clap::{Parser, Subcommand, ValueEnum};

@@ -73,12 +73,14 @@ pub struct TestArgs {
 #[derive(Debug, Clone, Args)]
 pub struct PolicyArgs {
     /// The policy: `expert` (scripted, privileged: an oracle of which cases can be solved),
-    /// `learned` (the built-in policy, with latents), `openpi://HOST:PORT` (an openpi
+    /// `learned` (the built-in policy, with latents), `learned-vision` (the image-conditioned
+    /// one; needs `--weights` from `train-policy --model vision`), `openpi://HOST:PORT` (an openpi
     /// websocket server: π0, π0.5…) or `openvla+http://HOST:PORT/act` (OpenVLA's REST
     /// server; `https` too).
     #[arg(long, value_name = "POLICY", default_value = "learned", value_parser = PolicySpec::parse)]
     pub policy: PolicySpec,
-    /// Weights of the learned policy (from `vlamotor train-policy`; default: the embedded ones).
+    /// Weights of the learned policy (from `vlamotor train-policy`; default: the embedded ones;
+    /// `learned-vision` takes the `.safetensors` file, its `.json` configuration beside it).
     #[arg(long, value_name = "FILE")]
     pub weights: Option<PathBuf>,
     /// Server policies: seconds to wait for each answer (connecting included).

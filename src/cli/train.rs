@@ -1,7 +1,8 @@
 //! `vlamotor train-policy`: train (or fine-tune) the built-in learned policy by behaviour
 //! cloning, on the scripted expert's episodes on a pool, or on episodes already recorded
 //! or exported (`--data`: demos, runs and repairs folders, LeRobot, RLDS and JSONL
-//! datasets).
+//! datasets). `--model vision` trains the image-conditioned policy instead, on the expert's
+//! episodes on a pool, filmed by the scene camera as they run.
 
 use std::path::{Path, PathBuf};
 
@@ -61,9 +62,31 @@ pub struct TrainArgs {
     /// Seed of the initialisation, the validation split and the shuffling.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    /// Samples per Adam step.
+    #[arg(long, default_value_t = 64, value_parser = clap::value_parser!(u32).range(1..=4096))]
+    pub batch: u32,
+    /// Which policy to train: `state` (`--policy learned`, weights in JSON) or `vision`
+    /// (`--policy learned-vision`: `-o NAME.safetensors`, its configuration in `NAME.json`;
+    /// from a POOL only).
+    #[arg(long, value_enum, default_value_t)]
+    pub model: Model,
+    /// Vision: augment the training images (shifts of up to 2 pixels, ±10 % brightness,
+    /// ±5 % per channel).
+    #[arg(long)]
+    pub augment: bool,
     /// What to print on stdout.
     #[arg(long, value_enum, default_value_t)]
     pub format: Format,
+}
+
+/// The policy `train-policy` trains.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
+pub enum Model {
+    /// The state-based MLP (`learned`).
+    #[default]
+    State,
+    /// The image-conditioned network (`learned-vision`).
+    Vision,
 }
 
 fn parse_rate(text: &str) -> Result<f32, String> {
@@ -119,6 +142,9 @@ fn expert_episodes(pool_dir: &Path) -> Result<(Vec<Vec<Sample>>, usize)> {
 
 /// Run `vlamotor train-policy`.
 pub fn run(args: TrainArgs) -> Result<Outcome> {
+    if args.model == Model::Vision {
+        return super::train_vision::run(args);
+    }
     let log = training_log_file(&args.output);
     super::paths::Paths::new()
         .read_dir("POOL", args.pool.as_deref())
@@ -170,7 +196,7 @@ pub fn run(args: TrainArgs) -> Result<Outcome> {
         seed: args.seed,
         learning_rate: args.learning_rate,
         validation: args.validation,
-        ..TrainOptions::default()
+        batch: args.batch as usize,
     };
     let human = args.format == Format::Human;
     let report: TrainReport = train_episodes(&episodes, &options, init.as_ref(), &mut |e| {

@@ -1,0 +1,336 @@
+//! Behaviour cloning of the vision policy: the scripted expert's demonstrations filmed by
+//! the scene camera at the network's size, a validation split by episode, Adam on the
+//! actions' error (the gripper's cross-entropy) plus the auxiliary head's, with the step
+//! size decayed along a cosine, and optional image augmentation.
+
+use serde::{Deserialize, Serialize};
+
+use super::net::{AUX, Augmentation, Distortion, Input, Targets};
+use super::{PROPRIO, VisionConfig, VisionError, VisionModel, task_index};
+use crate::campaign::camera::CameraRequest;
+use crate::campaign::episode::{
+    EpisodeError, EpisodeOptions, Observation, Policy, PolicyOutput, run_episode,
+};
+use crate::campaign::expert::ScriptedExpert;
+use crate::campaign::learned::{
+    Adam, EpochLoss, OUTPUTS, TrainOptions, TrainReport, features, mean_action_error,
+    split_episodes, target,
+};
+use crate::rng::SplitMix64;
+use crate::scene::{Scene, TaskSpec};
+
+/// One demonstration step: what the camera showed, the state, the words, the action.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Frame {
+    /// RGB bytes of the scene camera, `image_side²·3`.
+    pub image: Vec<u8>,
+    /// Proprioception.
+    pub state: [f32; PROPRIO],
+    /// Embedding rows of the object's and the target's words.
+    pub words: [u32; 2],
+    /// Task index ([`super::task_index`]).
+    pub task: usize,
+    /// The executed action, scaled ([`target`]).
+    pub action: [f32; OUTPUTS],
+    /// Where the task's objects were relative to the hand ([`AUX`]).
+    pub aux: [f32; AUX],
+}
+
+impl Frame {
+    fn input(&self) -> Input<'_> {
+        Input {
+            image: &self.image,
+            state: self.state,
+            words: self.words,
+            task: self.task,
+        }
+    }
+
+    fn targets(&self) -> Targets {
+        Targets {
+            action: self.action,
+            aux: self.aux,
+        }
+    }
+}
+
+/// The auxiliary head's target for an observation of `task` ([`AUX`]), from the
+/// state-based policy's perception of the task's objects.
+pub fn aux_target(observation: &Observation<'_>, task: &TaskSpec) -> [f32; AUX] {
+    let f = features(observation, task);
+    let offset = 0.1;
+    [
+        f[0] / offset,
+        f[1] / offset,
+        f[2] / offset,
+        f[3],
+        f[4],
+        f[9] / offset,
+        f[10] / offset,
+        f[11] / offset,
+    ]
+}
+
+/// A policy that films what another sees: the scene camera at a given size, and the
+/// proprioception, at every control step.
+struct Filming<P> {
+    inner: P,
+    side: u32,
+    task: Option<TaskSpec>,
+    seen: Vec<(Vec<u8>, [f64; PROPRIO], [f32; AUX])>,
+}
+
+impl<P: Policy> Policy for Filming<P> {
+    fn name(&self) -> &str {
+        self.inner.name()
+    }
+
+    fn version(&self) -> &str {
+        self.inner.version()
+    }
+
+    fn cameras(&self) -> Option<CameraRequest> {
+        Some(CameraRequest {
+            width: self.side,
+            height: self.side,
+            wrist: false,
+        })
+    }
+
+    fn reset(&mut self, scene: &Scene, task: &TaskSpec) {
+        self.seen.clear();
+        self.task = Some(task.clone());
+        self.inner.reset(scene, task);
+    }
+
+    fn act(&mut self, observation: &Observation<'_>) -> Result<PolicyOutput, String> {
+        let image = observation
+            .images
+            .map(|i| i.scene.data.clone())
+            .ok_or("no scene camera image")?;
+        let task = self.task.as_ref().ok_or("not reset")?;
+        self.seen.push((image, observation.state, aux_target(observation, task)));
+        self.inner.act(observation)
+    }
+}
+
+/// The scripted expert's episode on `scene`, filmed for `config`: one frame per control
+/// step with the action as executed. `None` when the expert fails (a failed demonstration
+/// would teach the failure).
+pub fn expert_frames(
+    scene: &Scene,
+    config: &VisionConfig,
+) -> Result<Option<Vec<Frame>>, EpisodeError> {
+    let task = scene.task.clone().ok_or(EpisodeError::NoTask)?;
+    let mut filming = Filming {
+        inner: ScriptedExpert::default(),
+        side: config.image_side,
+        task: None,
+        seen: Vec::new(),
+    };
+    let episode = run_episode(scene, &mut filming, &EpisodeOptions::default())?;
+    if !episode.report.success_final {
+        return Ok(None);
+    }
+    let words = config.task_words(scene, &task);
+    let task = task_index(task.kind);
+    Ok(Some(
+        filming
+            .seen
+            .into_iter()
+            .zip(&episode.trace.actions)
+            .map(|((image, state, aux), action)| Frame {
+                image,
+                state: state.map(|v| v as f32),
+                words,
+                task,
+                action: target(action),
+                aux,
+            })
+            .collect(),
+    ))
+}
+
+/// Options of [`train`] beyond [`TrainOptions`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct VisionOptions {
+    /// The architecture.
+    pub config: VisionConfig,
+    /// Image augmentation of training batches (`None`: none).
+    pub augmentation: Option<Augmentation>,
+}
+
+/// What [`train`] measured besides the losses.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Throughput {
+    /// Training frames processed (forward and backward), all epochs.
+    pub frames: usize,
+    /// Seconds spent in the optimisation, validation excluded.
+    pub seconds: f64,
+}
+
+impl Throughput {
+    /// Frames per second.
+    pub fn frames_per_second(&self) -> f64 {
+        self.frames as f64 / self.seconds.max(1e-9)
+    }
+}
+
+/// Smallest spread the proprioception is normalised by: 5 cm for the TCP position, 0.1 rad
+/// for its rotation vector, 1 cm for the opening and 0.1 for the opening's fraction.
+const PROPRIO_STD_FLOOR: [f32; PROPRIO] = [0.05, 0.05, 0.05, 0.1, 0.1, 0.1, 0.01, 0.1];
+
+/// Frames per evaluation batch.
+const EVAL_BATCH: usize = 256;
+
+fn threads() -> usize {
+    std::thread::available_parallelism().map_or(1, |n| n.get())
+}
+
+/// Mean squared error of `model`'s actions on `frames` (the gripper as a probability),
+/// over every output (`None` without frames).
+pub fn mean_squared_error(
+    model: &VisionModel,
+    frames: &[&Frame],
+) -> Result<Option<f32>, VisionError> {
+    if frames.is_empty() {
+        return Ok(None);
+    }
+    let mut sum = 0.0f64;
+    for chunk in frames.chunks(EVAL_BATCH) {
+        let samples: Vec<_> = chunk
+            .iter()
+            .map(|f| (f.input(), f.targets(), Distortion::NONE))
+            .collect();
+        sum += model.run_batch(&samples, false, threads())?.squared;
+    }
+    Ok(Some((sum / (frames.len() * OUTPUTS) as f64) as f32))
+}
+
+/// The latents of `frames` under `model`, row after row.
+pub fn latents(model: &VisionModel, frames: &[&Frame]) -> Result<Vec<f32>, VisionError> {
+    let mut out = Vec::with_capacity(frames.len() * model.config().latent);
+    let mut trace = super::Trace::default();
+    for f in frames {
+        out.extend(model.predict_with(&f.input(), &mut trace)?.0);
+    }
+    Ok(out)
+}
+
+/// Train on episodes of frames, holding out whole episodes for validation
+/// ([`split_episodes`], the same split as the state-based policy's for the same seed),
+/// calling `on_epoch` after each epoch. `Ok(None)` when there is nothing to train on.
+pub fn train(
+    episodes: &[Vec<Frame>],
+    options: &TrainOptions,
+    vision: &VisionOptions,
+    on_epoch: &mut dyn FnMut(&EpochLoss),
+) -> Result<Option<(VisionModel, TrainReport, Throughput)>, VisionError> {
+    let (val_eps, train_eps) = split_episodes(episodes.len(), options);
+    let collect = |ids: &[usize]| -> Vec<&Frame> {
+        let mut ids = ids.to_vec();
+        ids.sort_unstable();
+        ids.iter().flat_map(|&i| episodes[i].iter()).collect()
+    };
+    let train_data = collect(&train_eps);
+    let val_data = collect(&val_eps);
+    if train_data.is_empty() {
+        return Ok(None);
+    }
+    let n = train_data.len() as f32;
+    let mut mean = [0.0f32; PROPRIO];
+    let mut std = [0.0f32; PROPRIO];
+    for f in &train_data {
+        for i in 0..PROPRIO {
+            mean[i] += f.state[i] / n;
+        }
+    }
+    for f in &train_data {
+        for i in 0..PROPRIO {
+            std[i] += (f.state[i] - mean[i]).powi(2) / n;
+        }
+    }
+    // A floor per unit, not a tiny epsilon: a component the demonstrations hardly vary
+    // (the hand's tilt, which the expert keeps level) would otherwise be scaled by a
+    // thousand, and the few milliradians a learned policy drifts would read as hundreds
+    // of standard deviations and throw every output.
+    for (s, floor) in std.iter_mut().zip(PROPRIO_STD_FLOOR) {
+        *s = s.sqrt().max(floor);
+    }
+    let mut model = VisionModel::init(vision.config.clone(), options.seed, mean, std)?;
+    let mut adam = Adam::new(model.parameter_count());
+    let baseline = mean_action_error(
+        &train_data.iter().map(|f| f.action).collect::<Vec<_>>(),
+        &val_data.iter().map(|f| f.action).collect::<Vec<_>>(),
+    );
+    // A stream of its own for shuffling and augmentation, so turning augmentation on never
+    // changes the initialisation.
+    let mut rng = SplitMix64::new(options.seed ^ 0x0005_4a7f_f1e5);
+    let mut order: Vec<usize> = (0..train_data.len()).collect();
+    let batch = options.batch.max(1);
+    let epochs_total = options.epochs.max(1);
+    let steps_total = epochs_total * train_data.len().div_ceil(batch);
+    let mut epochs = Vec::new();
+    let mut throughput = Throughput {
+        frames: 0,
+        seconds: 0.0,
+    };
+    let mut step = 0;
+    for epoch in 1..=epochs_total {
+        let started = std::time::Instant::now();
+        for i in (1..order.len()).rev() {
+            order.swap(i, rng.below(i + 1));
+        }
+        let mut epoch_squared = 0.0f64;
+        for chunk in order.chunks(batch) {
+            let samples: Vec<_> = chunk
+                .iter()
+                .map(|&k| {
+                    let distortion = match &vision.augmentation {
+                        Some(a) => Distortion::draw(a, &mut rng),
+                        None => Distortion::NONE,
+                    };
+                    (train_data[k].input(), train_data[k].targets(), distortion)
+                })
+                .collect();
+            let result = model.run_batch(&samples, true, threads())?;
+            step += 1;
+            // Cosine decay from the given step size to a tenth of it.
+            let progress = step as f32 / steps_total as f32;
+            let rate = options.learning_rate
+                * (0.1 + 0.9 * 0.5 * (1.0 + (std::f32::consts::PI * progress).cos()));
+            adam.step(
+                model.parameters_mut(),
+                &result.gradient,
+                rate,
+                step.min(i32::MAX as usize) as i32,
+            );
+            epoch_squared += result.squared;
+        }
+        if model.parameters().iter().any(|v| !v.is_finite()) {
+            return Err(VisionError::Weights(format!(
+                "training diverged in epoch {epoch}: lower the learning rate"
+            )));
+        }
+        throughput.frames += train_data.len();
+        throughput.seconds += started.elapsed().as_secs_f64();
+        let e = EpochLoss {
+            epoch,
+            train: (epoch_squared / f64::from(n) / OUTPUTS as f64) as f32,
+            validation: mean_squared_error(&model, &val_data)?,
+        };
+        on_epoch(&e);
+        epochs.push(e);
+    }
+    let report = TrainReport {
+        weights: None,
+        train_episodes: train_eps.len(),
+        train_samples: train_data.len(),
+        validation_episodes: val_eps.len(),
+        validation_samples: val_data.len(),
+        fine_tuned: false,
+        epochs,
+        baseline_validation: baseline,
+    };
+    Ok(Some((model, report, throughput)))
+}
