@@ -197,6 +197,12 @@ pub const FORMATS: &[Format] = &[
         schema: read::<crate::campaign::learned::Weights>,
     },
     Format {
+        name: "vision-config",
+        files: "NAME.json beside NAME.safetensors, `--vision-config` (`train-policy --model vision`)",
+        summary: "The vision policy's architecture: image side, channels, widths, vocabulary.",
+        schema: read::<crate::campaign::vision::VisionConfig>,
+    },
+    Format {
         name: "training-log",
         files: "<weights>.training.json (`train-policy`)",
         summary: "How weights were trained: sources, options, loss per epoch.",

@@ -388,6 +388,177 @@ fn the_learned_policy_is_trained_from_the_expert_and_records_latents() {
 }
 
 #[test]
+fn the_vision_policy_is_trained_tested_and_selected_against_its_training_set() {
+    let dir = temp_dir("vision");
+    let pool = cli_support::generate_pool(&dir.join("pool"), "pick_up", 2, 11, "narrow");
+    let weights = dir.join("v.safetensors");
+    let weights_arg = weights.display().to_string();
+    let dataset = dir.join("ds").display().to_string();
+    let out = vlamotor(&[
+        "train-policy",
+        &pool,
+        "--model",
+        "vision",
+        "-o",
+        &weights_arg,
+        "--epochs",
+        "1",
+        "--validation",
+        "0.5",
+        "--demo-noise",
+        "0.05",
+        "--dataset",
+        &dataset,
+        "--dataset-stride",
+        "3",
+        "--format",
+        "json",
+    ]);
+    // One epoch on one episode may end no better than the mean action: exit code 1 then.
+    let trained = cli_support::json(&out);
+    let worse = trained["worse_than_baseline"].as_bool().unwrap();
+    assert_eq!(out.status.code(), Some(i32::from(worse)), "{trained}");
+    assert_eq!(trained["model"], "vision", "{trained}");
+    assert_eq!(trained["demonstrations"], 2, "{trained}");
+    assert_eq!(trained["validation_episodes"], 1, "{trained}");
+    assert!(trained["frames_per_second"].as_f64().unwrap() > 0.0);
+    let error = trained["validation_localisation_error_m"].as_f64().unwrap();
+    assert!(error.is_finite() && error > 0.0, "{trained}");
+    for file in [
+        "v.json",
+        "v.training.json",
+        "ds/latents.npy",
+        "ds/meta.json",
+    ] {
+        assert!(dir.join(file).exists(), "{file}");
+    }
+    // Every third frame of the trained episode.
+    let meta: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("ds/meta.json")).unwrap()).unwrap();
+    let samples = meta["samples"].as_u64().unwrap();
+    let train_samples = trained["samples"].as_u64().unwrap();
+    assert!(
+        samples > 0 && samples * 3 < train_samples + 3,
+        "{meta} {trained}"
+    );
+
+    // Its records carry its version and its 64-D latent; selection takes its dataset.
+    let runs = dir.join("trained").display().to_string();
+    let test = |runs: &str, extra: &[&str]| {
+        let mut args = vec![
+            "test",
+            pool.as_str(),
+            "--policy",
+            "learned-vision",
+            "-o",
+            runs,
+            "--horizon",
+            "6",
+            "--format",
+            "json",
+        ];
+        args.extend_from_slice(extra);
+        summary(&vlamotor(&args))
+    };
+    assert_eq!(test(&runs, &["--weights", &weights_arg])["cases"], 2);
+    for r in records(Path::new(&runs)) {
+        assert_eq!(r.policy, "learned-vision");
+        assert_eq!(r.policy_version, trained["version"].as_str().unwrap());
+        assert_eq!(r.first_latent.as_ref().map(Vec::len), Some(64));
+    }
+    let select = |runs: &str, train: &str| {
+        vlamotor(&[
+            "select",
+            runs,
+            "--train",
+            train,
+            "--budget",
+            "1",
+            "--k-train",
+            "2",
+            "--format",
+            "json",
+        ])
+    };
+    assert_eq!(select(&runs, &dataset).status.code(), Some(0));
+    // The embedded weights come with their training set: `--train builtin`.
+    let embedded = dir.join("embedded").display().to_string();
+    test(&embedded, &[]);
+    let out = select(&embedded, "builtin");
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let eval = json_ok(&[
+        "select-eval",
+        &embedded,
+        "--train",
+        "builtin",
+        "--budget",
+        "1",
+        "--repeats",
+        "2",
+        "--k-train",
+        "2",
+        "--format",
+        "json",
+    ]);
+    assert_eq!(eval["pool"], 2, "{eval}");
+    // Other weights' records are not the built-in set's.
+    let out = select(&runs, "builtin");
+    assert_eq!(out.status.code(), Some(2));
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("built-in training set"),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    // What `--model vision` does not take.
+    for (args, message) in [
+        (vec!["--model", "vision", "-o", "w.json"], "safetensors"),
+        (
+            vec![
+                "--model",
+                "vision",
+                "--init",
+                "builtin",
+                "-o",
+                "w.safetensors",
+            ],
+            "does not take",
+        ),
+        (
+            vec!["--demo-noise", "2", "-o", "w.safetensors"],
+            "share of a step",
+        ),
+    ] {
+        let w = dir.join("bad");
+        let _ = std::fs::create_dir_all(&w);
+        let mut all = vec!["train-policy", pool.as_str()];
+        let rewritten: Vec<String> = args
+            .iter()
+            .map(|a| {
+                if a.starts_with("w.") {
+                    w.join(a).display().to_string()
+                } else {
+                    a.to_string()
+                }
+            })
+            .collect();
+        all.extend(rewritten.iter().map(String::as_str));
+        let out = vlamotor(&all);
+        assert_eq!(out.status.code(), Some(2), "{args:?}");
+        assert!(
+            String::from_utf8_lossy(&out.stderr).contains(message),
+            "{args:?}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
 fn a_runs_folder_belongs_to_one_pool_and_one_policy() {
     let dir = temp_dir("owner");
     let p = |n: &str| dir.join(n).display().to_string();

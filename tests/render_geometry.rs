@@ -205,13 +205,31 @@ fn lighting_scales_brightness() {
             brighter += 1;
         }
         if n > 60 {
+            // Auto-exposure leaves 1/20 of the light at 0.47 of the brightness, about
+            // three quarters of the sRGB value.
             assert!(
-                f64::from(d) < 0.45 * f64::from(n),
+                f64::from(d) < 0.8 * f64::from(n),
                 "×1/20 darkens ({n} → {d})"
             );
         }
     }
     assert!(brighter > 1000);
+    // Twenty times the light is brighter, but the camera's exposure keeps most of the
+    // image short of white: the objects stay there to be seen.
+    let glare = at(20.0);
+    let near_white = |f: &vlamotor::render::Frame| {
+        f.rgb
+            .data
+            .chunks(3)
+            .filter(|p| p.iter().all(|&c| c >= 250))
+            .count() as f64
+            / (f.rgb.data.len() / 3) as f64
+    };
+    assert!(near_white(&glare) < 0.5, "{}", near_white(&glare));
+    let mean = |f: &vlamotor::render::Frame| {
+        f.rgb.data.iter().map(|&c| f64::from(c)).sum::<f64>() / f.rgb.data.len() as f64
+    };
+    assert!(mean(&glare) > mean(&bright) && mean(&dark) < mean(&normal));
     assert_eq!(normal.seg, bright.seg);
     assert_eq!(normal.depth, dark.depth);
 }

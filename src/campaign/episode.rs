@@ -233,7 +233,7 @@ impl Action {
 
 /// An action with non-finite parts replaced (NaN holds still, the gripper keeps its last
 /// command) and its deltas clipped to the per-step limits.
-fn sanitize(action: &Action, last_gripper: f64) -> Action {
+pub fn sanitize(action: &Action, last_gripper: f64) -> Action {
     let mut delta = action.delta.map(|v| if v.is_finite() { v } else { 0.0 });
     // Scaled by the largest component first, which keeps the direction: a huge finite
     // command (whose norm would overflow) is still a full step where it points.

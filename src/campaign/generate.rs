@@ -14,7 +14,7 @@
 //! | objects, other tasks | 2–5 (A, B + 0–3 distractors) | 3–4 (A, B + 1–2 distractors) |
 //! | yaw | 50 % upright (yaw 0), 50 % uniform in [−π, π) | upright (yaw 0) |
 //! | object centres | x ∈ [0.25, 0.75] m, y ∈ [−0.35, 0.35] m | x ∈ [0.35, 0.65] m, y ∈ [−0.22, 0.22] m |
-//! | lighting | default × U[1/20, 20] | default × 1 |
+//! | lighting | default × log-uniform on [1/20, 20] | default × 1 |
 //! | camera | default front camera shifted U[±5 cm] per camera axis, tilted and panned U[±5°] | default front camera |
 //!
 //! The counts are uniform integers, every object's yaw is drawn independently, and the
@@ -62,7 +62,7 @@ use crate::task::TaskKind;
 
 /// Version of the sampling procedure. Bump it whenever the same request would give
 /// different scenes (ranges, draw order, catalog use), so recorded pools stay reproducible.
-pub const GENERATOR_VERSION: u32 = 1;
+pub const GENERATOR_VERSION: u32 = 2;
 
 /// Most cases per task one request may ask for.
 pub const MAX_COUNT: usize = 100_000;
@@ -105,6 +105,11 @@ pub enum Profile {
     /// A training-like distribution: few distractors, upright, default lighting and camera,
     /// objects in a smaller central region.
     Narrow,
+    /// The wide layouts with the default lighting and camera: case `k` of a seed has the
+    /// same objects, poses and instruction as in `wide` (the perturbation draws a stream of
+    /// its own), so the two pools measure what lighting and the camera alone cost.
+    #[serde(rename = "wide-default-view")]
+    WideDefaultView,
 }
 
 impl Profile {
@@ -113,6 +118,7 @@ impl Profile {
         match self {
             Profile::Wide => "wide",
             Profile::Narrow => "narrow",
+            Profile::WideDefaultView => "wide-default-view",
         }
     }
 
@@ -133,11 +139,11 @@ impl Profile {
                 random_yaw_probability: 0.0,
                 region_x: (0.35, 0.65),
                 region_y: (-0.22, 0.22),
-                perturbation: PerturbationRanges {
-                    lighting_scale: (1.0, 1.0),
-                    max_shift: 0.0,
-                    max_rotation_deg: 0.0,
-                },
+                perturbation: PerturbationRanges::NONE,
+            },
+            Profile::WideDefaultView => ProfileRanges {
+                perturbation: PerturbationRanges::NONE,
+                ..Profile::Wide.ranges()
             },
         }
     }
@@ -1160,6 +1166,23 @@ mod tests {
             .filter_map(|c| c.scene.task.as_ref().map(|t| t.instruction.as_str()))
             .collect();
         assert!(instructions.len() > 20, "{instructions:?}");
+    }
+
+    #[test]
+    fn the_default_view_profile_keeps_the_wide_layouts() {
+        for task in TaskKind::ALL {
+            for k in 0..20 {
+                let wide = generate_case(task, k, 9, Profile::Wide).unwrap();
+                let plain = generate_case(task, k, 9, Profile::WideDefaultView).unwrap();
+                assert_eq!(wide.scene.objects, plain.scene.objects, "{}", wide.id);
+                assert_eq!(wide.scene.task, plain.scene.task, "{}", wide.id);
+                assert_eq!(plain.perturbation, Perturbation::default(), "{}", plain.id);
+                assert_eq!(plain.scene.lighting.intensity, 1.0);
+            }
+        }
+        assert_eq!(Profile::WideDefaultView.as_str(), "wide-default-view");
+        let json = serde_json::to_string(&Profile::WideDefaultView).unwrap();
+        assert_eq!(json, "\"wide-default-view\"");
     }
 
     #[test]

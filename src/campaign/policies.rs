@@ -1,7 +1,7 @@
 //! Which policy a campaign tests: the `--policy` argument, parsed, and the policy it makes.
 //!
-//! `expert`, `learned` and `learned-vision` (the image-conditioned policy of
-//! [`super::vision`], which needs trained weights) are built in; `openpi://HOST:PORT` and
+//! `expert`, `learned` (state-based, [`super::learned`]) and `learned-vision` (the
+//! image-conditioned policy of [`super::vision`]) are built in, each with embedded weights; `openpi://HOST:PORT` and
 //! `openvla+http://HOST:PORT/act` (or `https`) are clients of policy servers
 //! ([`super::client`]). Every command that runs a policy (`test`, `demos`, the pipeline)
 //! goes through [`PolicySpec::build`], so they accept the same policies.
@@ -14,7 +14,9 @@ use super::client::{ClientError, ClientOptions};
 use super::episode::Policy;
 use super::expert::ScriptedExpert;
 use super::learned::{LearnedPolicy, Weights, builtin_weights};
-use super::vision::{POLICY_NAME as VISION_NAME, VisionError, VisionPolicy, read_model};
+use super::vision::{
+    POLICY_NAME as VISION_NAME, VisionError, VisionPolicy, builtin_model, read_model,
+};
 use crate::fsio;
 
 /// Largest weights file read.
@@ -129,11 +131,11 @@ impl PolicySpec {
                 })?)
             }
             PolicySpec::LearnedVision => {
-                let path = weights.ok_or_else(|| PolicyBuildError::Weights {
-                    origin: VISION_NAME.into(),
-                    problem: "no weights are embedded yet: give --weights NAME.safetensors".into(),
-                })?;
-                Box::new(VisionPolicy::new(read_model(path)?)?)
+                let model = match weights {
+                    Some(path) => read_model(path)?,
+                    None => builtin_model()?,
+                };
+                Box::new(VisionPolicy::new(model)?)
             }
             PolicySpec::OpenPi { host, port } => {
                 Box::new(OpenPiPolicy::connect(host, *port, client.clone())?)

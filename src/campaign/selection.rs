@@ -91,6 +91,22 @@ pub enum SelectionError {
         /// What is wrong.
         problem: String,
     },
+    /// `--train builtin` for records of a policy that has no training set built in.
+    #[error(
+        "the built-in training set belongs to policy version {builtin}, the records are of version {version}"
+    )]
+    #[diagnostic(
+        code(selection::no_builtin),
+        help(
+            "`--train builtin` is the embedded `learned-vision` policy's training set; for other weights give the folder `vlamotor train-policy --dataset DIR` wrote"
+        )
+    )]
+    NoBuiltinTrainingSet {
+        /// The records' policy version.
+        version: String,
+        /// The built-in set's.
+        builtin: String,
+    },
     /// The records are of another policy version than the training set.
     #[error(
         "record `{id}` is of policy version {found}, but {} holds the latents of {expected}",
@@ -122,6 +138,64 @@ pub enum SelectionError {
         /// The case.
         id: String,
     },
+}
+
+/// What `--train` takes to mean the training set installed with the embedded policy.
+pub const BUILTIN_TRAINING_SET: &str = "builtin";
+
+/// A training set's description and arrays, from a folder or built in.
+struct TrainingArrays {
+    meta: DatasetMeta,
+    latents: ArrayFile,
+    actions: ArrayFile,
+    latents_path: PathBuf,
+    actions_path: PathBuf,
+}
+
+impl TrainingArrays {
+    /// The folder `train` wrote by `train-policy --dataset`.
+    fn read(train: &Path) -> Result<TrainingArrays, SelectionError> {
+        let meta_path = train.join(DATASET_META);
+        let meta: DatasetMeta = serde_json::from_str(&fsio::read_text(&meta_path, 1 << 20)?)
+            .map_err(|e| SelectionError::BadDataset {
+                path: meta_path.clone(),
+                problem: format!("not a dataset description: {e}"),
+            })?;
+        let latents_path = train.join(DATASET_LATENTS);
+        let actions_path = train.join(DATASET_ACTIONS);
+        Ok(TrainingArrays {
+            meta,
+            latents: ArrayFile::open(&latents_path, None)?,
+            actions: ArrayFile::open(&actions_path, None)?,
+            latents_path,
+            actions_path,
+        })
+    }
+
+    /// The training set installed with the embedded policy whose version is `version`.
+    fn builtin(version: &str) -> Result<TrainingArrays, SelectionError> {
+        let set = super::vision::builtin_training_set().map_err(|problem| {
+            SelectionError::BadDataset {
+                path: PathBuf::from(BUILTIN_TRAINING_SET),
+                problem,
+            }
+        })?;
+        if set.meta.policy_version != version {
+            return Err(SelectionError::NoBuiltinTrainingSet {
+                version: version.to_string(),
+                builtin: set.meta.policy_version,
+            });
+        }
+        let origin = |name: &str| PathBuf::from(format!("{BUILTIN_TRAINING_SET}/{name}"));
+        let (latents_path, actions_path) = (origin(DATASET_LATENTS), origin(DATASET_ACTIONS));
+        Ok(TrainingArrays {
+            latents: ArrayFile::from_bytes(&latents_path, set.latents, None)?,
+            actions: ArrayFile::from_bytes(&actions_path, set.actions, None)?,
+            meta: set.meta,
+            latents_path,
+            actions_path,
+        })
+    }
 }
 
 /// What selection on run records reads: the records (sorted by id), their first latents and
@@ -189,12 +263,18 @@ impl RunInputs {
             latents.extend_from_slice(latent);
             predictions.extend_from_slice(&target(action));
         }
-        let meta_path = train.join(DATASET_META);
-        let meta: DatasetMeta = serde_json::from_str(&fsio::read_text(&meta_path, 1 << 20)?)
-            .map_err(|e| SelectionError::BadDataset {
-                path: meta_path.clone(),
-                problem: format!("not a dataset description: {e}"),
-            })?;
+        let training = if train == Path::new(BUILTIN_TRAINING_SET) {
+            TrainingArrays::builtin(&first.policy_version)?
+        } else {
+            TrainingArrays::read(train)?
+        };
+        let TrainingArrays {
+            meta,
+            latents: train_file,
+            actions: train_actions_file,
+            latents_path,
+            actions_path,
+        } = training;
         if let Some(r) = records
             .iter()
             .find(|r| r.policy_version != meta.policy_version)
@@ -206,10 +286,7 @@ impl RunInputs {
                 expected: meta.policy_version.clone(),
             });
         }
-        let latents_path = train.join(DATASET_LATENTS);
-        let actions_path = train.join(DATASET_ACTIONS);
-        let train_file = ArrayFile::open(&latents_path, None)?;
-        let (train_actions, action_dim) = ArrayFile::open(&actions_path, None)?.vectors()?;
+        let (train_actions, action_dim) = train_actions_file.vectors()?;
         let rows = train_file.shape().first().copied().unwrap_or(0);
         if rows != meta.samples || train_actions.len() != meta.samples * action_dim {
             return Err(SelectionError::BadDataset {
@@ -322,6 +399,50 @@ pub struct Evaluation {
     pub coverage_version: u32,
     /// One row per strategy, in the order asked.
     pub strategies: Vec<StrategyScore>,
+    /// How well the scores selection ranks by tell the pool's failures from its successes
+    /// (`None` when the pool holds only one of the two).
+    pub failure_prediction: Option<FailurePrediction>,
+}
+
+/// Areas under the ROC curve of the candidates' scores for predicting failure: 0.5 is
+/// chance, 1 a score above which every case fails and below which none does.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+pub struct FailurePrediction {
+    /// Of the mean cosine distance to the K_T nearest training latents.
+    pub distance_auroc: f64,
+    /// Of the uncertainty U.
+    pub uncertainty_auroc: f64,
+}
+
+/// The area under the ROC curve of `scores` for telling `positive` cases from the others
+/// (the probability that a random positive scores above a random negative, ties counting
+/// half); `None` without both kinds of case.
+pub fn auroc(scores: &[f64], positive: &[bool]) -> Option<f64> {
+    let mut ranked: Vec<(f64, bool)> = scores
+        .iter()
+        .copied()
+        .zip(positive.iter().copied())
+        .collect();
+    ranked.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let positives = ranked.iter().filter(|r| r.1).count();
+    let negatives = ranked.len() - positives;
+    if positives == 0 || negatives == 0 {
+        return None;
+    }
+    // Mann–Whitney: the positives' rank sum, tied scores sharing their mean rank.
+    let mut rank_sum = 0.0;
+    let mut i = 0;
+    while i < ranked.len() {
+        let mut j = i;
+        while j < ranked.len() && ranked[j].0 == ranked[i].0 {
+            j += 1;
+        }
+        let mean_rank = (i + j + 1) as f64 / 2.0;
+        rank_sum += mean_rank * ranked[i..j].iter().filter(|r| r.1).count() as f64;
+        i = j;
+    }
+    let p = positives as f64;
+    Some((rank_sum - p * (p + 1.0) / 2.0) / (p * negatives as f64))
 }
 
 /// What [`evaluate`] compares.
@@ -400,7 +521,16 @@ pub fn evaluate(
             failure_kinds: Stat::of(&kinds),
         });
     }
+    let scores = select::candidate_scores(&train, &candidates, &request.params, request.threads)?;
+    let failed: Vec<bool> = records.iter().map(|r| !r.success_final).collect();
+    let failure_prediction = auroc(&scores.distance, &failed)
+        .zip(auroc(&scores.uncertainty, &failed))
+        .map(|(distance_auroc, uncertainty_auroc)| FailurePrediction {
+            distance_auroc,
+            uncertainty_auroc,
+        });
     Ok(Evaluation {
+        failure_prediction,
         pool: records.len(),
         pool_failure_rate: pool_failures as f64 / records.len().max(1) as f64,
         budget,
@@ -408,4 +538,23 @@ pub fn evaluate(
         coverage_version: COVERAGE_VERSION,
         strategies: rows,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::auroc;
+
+    #[test]
+    fn auroc_counts_ordered_pairs_and_ties_as_half() {
+        let failed = [true, true, false, false];
+        assert_eq!(auroc(&[0.9, 0.8, 0.2, 0.1], &failed), Some(1.0));
+        assert_eq!(auroc(&[0.1, 0.2, 0.8, 0.9], &failed), Some(0.0));
+        assert_eq!(auroc(&[0.5; 4], &failed), Some(0.5));
+        // One positive above both negatives, the other between them: 3 of 4 pairs.
+        assert_eq!(auroc(&[0.9, 0.3, 0.5, 0.1], &failed), Some(0.75));
+        // A tie between a positive and a negative counts half: (1 + 1 + 0.5 + 1) / 4.
+        assert_eq!(auroc(&[0.9, 0.5, 0.5, 0.1], &failed), Some(0.875));
+        assert_eq!(auroc(&[0.1, 0.2], &[true, true]), None);
+        assert_eq!(auroc(&[], &[]), None);
+    }
 }

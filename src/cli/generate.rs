@@ -29,7 +29,8 @@ pub struct GenerateArgs {
     /// Seed of the pool: the same seed and parameters give byte-identical files.
     #[arg(long)]
     pub seed: u64,
-    /// `wide`: VLATest's full ranges; `narrow`: a training-like distribution.
+    /// `wide`: VLATest's full ranges; `narrow`: a training-like distribution;
+    /// `wide-default-view`: the wide layouts under the default lighting and camera.
     #[arg(long, value_enum, default_value_t = ProfileArg::Wide)]
     pub profile: ProfileArg,
     /// The output directory (created if missing).
@@ -78,10 +79,14 @@ impl TaskArg {
 /// `--profile` values.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum ProfileArg {
-    /// VLATest's ranges: 0–3 distractors, random yaw, lighting ×[1/20, 20], camera ±5 cm, ±5°.
+    /// VLATest's ranges: 0–3 distractors, random yaw, lighting ×[1/20, 20] (log-uniform), camera
+    /// ±5 cm, ±5°.
     Wide,
     /// Training-like: 1–2 distractors, upright, default lighting and camera, central region.
     Narrow,
+    /// The `wide` layouts (the same case for the same seed) with the default lighting and
+    /// camera: what the perturbations alone cost.
+    WideDefaultView,
 }
 
 impl From<ProfileArg> for Profile {
@@ -89,6 +94,7 @@ impl From<ProfileArg> for Profile {
         match p {
             ProfileArg::Wide => Profile::Wide,
             ProfileArg::Narrow => Profile::Narrow,
+            ProfileArg::WideDefaultView => Profile::WideDefaultView,
         }
     }
 }

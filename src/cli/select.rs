@@ -426,6 +426,13 @@ pub fn eval(args: SelectEvalArgs) -> Result<Outcome> {
                     r.failure_kinds.std
                 );
             }
+            if let Some(p) = evaluation.failure_prediction {
+                outln!(
+                    "failure prediction (AUROC): distance to training {:.3}, uncertainty U {:.3}",
+                    p.distance_auroc,
+                    p.uncertainty_auroc
+                );
+            }
         }
     }
     Ok(Outcome::Ok)

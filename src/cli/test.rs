@@ -73,8 +73,9 @@ pub struct TestArgs {
 #[derive(Debug, Clone, Args)]
 pub struct PolicyArgs {
     /// The policy: `expert` (scripted, privileged: an oracle of which cases can be solved),
-    /// `learned` (the built-in policy, with latents), `learned-vision` (the image-conditioned
-    /// one; needs `--weights` from `train-policy --model vision`), `openpi://HOST:PORT` (an openpi
+    /// `learned` (the built-in policy: it perceives the objects' poses; with latents),
+    /// `learned-vision` (the built-in policy that looks at the scene camera, with latents),
+    /// `openpi://HOST:PORT` (an openpi
     /// websocket server: π0, π0.5…) or `openvla+http://HOST:PORT/act` (OpenVLA's REST
     /// server; `https` too).
     #[arg(long, value_name = "POLICY", default_value = "learned", value_parser = PolicySpec::parse)]

@@ -74,6 +74,19 @@ pub struct TrainArgs {
     /// ±5 % per channel).
     #[arg(long)]
     pub augment: bool,
+    /// Keep every N-th frame of each episode in `--dataset` (1: all of them): a smaller
+    /// training set for selection to search, as the embedded vision policy's is.
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=1000))]
+    pub dataset_stride: u32,
+    /// Vision: the architecture, a JSON file as `NAME.json` beside trained weights holds it
+    /// (default: the standard one, 64 × 64 images).
+    #[arg(long, value_name = "JSON")]
+    pub vision_config: Option<PathBuf>,
+    /// Vision: push the expert's executed actions off its path by up to this share of a
+    /// full step per axis, so the demonstrations show recoveries (the labels stay the
+    /// expert's own actions; 0 for clean demonstrations).
+    #[arg(long, default_value_t = 0.0, value_parser = parse_noise)]
+    pub demo_noise: f32,
     /// What to print on stdout.
     #[arg(long, value_enum, default_value_t)]
     pub format: Format,
@@ -87,6 +100,38 @@ pub enum Model {
     State,
     /// The image-conditioned network (`learned-vision`).
     Vision,
+}
+
+impl TrainArgs {
+    /// The optimisation's options, as the flags give them.
+    pub fn options(&self) -> TrainOptions {
+        TrainOptions {
+            epochs: self.epochs as usize,
+            seed: self.seed,
+            learning_rate: self.learning_rate,
+            validation: self.validation,
+            batch: self.batch as usize,
+        }
+    }
+}
+
+/// One epoch's losses on stderr, as training goes.
+pub fn print_epoch(e: &vlamotor::campaign::learned::EpochLoss) {
+    match e.validation {
+        Some(v) => errln!(
+            "epoch {:>4}  train {:.5}  validation {v:.5}",
+            e.epoch,
+            e.train
+        ),
+        None => errln!("epoch {:>4}  train {:.5}", e.epoch, e.train),
+    }
+}
+
+fn parse_noise(text: &str) -> Result<f32, String> {
+    match text.parse::<f32>() {
+        Ok(v) if (0.0..=1.0).contains(&v) => Ok(v),
+        _ => Err(format!("`{text}` is not a share of a step from 0 to 1")),
+    }
 }
 
 fn parse_rate(text: &str) -> Result<f32, String> {
@@ -145,6 +190,12 @@ pub fn run(args: TrainArgs) -> Result<Outcome> {
     if args.model == Model::Vision {
         return super::train_vision::run(args);
     }
+    if args.augment || args.demo_noise > 0.0 || args.vision_config.is_some() {
+        return Err(miette!(
+            help = "add `--model vision`, or drop the option",
+            "--augment, --demo-noise and --vision-config are for `--model vision`"
+        ));
+    }
     let log = training_log_file(&args.output);
     super::paths::Paths::new()
         .read_dir("POOL", args.pool.as_deref())
@@ -191,24 +242,11 @@ pub fn run(args: TrainArgs) -> Result<Outcome> {
         );
         episodes.extend(from_data);
     }
-    let options = TrainOptions {
-        epochs: args.epochs as usize,
-        seed: args.seed,
-        learning_rate: args.learning_rate,
-        validation: args.validation,
-        batch: args.batch as usize,
-    };
+    let options = args.options();
     let human = args.format == Format::Human;
     let report: TrainReport = train_episodes(&episodes, &options, init.as_ref(), &mut |e| {
         if human {
-            match e.validation {
-                Some(v) => errln!(
-                    "epoch {:>4}  train {:.5}  validation {v:.5}",
-                    e.epoch,
-                    e.train
-                ),
-                None => errln!("epoch {:>4}  train {:.5}", e.epoch, e.train),
-            }
+            print_epoch(e);
         }
     })
     .ok_or_else(|| {
@@ -229,11 +267,20 @@ pub fn run(args: TrainArgs) -> Result<Outcome> {
         options: &options,
         report: &report,
     };
+    let strided: Vec<Vec<_>> = episodes
+        .iter()
+        .map(|e| {
+            e.iter()
+                .step_by(args.dataset_stride as usize)
+                .copied()
+                .collect()
+        })
+        .collect();
     write_trained(
         &args.output,
         &weights,
         &log,
-        args.dataset.as_deref().map(|d| (d, episodes.as_slice())),
+        args.dataset.as_deref().map(|d| (d, strided.as_slice())),
     )?;
     let worse = report.worse_than_baseline();
     match args.format {

@@ -5,16 +5,18 @@
 use miette::{Result, miette};
 use serde_json::json;
 
-use vlamotor::campaign::learned::{TrainOptions, training_log_file, write_latent_dataset};
+use vlamotor::campaign::learned::{training_log_file, write_latent_dataset};
 use vlamotor::campaign::pool::Pool;
-use vlamotor::campaign::vision::train::{Frame, VisionOptions, expert_frames, latents, train};
+use vlamotor::campaign::vision::train::{
+    Frame, VisionOptions, demonstrations, latents, localisation_error, train,
+};
 use vlamotor::campaign::vision::{Augmentation, POLICY_NAME};
 use vlamotor::campaign::vision::{VisionConfig, config_file, write_model};
 
 use super::Format;
-use super::output::{Outcome, errln, outln, print_json};
+use super::output::{Outcome, outln, print_json};
 use super::progress::Progress;
-use super::train::TrainArgs;
+use super::train::{TrainArgs, print_epoch};
 
 /// Run `vlamotor train-policy --model vision`.
 pub fn run(args: TrainArgs) -> Result<Outcome> {
@@ -58,8 +60,25 @@ pub fn run(args: TrainArgs) -> Result<Outcome> {
         )
         .write_dir("--dataset", args.dataset.as_deref())
         .check()?;
+    let config = match args.vision_config.as_deref() {
+        Some(path) => {
+            let text = vlamotor::fsio::read_text(path, 1 << 20)?;
+            let config: VisionConfig = serde_json::from_str(&text).map_err(|e| {
+                miette!(
+                    help = "write it as the NAME.json beside trained weights is written",
+                    "{}: not a vision configuration: {e}",
+                    path.display()
+                )
+            })?;
+            config
+                .validate()
+                .map_err(|e| miette!("{}: {e}", path.display()))?;
+            config
+        }
+        None => VisionConfig::standard(),
+    };
     let vision = VisionOptions {
-        config: VisionConfig::standard(),
+        config,
         augmentation: args.augment.then_some(Augmentation {
             max_shift: 2,
             jitter: 0.1,
@@ -67,39 +86,39 @@ pub fn run(args: TrainArgs) -> Result<Outcome> {
     };
     let pool = Pool::open(pool_dir)?;
     let started = std::time::Instant::now();
-    let mut progress = Progress::new(pool.index.cases.len() as u64, "demonstrations")?;
-    let mut episodes: Vec<Vec<Frame>> = Vec::new();
-    for case in &pool.index.cases {
-        let scene = pool.scene(case)?;
-        let frames = expert_frames(&scene.scene, &vision.config)
-            .map_err(|e| miette!("case {}: {e}", case.id))?;
-        progress.step(&case.id, false);
-        episodes.extend(frames);
-    }
+    let scenes = pool
+        .index
+        .cases
+        .iter()
+        .map(|case| pool.scene(case).map(|s| s.scene))
+        .collect::<Result<Vec<_>, _>>()?;
+    let mut progress = Progress::new(scenes.len() as u64, "demonstrations")?;
+    let noise = (args.demo_noise > 0.0).then_some(f64::from(args.demo_noise));
+    let ids: Vec<&str> = pool.index.cases.iter().map(|c| c.id.as_str()).collect();
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let episodes: Vec<Vec<Frame>> = demonstrations(
+        &scenes,
+        &vision.config,
+        noise,
+        args.seed,
+        threads,
+        &mut |i| progress.step(ids[i], false),
+    )
+    .map_err(|(i, e)| miette!("case {}: {e}", ids[i]))?
+    .into_iter()
+    .flatten()
+    .collect();
     progress.finish();
     let demo_seconds = started.elapsed().as_secs_f64();
     let sources = [
         json!({"path": pool_dir.display().to_string(), "kind": "pool",
                           "cases": pool.index.cases.len(), "episodes": episodes.len()}),
     ];
-    let options = TrainOptions {
-        epochs: args.epochs as usize,
-        seed: args.seed,
-        learning_rate: args.learning_rate,
-        validation: args.validation,
-        batch: args.batch as usize,
-    };
+    let options = args.options();
     let human = args.format == Format::Human;
     let (model, report, throughput) = train(&episodes, &options, &vision, &mut |e| {
         if human {
-            match e.validation {
-                Some(v) => errln!(
-                    "epoch {:>4}  train {:.5}  validation {v:.5}",
-                    e.epoch,
-                    e.train
-                ),
-                None => errln!("epoch {:>4}  train {:.5}", e.epoch, e.train),
-            }
+            print_epoch(e);
         }
     })?
     .ok_or_else(|| {
@@ -110,7 +129,12 @@ pub fn run(args: TrainArgs) -> Result<Outcome> {
     })?;
     let version = model.fingerprint()?;
     write_model(&args.output, &model)?;
+    let (held, _) = vlamotor::campaign::learned::split_episodes(episodes.len(), &options);
+    let held_frames: Vec<&Frame> = held.iter().flat_map(|&i| episodes[i].iter()).collect();
+    let localisation = localisation_error(&model, &held_frames)?;
     let log = json!({
+        "validation_localisation_error_m": localisation,
+        "demo_noise": args.demo_noise,
         "weights": version,
         "policy": POLICY_NAME,
         "sources": sources,
@@ -128,7 +152,10 @@ pub fn run(args: TrainArgs) -> Result<Outcome> {
         let (_, train_ids) = vlamotor::campaign::learned::split_episodes(episodes.len(), &options);
         let mut ids = train_ids;
         ids.sort_unstable();
-        let frames: Vec<&Frame> = ids.iter().flat_map(|&i| episodes[i].iter()).collect();
+        let frames: Vec<&Frame> = ids
+            .iter()
+            .flat_map(|&i| episodes[i].iter().step_by(args.dataset_stride as usize))
+            .collect();
         let values = latents(&model, &frames)?;
         let actions: Vec<f32> = frames.iter().flat_map(|f| f.action).collect();
         write_latent_dataset(dir, &version, model.config().latent, &values, &actions)?;
@@ -145,6 +172,7 @@ pub fn run(args: TrainArgs) -> Result<Outcome> {
             "epochs": options.epochs,
             "final_loss": report.epochs.last().map(|e| e.train),
             "final_validation": report.final_validation(),
+            "validation_localisation_error_m": localisation,
             "baseline_validation": report.baseline_validation,
             "worse_than_baseline": worse,
             "frames_per_second": throughput.frames_per_second(),
@@ -164,6 +192,12 @@ pub fn run(args: TrainArgs) -> Result<Outcome> {
             );
             if let (Some(v), Some(b)) = (report.final_validation(), report.baseline_validation) {
                 outln!("validation loss {v:.4} (predicting the mean action: {b:.4})");
+            }
+            if let Some(e) = localisation {
+                outln!(
+                    "held-out episodes: the object is placed {:.1} cm from where it is, on average",
+                    100.0 * e
+                );
             }
             if worse {
                 outln!(

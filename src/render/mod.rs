@@ -23,8 +23,9 @@
 //! have depth 0 ([`DepthImage::NO_HIT`]) and id 0. Ids: 0 background, 1 table, 2 robot,
 //! 3 + i scene object i ([`InstanceMap`]). Colours in scenes are linear RGB; images are
 //! sRGB. One directional light from above and in front, Lambert shading with an ambient
-//! term and hard shadows, scaled by the lighting intensity (and clipped, so a very bright
-//! scene saturates as a camera would). Deterministic: the same inputs give the same bytes
+//! term and hard shadows, scaled by the lighting intensity as a camera's partial
+//! auto-exposure leaves it ([`exposed`]) and clipped, so a very bright scene still
+//! saturates in its highlights. Deterministic: the same inputs give the same bytes
 //! on any thread count.
 //!
 //! **Perturbations** ([`perturb`]): VLATest's lighting factor and camera jitter as data, with
@@ -47,7 +48,7 @@ pub use camera::{CameraView, MAX_IMAGE_SIDE, PinholeCamera, WristMount, check_im
 pub use image::{DepthImage, RgbImage, SegImage, differing_fraction};
 pub use perturb::{CameraPerturbation, Perturbation, PerturbationRanges};
 pub use sheet::{SheetOptions, contact_sheet, sheet_size};
-pub use trace::{Frame, RenderOptions};
+pub use trace::{AUTO_EXPOSURE, Frame, RenderOptions, exposed};
 pub use world::{
     Capsule, Instance, InstanceKind, InstanceMap, ObjectPose, OrientedBox, OrientedCylinder,
     RobotGeometry, SEG_BACKGROUND, SEG_FIRST_OBJECT, SEG_ROBOT, SEG_TABLE, World,

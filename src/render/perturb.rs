@@ -39,7 +39,9 @@ impl Default for Perturbation {
 /// The ranges [`Perturbation::sample`] draws from.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PerturbationRanges {
-    /// Lighting factor range, sampled uniformly (VLATest: [1/20, 20]).
+    /// Lighting factor range, sampled log-uniformly (VLATest: [1/20, 20]): as many cases
+    /// darker than the default as brighter, where a uniform factor (median about 10)
+    /// would make nearly every case a very bright one.
     pub lighting_scale: (f64, f64),
     /// Largest shift per camera axis, metres (VLATest: 0.05).
     pub max_shift: f64,
@@ -54,14 +56,27 @@ impl PerturbationRanges {
         max_shift: 0.05,
         max_rotation_deg: 5.0,
     };
+
+    /// No perturbation: the default lighting and camera.
+    pub const NONE: PerturbationRanges = PerturbationRanges {
+        lighting_scale: (1.0, 1.0),
+        max_shift: 0.0,
+        max_rotation_deg: 0.0,
+    };
 }
 
 impl Perturbation {
-    /// Draw a perturbation: each value independently uniform in its range.
+    /// Draw a perturbation: the lighting factor log-uniform in its range, every other
+    /// value independently uniform in its own.
     pub fn sample(seed: u64, ranges: &PerturbationRanges) -> Perturbation {
         let mut rng = SplitMix64::new(seed);
         let (lo, hi) = ranges.lighting_scale;
-        let lighting_scale = rng.uniform(lo, hi);
+        // One draw either way, so the camera's draws stay where they were.
+        let lighting_scale = if lo > 0.0 && hi > lo {
+            rng.uniform(lo.ln(), hi.ln()).exp().clamp(lo, hi)
+        } else {
+            rng.uniform(lo, hi)
+        };
         let mut sym = |m: f64| rng.uniform(-m, m);
         let shift = [
             sym(ranges.max_shift),
@@ -98,6 +113,20 @@ mod tests {
             assert!(p.camera.shift.iter().all(|s| s.abs() <= 0.05));
             assert!(p.camera.rotation_deg.iter().all(|s| s.abs() <= 5.0));
         }
+        // Log-uniform: about half the cases darker than the default, a quarter beyond ×4.5.
+        let factors: Vec<f64> = (0..2000)
+            .map(|seed| Perturbation::sample(seed, &r).lighting_scale)
+            .collect();
+        let share = |f: &dyn Fn(f64) -> bool| {
+            factors.iter().filter(|&&x| f(x)).count() as f64 / factors.len() as f64
+        };
+        assert!((share(&|x| x < 1.0) - 0.5).abs() < 0.04);
+        assert!((share(&|x| x > 20f64.sqrt() * 1.0) - 0.25).abs() < 0.04);
+        // A fixed range stays fixed.
+        assert_eq!(
+            Perturbation::sample(3, &PerturbationRanges::NONE),
+            Perturbation::default()
+        );
     }
 
     #[test]

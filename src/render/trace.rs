@@ -133,7 +133,7 @@ impl World {
             base,
             step_x,
             step_y,
-            intensity: (self.intensity * scale) as f32,
+            intensity: exposed(self.intensity * scale) as f32,
             shadows: options.shadows,
         };
 
@@ -410,6 +410,19 @@ fn background(dir: Vector3<f64>) -> [f32; 3] {
         let t = (-e).min(1.0);
         [0.26 - 0.08 * t, 0.25 - 0.08 * t, 0.24 - 0.08 * t]
     }
+}
+
+/// Share of a lighting change the camera's auto-exposure takes back. A camera meters the
+/// scene and shortens or lengthens its exposure, but not all the way (and not instantly),
+/// so a twentyfold light still looks brighter, and harder to see in, without burning out:
+/// the image follows the intensity to the power `1 − AUTO_EXPOSURE`, ×20 light renders like
+/// ×2.1 and 1/20 like ×0.47, the default (1) unchanged.
+pub const AUTO_EXPOSURE: f64 = 0.75;
+
+/// The intensity the image is exposed at for a scene lit at `intensity`
+/// ([`AUTO_EXPOSURE`]).
+pub fn exposed(intensity: f64) -> f64 {
+    intensity.max(0.0).powf(1.0 - AUTO_EXPOSURE)
 }
 
 /// Linear colour × intensity → 8-bit sRGB.

@@ -163,6 +163,87 @@ pub fn select(
     request: &Request,
 ) -> Result<Selection, SelectError> {
     let params = &request.params;
+    let pool = candidates.features.rows();
+    let budget = request.budget.resolve(pool)?;
+    let prepared = prepare(train, candidates, params, request.threads)?;
+    let start = Instant::now();
+    let ranking = strategy::rank_by_uncertainty(&prepared.uncertainty);
+    let ctx = strategy::Context {
+        candidates: &prepared.candidates,
+        uncertainty: &prepared.uncertainty,
+        ranking: &ranking,
+        budget,
+        params,
+        seed: request.seed,
+        knn: &prepared.options,
+    };
+    let (picks, effective) = strategy::run(request.strategy, &ctx)?;
+    let strategy_time = start.elapsed();
+
+    Ok(Selection {
+        picks,
+        strategy: request.strategy,
+        budget,
+        pool,
+        params: *params,
+        effective,
+        timings: Timings {
+            strategy: strategy_time,
+            ..prepared.timings
+        },
+    })
+}
+
+/// What every candidate scores before a strategy picks: the figures selection ranks by.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CandidateScores {
+    /// Mean cosine distance to the candidate's K_T nearest training latents.
+    pub distance: Vec<f64>,
+    /// The paper's uncertainty U.
+    pub uncertainty: Vec<f64>,
+}
+
+/// Score every candidate as [`select`] does before choosing: its distance to the training
+/// set and its uncertainty U (with the same checks).
+pub fn candidate_scores(
+    train: &Samples<'_>,
+    candidates: &Samples<'_>,
+    params: &Params,
+    threads: Option<NonZeroUsize>,
+) -> Result<CandidateScores, SelectError> {
+    let prepared = prepare(train, candidates, params, threads)?;
+    let distance = (0..prepared.neighbors.rows())
+        .map(|row| {
+            let d = prepared.neighbors.distances(row);
+            let k = d.len().max(1) as f64;
+            d.sum::<f64>() / k
+        })
+        .collect();
+    Ok(CandidateScores {
+        distance,
+        uncertainty: prepared.uncertainty,
+    })
+}
+
+/// The part of [`select`] every strategy shares: checks, the neighbour search, U.
+struct Prepared<'a> {
+    candidates: CheckedFeatures<'a>,
+    neighbors: Neighbors,
+    uncertainty: Vec<f64>,
+    options: KnnOptions,
+    timings: Timings,
+}
+
+/// Checks everything a user can get wrong before any heavy work: row counts
+/// of features against actions, feature and action dimensions, action kinds
+/// (classes vs vectors), parameters, K_T against the training set; then every feature
+/// row (finite, not all zero). Then the neighbours and U.
+fn prepare<'a>(
+    train: &Samples<'a>,
+    candidates: &Samples<'a>,
+    params: &Params,
+    threads: Option<NonZeroUsize>,
+) -> Result<Prepared<'a>, SelectError> {
     params.validate()?;
     same_rows(train)?;
     same_rows(candidates)?;
@@ -176,8 +257,6 @@ pub fn select(
         });
     }
     same_action_kind(&train.actions, &candidates.actions)?;
-    let pool = candidates.features.rows();
-    let budget = request.budget.resolve(pool)?;
     if params.k_train > train.features.rows() {
         return Err(SelectError::Param {
             name: "k-train",
@@ -189,7 +268,7 @@ pub fn select(
             ),
         });
     }
-    let threads = request.threads.unwrap_or_else(knn::default_threads);
+    let threads = threads.unwrap_or_else(knn::default_threads);
     let options = KnnOptions {
         threads,
         ..KnnOptions::default()
@@ -210,35 +289,19 @@ pub fn select(
     let knn_time = start.elapsed();
 
     let start = Instant::now();
-    let u = uncertainty::uncertainties(&neighbors, &train.actions, &candidates.actions, params);
+    let uncertainty =
+        uncertainty::uncertainties(&neighbors, &train.actions, &candidates.actions, params);
     let uncertainty_time = start.elapsed();
-
-    let start = Instant::now();
-    let ranking = strategy::rank_by_uncertainty(&u);
-    let ctx = strategy::Context {
-        candidates: &candidates_checked,
-        uncertainty: &u,
-        ranking: &ranking,
-        budget,
-        params,
-        seed: request.seed,
-        knn: &options,
-    };
-    let (picks, effective) = strategy::run(request.strategy, &ctx)?;
-    let strategy_time = start.elapsed();
-
-    Ok(Selection {
-        picks,
-        strategy: request.strategy,
-        budget,
-        pool,
-        params: *params,
-        effective,
+    Ok(Prepared {
+        candidates: candidates_checked,
+        neighbors,
+        uncertainty,
+        options,
         timings: Timings {
             check,
             knn: knn_time,
             uncertainty: uncertainty_time,
-            strategy: strategy_time,
+            strategy: Duration::ZERO,
         },
     })
 }

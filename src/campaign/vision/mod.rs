@@ -11,17 +11,20 @@
 //! objects are: it has to find "the can" among the distractors in the pixels, so lighting,
 //! camera and clutter can make it fail.
 //!
-//! **Network** ([`VisionModel`]). Image → conv 5×5 stride 2 → ReLU → conv 3×3 stride 2 →
+//! **Network** ([`VisionModel`]). Image and two coordinate planes → conv 5×5 stride 2 →
+//! ReLU → conv 3×3 →
 //! FiLM (a per-channel scale and shift from the word embeddings and the task, so the
 //! features attend to the named objects) → ReLU → conv 3×3 → spatial softmax: each of the
 //! last layer's channels becomes one keypoint, the expected image position under its
-//! softmax (the usual encoder for sample-efficient behaviour cloning). Keypoints,
+//! softmax (the usual encoder for sample-efficient behaviour cloning), on a map of half the
+//! image's side: a coarser one could not place a can three pixels wide to better than
+//! several centimetres. Keypoints,
 //! normalised proprioception, embeddings and task → dense + ReLU → dense + tanh = the
 //! latent → 7 outputs: six motions encoded as [`super::learned::target`] encodes them,
 //! and the gripper as the logit of opening (a classifier: trained by cross-entropy, it
 //! commits to open or closed instead of hovering at the threshold, where a regression
 //! output flips with the slightest change of input). An auxiliary head on the latent
-//! predicts where the task's objects are relative to the hand ([`AUX`]); it is trained
+//! predicts where the task's objects are on the table ([`AUX`]); it is trained
 //! beside the actions, from the simulator's poses, and makes the encoder find the named
 //! objects. The network is written out by hand, its gradient checked against finite
 //! differences, so it costs no machine-learning framework.
@@ -67,12 +70,12 @@ pub const MAX_WEIGHTS_BYTES: u64 = 64 << 20;
 pub const MAX_IMAGE_SIDE: u32 = 256;
 
 /// The architecture: what `NAME.json` beside the weights holds.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct VisionConfig {
     /// Must be [`CONFIG_FORMAT`].
     pub format: u32,
-    /// Side of the square scene-camera image the network takes, pixels (a multiple of 4).
+    /// Side of the square scene-camera image the network takes, pixels (even).
     pub image_side: u32,
     /// Output channels of the three convolutions; the last is the number of keypoints.
     pub channels: [usize; 3],
@@ -82,22 +85,39 @@ pub struct VisionConfig {
     pub fuse: usize,
     /// Width of the latent.
     pub latent: usize,
+    /// Factor on the last convolution's outputs before the spatial softmax: a larger one
+    /// lets a small object's response outweigh the rest of the map from the start (1 when
+    /// absent).
+    #[serde(default = "unit_gain", skip_serializing_if = "is_unit_gain")]
+    pub keypoint_gain: f32,
     /// The words of the embedding table, in row order; row 0 stands for no word (a task
     /// without a target) and for a word not in the table.
     pub vocabulary: Vec<String>,
 }
 
+fn unit_gain() -> f32 {
+    1.0
+}
+
+/// A gain of 1 is left out of the file, so weights written before the gain existed keep
+/// their fingerprint.
+fn is_unit_gain(gain: &f32) -> bool {
+    *gain == 1.0
+}
+
 impl VisionConfig {
-    /// The default architecture: 64 × 64 images, 16/32/32 channels, a 64-d latent (as
-    /// wide as the state-based policy's), the embedded catalog's kinds as words.
+    /// The default architecture: 64 × 64 images, 16 channels in each convolution (so 16
+    /// keypoints), a 64-d latent (as wide as the state-based policy's), the embedded
+    /// catalog's kinds as words.
     pub fn standard() -> VisionConfig {
         VisionConfig {
             format: CONFIG_FORMAT,
             image_side: 64,
-            channels: [16, 32, 32],
+            channels: [16, 16, 16],
             embedding: 16,
             fuse: 128,
             latent: 64,
+            keypoint_gain: 1.0,
             vocabulary: catalog_vocabulary(),
         }
     }
@@ -122,9 +142,12 @@ impl VisionConfig {
                 self.format
             ));
         }
-        if self.image_side < 8 || self.image_side > MAX_IMAGE_SIDE || self.image_side % 4 != 0 {
+        if self.image_side < 8
+            || self.image_side > MAX_IMAGE_SIDE
+            || !self.image_side.is_multiple_of(2)
+        {
             return Err(format!(
-                "image side {} is not a multiple of 4 from 8 to {MAX_IMAGE_SIDE}",
+                "image side {} is not an even number from 8 to {MAX_IMAGE_SIDE}",
                 self.image_side
             ));
         }
@@ -140,6 +163,12 @@ impl VisionConfig {
             if !(1..=1024).contains(&w) {
                 return Err(format!("`{name}` is {w}, not from 1 to 1024"));
             }
+        }
+        if !(self.keypoint_gain.is_finite() && (0.01..=1000.0).contains(&self.keypoint_gain)) {
+            return Err(format!(
+                "`keypoint_gain` is {}, not from 0.01 to 1000",
+                self.keypoint_gain
+            ));
         }
         if self.vocabulary.is_empty() || self.vocabulary.len() > 4096 {
             return Err("the vocabulary needs 1 to 4096 words".into());
@@ -226,7 +255,6 @@ pub enum VisionError {
     File(#[from] crate::fsio::FileError),
 }
 
-
 /// Read a model saved by [`write_model`]: `path` is the safetensors file, its
 /// configuration is [`config_file`] beside it.
 pub fn read_model(path: &Path) -> Result<VisionModel, VisionError> {
@@ -246,6 +274,49 @@ pub fn write_model(path: &Path, model: &VisionModel) -> Result<(), VisionError> 
         .map_err(|e| VisionError::Config(e.to_string()))?;
     crate::fsio::write_atomic(&config_file(path), format!("{config}\n").as_bytes())?;
     Ok(())
+}
+
+/// The embedded weights (`assets/vision_policy.safetensors`, the command that made them
+/// in README) and their configuration.
+const BUILTIN_WEIGHTS: &[u8] = include_bytes!("../../../assets/vision_policy.safetensors");
+/// See [`BUILTIN_WEIGHTS`].
+const BUILTIN_CONFIG: &str = include_str!("../../../assets/vision_policy.json");
+/// The embedded policy's training set, for selection (`--train builtin`): every sixth frame
+/// of the training episodes (`train-policy --dataset-stride 6`).
+const BUILTIN_LATENTS: &[u8] = include_bytes!("../../../assets/vision_policy_train/latents.npy");
+/// See [`BUILTIN_LATENTS`].
+const BUILTIN_ACTIONS: &[u8] = include_bytes!("../../../assets/vision_policy_train/actions.npy");
+/// See [`BUILTIN_LATENTS`].
+const BUILTIN_META: &str = include_str!("../../../assets/vision_policy_train/meta.json");
+
+/// The embedded weights.
+pub fn builtin_model() -> Result<VisionModel, VisionError> {
+    let config: VisionConfig = serde_json::from_str(BUILTIN_CONFIG)
+        .map_err(|e| VisionError::Config(format!("the embedded configuration: {e}")))?;
+    VisionModel::from_safetensors(config, BUILTIN_WEIGHTS)
+}
+
+/// The embedded policy's training set, as `train-policy --dataset` writes one: its
+/// description and the bytes of its two `.npy` arrays.
+#[derive(Debug, Clone)]
+pub struct BuiltinTrainingSet {
+    /// Which weights the latents are of, and how many rows.
+    pub meta: crate::campaign::learned::DatasetMeta,
+    /// `latents.npy`.
+    pub latents: &'static [u8],
+    /// `actions.npy`.
+    pub actions: &'static [u8],
+}
+
+/// The embedded policy's training set: every sixth frame of its training episodes.
+pub fn builtin_training_set() -> Result<BuiltinTrainingSet, String> {
+    let meta = serde_json::from_str(BUILTIN_META)
+        .map_err(|e| format!("the embedded training set's description: {e}"))?;
+    Ok(BuiltinTrainingSet {
+        meta,
+        latents: BUILTIN_LATENTS,
+        actions: BUILTIN_ACTIONS,
+    })
 }
 
 /// The image-conditioned policy.
@@ -420,7 +491,7 @@ mod tests {
         assert!(can > 0, "{:?}", c.vocabulary);
         for bad in [
             VisionConfig {
-                image_side: 30,
+                image_side: 31,
                 ..c.clone()
             },
             VisionConfig {
@@ -435,6 +506,19 @@ mod tests {
             assert!(bad.validate().is_err(), "{bad:?}");
             assert!(VisionModel::init(bad, 0, [0.0; PROPRIO], [1.0; PROPRIO]).is_err());
         }
+    }
+
+    #[test]
+    fn the_embedded_model_loads_with_its_own_training_set() {
+        let model = builtin_model().unwrap();
+        assert_eq!(model.config(), &VisionConfig::standard());
+        let set = builtin_training_set().unwrap();
+        assert_eq!(set.meta.policy_version, model.fingerprint().unwrap());
+        let origin = Path::new("builtin");
+        let latents = crate::select::ArrayFile::from_bytes(origin, set.latents, None).unwrap();
+        assert_eq!(latents.shape(), [set.meta.samples, model.config().latent]);
+        let actions = crate::select::ArrayFile::from_bytes(origin, set.actions, None).unwrap();
+        assert_eq!(actions.shape(), [set.meta.samples, OUTPUTS]);
     }
 
     #[test]
@@ -490,7 +574,13 @@ mod tests {
             image: &image[..10],
             ..good
         };
-        assert!(model.predict(&short).unwrap_err().to_string().contains("bytes"));
+        assert!(
+            model
+                .predict(&short)
+                .unwrap_err()
+                .to_string()
+                .contains("bytes")
+        );
         let nan = Input {
             state: [f32::NAN; PROPRIO],
             ..good
@@ -512,6 +602,7 @@ mod tests {
             embedding: 3,
             fuse: 6,
             latent: 5,
+            keypoint_gain: 3.0,
             ..VisionConfig::tiny()
         };
         let mut model =
@@ -524,7 +615,7 @@ mod tests {
         let mut checked = 0;
         let mut significant = 0;
         let mut worst = 0.0f64;
-        for k in 0..model.parameter_count() {
+        for (k, &gradient) in analytic.iter().enumerate() {
             let h = 1e-3f32;
             let original = model.parameters()[k];
             model.parameters_mut()[k] = original + h;
@@ -533,7 +624,7 @@ mod tests {
             let down = loss(&model);
             model.parameters_mut()[k] = original;
             let numeric = (up - down) / (2.0 * f64::from(h));
-            let a = f64::from(analytic[k]);
+            let a = f64::from(gradient);
             // The loss is computed in f32: differences of about 1e-4 are its rounding.
             let error =
                 ((numeric - a).abs() - 1e-4).max(0.0) / a.abs().max(numeric.abs()).max(1e-12);
@@ -551,6 +642,81 @@ mod tests {
         // Most gradients are large enough for the comparison to mean something.
         assert!(significant * 2 > checked, "{significant} of {checked}");
         assert!(worst < 0.05, "{worst}");
+    }
+
+    /// Images of one bright square on grey, at a random place; the targets are where it is.
+    fn dots(config: &VisionConfig, count: usize, seed: u64) -> Vec<Frame> {
+        let side = config.image_side as usize;
+        let mut rng = SplitMix64::new(seed);
+        (0..count)
+            .map(|_| {
+                let (x, y) = (2 + rng.below(side - 5), 2 + rng.below(side - 5));
+                let mut image = vec![90u8; side * side * 3];
+                for dy in 0..3 {
+                    for dx in 0..3 {
+                        let p = ((y + dy) * side + x + dx) * 3;
+                        image[p..p + 3].copy_from_slice(&[230, 40, 40]);
+                    }
+                }
+                let u = (x as f32 + 1.5) / side as f32 - 0.5;
+                let v = (y as f32 + 1.5) / side as f32 - 0.5;
+                let mut aux = [0.0f32; AUX];
+                aux[0] = 4.0 * u;
+                aux[1] = 4.0 * v;
+                let mut action = [0.0f32; OUTPUTS];
+                action[0] = 2.0 * u;
+                action[6] = 1.0;
+                Frame {
+                    image,
+                    state: [0.0; PROPRIO],
+                    words: [1, 0],
+                    task: 0,
+                    action,
+                    aux,
+                }
+            })
+            .collect()
+    }
+
+    #[test]
+    fn the_encoder_learns_where_things_are_in_the_image() {
+        let config = VisionConfig::tiny();
+        let episodes: Vec<Vec<Frame>> = (0..8).map(|e| dots(&config, 40, e)).collect();
+        let vision = VisionOptions {
+            config: config.clone(),
+            augmentation: None,
+        };
+        let (model, _, _) = train(
+            &episodes,
+            &TrainOptions {
+                epochs: 30,
+                batch: 16,
+                learning_rate: 3e-3,
+                seed: 4,
+                validation: 0.25,
+            },
+            &vision,
+            &mut |_| {},
+        )
+        .unwrap()
+        .unwrap();
+        // On unseen images the square is placed to within a few pixels.
+        let unseen = dots(&config, 50, 99);
+        let mut trace = Trace::default();
+        let mut error = 0.0f32;
+        for f in &unseen {
+            let input = Input {
+                image: &f.image,
+                state: f.state,
+                words: f.words,
+                task: f.task,
+            };
+            model.predict_with(&input, &mut trace).unwrap();
+            let a = trace.aux();
+            error += ((a[0] - f.aux[0]).powi(2) + (a[1] - f.aux[1]).powi(2)).sqrt() / 4.0;
+        }
+        let pixels = error / unseen.len() as f32 * config.image_side as f32;
+        assert!(pixels < 3.0, "the square is placed {pixels} pixels off");
     }
 
     #[test]
@@ -621,7 +787,7 @@ mod tests {
         for k in 0..6 {
             let case =
                 generate_case(crate::task::TaskKind::PickUp, k, 21, Profile::Narrow).unwrap();
-            if let Some(frames) = expert_frames(&case.scene, &config).unwrap() {
+            if let Some(frames) = expert_frames(&case.scene, &config, None).unwrap() {
                 assert_eq!(frames[0].image.len(), 32 * 32 * 3);
                 episodes.push(frames);
                 scenes.push(case.scene);

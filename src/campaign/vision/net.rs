@@ -14,10 +14,10 @@ use super::{PROPRIO, TASKS, VisionConfig, VisionError};
 use crate::campaign::learned::OUTPUTS;
 use crate::rng::SplitMix64;
 
-/// Outputs of the auxiliary head: where the task's objects are relative to the hand
-/// (A's offset / 10 cm, the sine and cosine of twice its heading relative to the hand's,
-/// B's offset / 10 cm). Trained beside the actions, it teaches the encoder to find the
-/// named objects in the image; the policy never uses it to act.
+/// Outputs of the auxiliary head: where the task's objects are (A's position, the sine
+/// and cosine of twice its heading relative to the hand's, B's position; positions in
+/// 10 cm from a point on the table). Trained beside the actions, it teaches the encoder to
+/// find the named objects in the image; the policy never uses it to act.
 pub const AUX: usize = 8;
 
 /// Names of the trained tensors, in the order of the flat parameter vector.
@@ -69,7 +69,12 @@ const PROPRIO_STD: &str = "proprio.std";
 /// error of the six motion outputs.
 const GRIPPER_WEIGHT: f32 = 0.5;
 /// Weight of the auxiliary head's mean squared error in the training loss.
-const AUX_WEIGHT: f32 = 1.0;
+const AUX_WEIGHT: f32 = 2.0;
+
+/// Channels of the first layer's input: red, green, blue, and the pixel's column and row
+/// (`[-0.5, 0.5]` across): with them a convolution knows where in the image it looks,
+/// which finding an object's position needs (CoordConv, Liu et al. 2018).
+const IMAGE_CHANNELS: usize = 5;
 
 /// One observation as the network takes it.
 #[derive(Debug, Clone, Copy)]
@@ -147,7 +152,7 @@ impl Layout {
         let cond = cond_width(c);
         let fused = 2 * c3 + PROPRIO + cond;
         let shapes = vec![
-            vec![c1, 3, 5, 5],
+            vec![c1, IMAGE_CHANNELS, 5, 5],
             vec![c1],
             vec![c2, c1, 3, 3],
             vec![c2],
@@ -162,7 +167,7 @@ impl Layout {
             vec![c.latent],
             vec![OUTPUTS, c.latent],
             vec![OUTPUTS],
-            vec![AUX, c.latent],
+            vec![AUX, 2 * c3 + cond],
             vec![AUX],
         ];
         let mut ranges = Vec::with_capacity(shapes.len());
@@ -210,12 +215,48 @@ struct Dims {
 }
 
 impl Dims {
+    /// 5×5 / 2 over the image planes.
+    fn conv1(&self) -> Conv {
+        Conv {
+            channels: IMAGE_CHANNELS,
+            side: self.side,
+            kernel: 5,
+            stride: 2,
+            pad: 2,
+            out: self.side1,
+        }
+    }
+
+    /// 3×3 over the first layer's maps.
+    fn conv2(&self) -> Conv {
+        Conv {
+            channels: self.c[0],
+            side: self.side1,
+            kernel: 3,
+            stride: 1,
+            pad: 1,
+            out: self.side2,
+        }
+    }
+
+    /// 3×3 over the second layer's maps.
+    fn conv3(&self) -> Conv {
+        Conv {
+            channels: self.c[1],
+            side: self.side2,
+            kernel: 3,
+            stride: 1,
+            pad: 1,
+            out: self.side2,
+        }
+    }
+
     fn of(c: &VisionConfig) -> Dims {
         let side = c.image_side as usize;
         Dims {
             side,
             side1: side / 2,
-            side2: side / 4,
+            side2: side / 2,
             c: c.channels,
             cond: cond_width(c),
             fused: 2 * c.channels[2] + PROPRIO + cond_width(c),
@@ -244,14 +285,23 @@ pub struct Trace {
     fused: Vec<f32>,
     hidden: Vec<f32>,
     latent: Vec<f32>,
+    visual: Vec<f32>,
     y: [f32; OUTPUTS],
     aux: [f32; AUX],
+}
+
+impl Trace {
+    /// The auxiliary head's output of the last pass ([`AUX`]).
+    pub fn aux(&self) -> &[f32; AUX] {
+        &self.aux
+    }
 }
 
 /// Scratch space of one backward pass.
 #[derive(Debug, Clone, Default)]
 struct Scratch {
     d_latent: Vec<f32>,
+    d_visual: Vec<f32>,
     d_hidden: Vec<f32>,
     d_fused: Vec<f32>,
     d_z3: Vec<f32>,
@@ -301,35 +351,42 @@ fn product(
     matmul(out, accum, a, b, 1.0f32, Par::Seq);
 }
 
-/// The column matrix of a `k × k` convolution of stride `s` and padding `pad` over
-/// `input` (`channels × side × side`): row `(c·k + dy)·k + dx`, column `y·out + x`.
-fn im2col(
-    input: &[f32],
+/// The geometry of one convolution: input channels and side, a square kernel, stride and
+/// padding, and the output's side.
+#[derive(Debug, Clone, Copy)]
+struct Conv {
     channels: usize,
     side: usize,
-    k: usize,
-    s: usize,
+    kernel: usize,
+    stride: usize,
     pad: usize,
-    out_side: usize,
-    cols: &mut Vec<f32>,
-) {
-    resize(cols, channels * k * k * out_side * out_side);
-    let n = out_side * out_side;
-    for c in 0..channels {
-        let plane = &input[c * side * side..(c + 1) * side * side];
+    out: usize,
+}
+
+impl Conv {
+    /// The input position a kernel tap reads for output position `o`, when inside.
+    fn source(&self, o: usize, tap: usize) -> Option<usize> {
+        let i = (o * self.stride + tap) as isize - self.pad as isize;
+        (i >= 0 && i < self.side as isize).then_some(i as usize)
+    }
+}
+
+/// The column matrix of convolution `g` over `input` (`channels × side × side`): row
+/// `(c·k + dy)·k + dx`, column `y·out + x`.
+fn im2col(input: &[f32], g: Conv, cols: &mut Vec<f32>) {
+    let (k, n) = (g.kernel, g.out * g.out);
+    resize(cols, g.channels * k * k * n);
+    for c in 0..g.channels {
+        let plane = &input[c * g.side * g.side..(c + 1) * g.side * g.side];
         for dy in 0..k {
             for dx in 0..k {
                 let row = &mut cols[((c * k + dy) * k + dx) * n..][..n];
-                for y in 0..out_side {
-                    let iy = (y * s + dy) as isize - pad as isize;
-                    if iy < 0 || iy >= side as isize {
-                        continue;
-                    }
-                    let line = &plane[iy as usize * side..][..side];
-                    for x in 0..out_side {
-                        let ix = (x * s + dx) as isize - pad as isize;
-                        if ix >= 0 && ix < side as isize {
-                            row[y * out_side + x] = line[ix as usize];
+                for y in 0..g.out {
+                    let Some(iy) = g.source(y, dy) else { continue };
+                    let line = &plane[iy * g.side..][..g.side];
+                    for x in 0..g.out {
+                        if let Some(ix) = g.source(x, dx) {
+                            row[y * g.out + x] = line[ix];
                         }
                     }
                 }
@@ -339,33 +396,19 @@ fn im2col(
 }
 
 /// The adjoint of [`im2col`]: adds column gradients back onto the input's gradient.
-#[allow(clippy::too_many_arguments)]
-fn col2im(
-    cols: &[f32],
-    channels: usize,
-    side: usize,
-    k: usize,
-    s: usize,
-    pad: usize,
-    out_side: usize,
-    input: &mut [f32],
-) {
-    let n = out_side * out_side;
-    for c in 0..channels {
-        let plane = &mut input[c * side * side..(c + 1) * side * side];
+fn col2im(cols: &[f32], g: Conv, input: &mut [f32]) {
+    let (k, n) = (g.kernel, g.out * g.out);
+    for c in 0..g.channels {
+        let plane = &mut input[c * g.side * g.side..(c + 1) * g.side * g.side];
         for dy in 0..k {
             for dx in 0..k {
                 let row = &cols[((c * k + dy) * k + dx) * n..][..n];
-                for y in 0..out_side {
-                    let iy = (y * s + dy) as isize - pad as isize;
-                    if iy < 0 || iy >= side as isize {
-                        continue;
-                    }
-                    let line = &mut plane[iy as usize * side..][..side];
-                    for x in 0..out_side {
-                        let ix = (x * s + dx) as isize - pad as isize;
-                        if ix >= 0 && ix < side as isize {
-                            line[ix as usize] += row[y * out_side + x];
+                for y in 0..g.out {
+                    let Some(iy) = g.source(y, dy) else { continue };
+                    let line = &mut plane[iy * g.side..][..g.side];
+                    for x in 0..g.out {
+                        if let Some(ix) = g.source(x, dx) {
+                            line[ix] += row[y * g.out + x];
                         }
                     }
                 }
@@ -485,8 +528,7 @@ impl VisionModel {
                 layout.total
             )));
         }
-        if std.iter().any(|s| !(*s > 0.0 && s.is_finite())) || mean.iter().any(|m| !m.is_finite())
-        {
+        if std.iter().any(|s| !(*s > 0.0 && s.is_finite())) || mean.iter().any(|m| !m.is_finite()) {
             return Err(VisionError::Weights(
                 "the proprioception's normalisation is not finite and positive".into(),
             ));
@@ -514,11 +556,17 @@ impl VisionModel {
         &self.params[self.layout.ranges[i].clone()]
     }
 
-    /// The image as the network's input plane: `[3][side][side]`, `byte / 255 − 0.5`,
-    /// distorted by `distortion`.
+    /// The image as the network's input planes: `[IMAGE_CHANNELS][side][side]`, colours as
+    /// `byte / 255 − 0.5` distorted by `distortion`, then the coordinate planes.
     fn image_plane(&self, bytes: &[u8], distortion: &Distortion, out: &mut Vec<f32>) {
         let side = self.config.image_side as usize;
-        resize(out, 3 * side * side);
+        resize(out, IMAGE_CHANNELS * side * side);
+        for y in 0..side {
+            for x in 0..side {
+                out[3 * side * side + y * side + x] = (x as f32 + 0.5) / side as f32 - 0.5;
+                out[4 * side * side + y * side + x] = (y as f32 + 0.5) / side as f32 - 0.5;
+            }
+        }
         let clamp = |v: isize| v.clamp(0, side as isize - 1) as usize;
         for y in 0..side {
             let sy = clamp(y as isize - distortion.shift[1] as isize);
@@ -544,10 +592,15 @@ impl VisionModel {
             )));
         }
         if input.task >= TASKS {
-            return Err(VisionError::Input(format!("task {} of {TASKS}", input.task)));
+            return Err(VisionError::Input(format!(
+                "task {} of {TASKS}",
+                input.task
+            )));
         }
         if input.state.iter().any(|v| !v.is_finite()) {
-            return Err(VisionError::Input("the proprioception is not finite".into()));
+            return Err(VisionError::Input(
+                "the proprioception is not finite".into(),
+            ));
         }
         Ok(())
     }
@@ -559,7 +612,7 @@ impl VisionModel {
         let (n1, n2) = (d.side1 * d.side1, d.side2 * d.side2);
         self.image_plane(input.image, distortion, &mut t.image);
         // conv1 5×5 / 2 → ReLU.
-        im2col(&t.image, 3, d.side, 5, 2, 2, d.side1, &mut t.cols1);
+        im2col(&t.image, d.conv1(), &mut t.cols1);
         resize(&mut t.a1, c1 * n1);
         product(
             &mut t.a1,
@@ -569,15 +622,15 @@ impl VisionModel {
             &t.cols1,
             false,
             c1,
-            75,
+            IMAGE_CHANNELS * 25,
             n1,
         );
         let b1 = self.w(p::CONV1_B);
         for (c, plane) in t.a1.chunks_mut(n1).enumerate() {
             plane.iter_mut().for_each(|v| *v = (*v + b1[c]).max(0.0));
         }
-        // conv2 3×3 / 2 → FiLM → ReLU.
-        im2col(&t.a1, c1, d.side1, 3, 2, 1, d.side2, &mut t.cols2);
+        // conv2 3×3 → FiLM → ReLU.
+        im2col(&t.a1, d.conv2(), &mut t.cols2);
         resize(&mut t.z2, c2 * n2);
         product(
             &mut t.z2,
@@ -619,7 +672,7 @@ impl VisionModel {
             }
         }
         // conv3 3×3 → spatial softmax → keypoints.
-        im2col(&t.a2, c2, d.side2, 3, 1, 1, d.side2, &mut t.cols3);
+        im2col(&t.a2, d.conv3(), &mut t.cols3);
         resize(&mut t.soft, c3 * n2);
         product(
             &mut t.soft,
@@ -633,7 +686,9 @@ impl VisionModel {
             n2,
         );
         resize(&mut t.fused, d.fused);
+        let gain = self.config.keypoint_gain;
         for (c, plane) in t.soft.chunks_mut(n2).enumerate() {
+            plane.iter_mut().for_each(|v| *v *= gain);
             let top = plane.iter().fold(f32::NEG_INFINITY, |m, v| m.max(*v));
             let mut sum = 0.0;
             for v in plane.iter_mut() {
@@ -671,7 +726,13 @@ impl VisionModel {
         let mut y = Vec::new();
         dense(self.w(p::HEAD_W), self.w(p::HEAD_B), &t.latent, &mut y);
         t.y.copy_from_slice(&y);
-        dense(self.w(p::AUX_W), self.w(p::AUX_B), &t.latent, &mut y);
+        // The auxiliary head sees what the image gives (keypoints and words), not the
+        // proprioception: else it learns where the object is from where the expert's hand
+        // went, which tells nothing at the first step.
+        t.visual.clear();
+        t.visual.extend_from_slice(&t.fused[..2 * c3]);
+        t.visual.extend_from_slice(&t.cond);
+        dense(self.w(p::AUX_W), self.w(p::AUX_B), &t.visual, &mut y);
         t.aux.copy_from_slice(&y);
     }
 
@@ -730,15 +791,14 @@ impl VisionModel {
         }
         // Heads.
         let mut dy = [0.0f32; OUTPUTS];
-        for o in 0..OUTPUTS - 1 {
-            dy[o] = scale * 2.0 * (t.y[o] - want.action[o]) / (OUTPUTS - 1) as f32;
+        for ((g, y), w) in dy.iter_mut().zip(&t.y).zip(&want.action).take(OUTPUTS - 1) {
+            *g = scale * 2.0 * (y - w) / (OUTPUTS - 1) as f32;
         }
-        dy[OUTPUTS - 1] = scale
-            * GRIPPER_WEIGHT
-            * (sigmoid(t.y[OUTPUTS - 1]) - want.action[OUTPUTS - 1]);
+        dy[OUTPUTS - 1] =
+            scale * GRIPPER_WEIGHT * (sigmoid(t.y[OUTPUTS - 1]) - want.action[OUTPUTS - 1]);
         let mut da = [0.0f32; AUX];
-        for i in 0..AUX {
-            da[i] = scale * AUX_WEIGHT * 2.0 * (t.aux[i] - want.aux[i]) / AUX as f32;
+        for ((g, a), w) in da.iter_mut().zip(&t.aux).zip(&want.aux) {
+            *g = scale * AUX_WEIGHT * 2.0 * (a - w) / AUX as f32;
         }
         resize(&mut s.d_latent, d.latent);
         {
@@ -752,15 +812,16 @@ impl VisionModel {
                 Some(&mut s.d_latent),
             );
         }
+        resize(&mut s.d_visual, t.visual.len());
         {
             let (aux_w, aux_b) = two(grad, &ranges[p::AUX_W], &ranges[p::AUX_B]);
             dense_backward(
                 self.w(p::AUX_W),
-                &t.latent,
+                &t.visual,
                 &da,
                 aux_w,
                 aux_b,
-                Some(&mut s.d_latent),
+                Some(&mut s.d_visual),
             );
         }
         // tanh latent ← ReLU hidden ← fused.
@@ -796,10 +857,17 @@ impl VisionModel {
                 Some(&mut s.d_fused),
             );
         }
+        for (g, v) in s.d_fused[..2 * c3].iter_mut().zip(&s.d_visual) {
+            *g += v;
+        }
         resize(&mut s.d_cond, d.cond);
         s.d_cond
             .copy_from_slice(&s.d_fused[2 * c3 + PROPRIO..2 * c3 + PROPRIO + d.cond]);
-        // Keypoints ← spatial softmax logits.
+        for (g, v) in s.d_cond.iter_mut().zip(&s.d_visual[2 * c3..]) {
+            *g += v;
+        }
+        // Keypoints ← spatial softmax logits (times the gain).
+        let gain = self.config.keypoint_gain;
         resize(&mut s.d_z3, c3 * n2);
         for c in 0..c3 {
             let (gx, gy) = (s.d_fused[2 * c], s.d_fused[2 * c + 1]);
@@ -812,7 +880,7 @@ impl VisionModel {
             {
                 let x = grid(i % d.side2, d.side2);
                 let y = grid(i / d.side2, d.side2);
-                *dz = sp * ((x - kx) * gx + (y - ky) * gy);
+                *dz = gain * sp * ((x - kx) * gx + (y - ky) * gy);
             }
         }
         // conv3: dW += dZ colsᵀ; dcols = Wᵀ dZ.
@@ -840,7 +908,7 @@ impl VisionModel {
             n2,
         );
         resize(&mut s.d_a2, c2 * n2);
-        col2im(&s.d_cols3, c2, d.side2, 3, 1, 1, d.side2, &mut s.d_a2);
+        col2im(&s.d_cols3, d.conv3(), &mut s.d_a2);
         // FiLM and its ReLU.
         let mut d_film = vec![0.0f32; 2 * c2];
         resize(&mut s.d_z2, c2 * n2);
@@ -912,7 +980,7 @@ impl VisionModel {
             n2,
         );
         resize(&mut s.d_a1, c1 * n1);
-        col2im(&s.d_cols2, c1, d.side1, 3, 2, 1, d.side2, &mut s.d_a1);
+        col2im(&s.d_cols2, d.conv2(), &mut s.d_a1);
         for (g, a) in s.d_a1.iter_mut().zip(&t.a1) {
             if *a <= 0.0 {
                 *g = 0.0;
@@ -934,7 +1002,7 @@ impl VisionModel {
             true,
             c1,
             n1,
-            75,
+            IMAGE_CHANNELS * 25,
         );
     }
 }

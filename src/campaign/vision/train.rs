@@ -9,12 +9,13 @@ use super::net::{AUX, Augmentation, Distortion, Input, Targets};
 use super::{PROPRIO, VisionConfig, VisionError, VisionModel, task_index};
 use crate::campaign::camera::CameraRequest;
 use crate::campaign::episode::{
-    EpisodeError, EpisodeOptions, Observation, Policy, PolicyOutput, run_episode,
+    Action, EpisodeError, EpisodeOptions, MAX_STEP_ROTATION, MAX_STEP_TRANSLATION, Observation,
+    Policy, PolicyOutput, run_episode, sanitize,
 };
 use crate::campaign::expert::ScriptedExpert;
 use crate::campaign::learned::{
-    Adam, EpochLoss, OUTPUTS, TrainOptions, TrainReport, features, mean_action_error,
-    split_episodes, target,
+    Adam, EpochLoss, OUTPUTS, TrainOptions, TrainReport, features_from, mean_action_error,
+    perceive, split_episodes, target,
 };
 use crate::rng::SplitMix64;
 use crate::scene::{Scene, TaskSpec};
@@ -55,29 +56,53 @@ impl Frame {
 }
 
 /// The auxiliary head's target for an observation of `task` ([`AUX`]), from the
-/// state-based policy's perception of the task's objects.
+/// state-based policy's perception of the task's objects: where A and B are on the table
+/// (not relative to the hand: an offset from the hand is nearly constant once the hand is
+/// over the object, so most frames would not need the image to predict it).
 pub fn aux_target(observation: &Observation<'_>, task: &TaskSpec) -> [f32; AUX] {
-    let f = features(observation, task);
-    let offset = 0.1;
+    let e = perceive(observation.scene, task, |id| {
+        observation.world.object(id).map(|s| (s.position, s.yaw))
+    });
+    let f = features_from(&observation.state, &e);
+    let at = |v: f64, centre: f64| ((v - centre) / AUX_SCALE) as f32;
+    let table = e[13];
     [
-        f[0] / offset,
-        f[1] / offset,
-        f[2] / offset,
+        at(e[0], AUX_CENTRE_X),
+        at(e[1], 0.0),
+        at(e[2], table),
         f[3],
         f[4],
-        f[9] / offset,
-        f[10] / offset,
-        f[11] / offset,
+        at(e[7], AUX_CENTRE_X),
+        at(e[8], 0.0),
+        at(e[9], table),
     ]
 }
 
+/// The auxiliary head's positions are metres from (this x, 0, the table top), over
+/// [`AUX_SCALE`].
+const AUX_CENTRE_X: f64 = 0.5;
+/// See [`AUX_CENTRE_X`], metres.
+const AUX_SCALE: f64 = 0.1;
+
+/// One filmed control step: the image, the proprioception, the auxiliary target and the
+/// label.
+type Seen = (Vec<u8>, [f64; PROPRIO], [f32; AUX], Action);
+
 /// A policy that films what another sees: the scene camera at a given size, and the
 /// proprioception, at every control step.
+///
+/// With `noise`, the action executed is the inner policy's plus a random push (the
+/// recorded label stays the inner policy's own action), so the demonstrations show how
+/// the expert recovers from the small errors a learned policy makes: behaviour cloning on
+/// clean demonstrations alone never sees a state off the expert's path, and its errors
+/// compound (DART, Laskey et al. 2017).
 struct Filming<P> {
     inner: P,
     side: u32,
     task: Option<TaskSpec>,
-    seen: Vec<(Vec<u8>, [f64; PROPRIO], [f32; AUX])>,
+    seen: Vec<Seen>,
+    noise: Option<(f64, SplitMix64)>,
+    last_gripper: f64,
 }
 
 impl<P: Policy> Policy for Filming<P> {
@@ -109,17 +134,35 @@ impl<P: Policy> Policy for Filming<P> {
             .map(|i| i.scene.data.clone())
             .ok_or("no scene camera image")?;
         let task = self.task.as_ref().ok_or("not reset")?;
-        self.seen.push((image, observation.state, aux_target(observation, task)));
-        self.inner.act(observation)
+        let aux = aux_target(observation, task);
+        let mut output = self.inner.act(observation)?;
+        let label = sanitize(&output.action, self.last_gripper);
+        self.last_gripper = label.gripper;
+        self.seen.push((image, observation.state, aux, label));
+        if let Some((scale, rng)) = &mut self.noise {
+            // A push of up to `scale` of a full step per axis, rotation too.
+            for (i, d) in output.action.delta.iter_mut().enumerate() {
+                let full = if i < 3 {
+                    MAX_STEP_TRANSLATION
+                } else {
+                    MAX_STEP_ROTATION
+                };
+                *d += *scale * full * (2.0 * rng.next_f64() - 1.0) * if i < 3 { 1.0 } else { 0.2 };
+            }
+        }
+        Ok(output)
     }
 }
 
 /// The scripted expert's episode on `scene`, filmed for `config`: one frame per control
-/// step with the action as executed. `None` when the expert fails (a failed demonstration
-/// would teach the failure).
+/// step with the expert's action (clipped to a step's limits) as the label. With
+/// `noise = Some((scale, seed))` the executed actions are pushed off the expert's path by
+/// up to `scale` of a full step, the label staying the expert's action. `None` when the
+/// expert fails (a failed demonstration would teach the failure).
 pub fn expert_frames(
     scene: &Scene,
     config: &VisionConfig,
+    noise: Option<(f64, u64)>,
 ) -> Result<Option<Vec<Frame>>, EpisodeError> {
     let task = scene.task.clone().ok_or(EpisodeError::NoTask)?;
     let mut filming = Filming {
@@ -127,6 +170,8 @@ pub fn expert_frames(
         side: config.image_side,
         task: None,
         seen: Vec::new(),
+        noise: noise.map(|(scale, seed)| (scale, SplitMix64::new(seed))),
+        last_gripper: 1.0,
     };
     let episode = run_episode(scene, &mut filming, &EpisodeOptions::default())?;
     if !episode.report.success_final {
@@ -138,17 +183,68 @@ pub fn expert_frames(
         filming
             .seen
             .into_iter()
-            .zip(&episode.trace.actions)
-            .map(|((image, state, aux), action)| Frame {
+            .map(|(image, state, aux, label)| Frame {
                 image,
                 state: state.map(|v| v as f32),
                 words,
                 task,
-                action: target(action),
+                action: target(&label),
                 aux,
             })
             .collect(),
     ))
+}
+
+/// The expert's filmed episodes on every scene of `scenes` ([`expert_frames`]), on
+/// `threads` threads, in scene order (`None` where the expert failed); demonstration `i`
+/// is pushed with the seed `noise_seed + i`. `on_case(i)` is called, on the calling
+/// thread, as scene `i` finishes. An error names the scene's index.
+pub fn demonstrations(
+    scenes: &[Scene],
+    config: &VisionConfig,
+    noise: Option<f64>,
+    noise_seed: u64,
+    threads: usize,
+    on_case: &mut dyn FnMut(usize),
+) -> Result<Vec<Option<Vec<Frame>>>, (usize, EpisodeError)> {
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let (send, receive) = std::sync::mpsc::channel();
+    let mut out: Vec<Option<Vec<Frame>>> = vec![None; scenes.len()];
+    let mut first_error = None;
+    std::thread::scope(|scope| {
+        for _ in 0..threads.clamp(1, scenes.len().max(1)) {
+            let send = send.clone();
+            let next = &next;
+            scope.spawn(move || {
+                loop {
+                    let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                    let Some(scene) = scenes.get(i) else { break };
+                    let noise = noise.map(|scale| (scale, noise_seed.wrapping_add(i as u64)));
+                    let result = expert_frames(scene, config, noise);
+                    let failed = result.is_err();
+                    if send.send((i, result)).is_err() || failed {
+                        break;
+                    }
+                }
+            });
+        }
+        drop(send);
+        for (i, result) in receive {
+            match result {
+                Ok(frames) => out[i] = frames,
+                Err(e) => {
+                    // Stop handing out scenes: the first error is reported.
+                    next.store(usize::MAX / 2, std::sync::atomic::Ordering::Relaxed);
+                    first_error.get_or_insert((i, e));
+                }
+            }
+            on_case(i);
+        }
+    });
+    match first_error {
+        Some(e) => Err(e),
+        None => Ok(out),
+    }
 }
 
 /// Options of [`train`] beyond [`TrainOptions`].
@@ -207,6 +303,26 @@ pub fn mean_squared_error(
     Ok(Some((sum / (frames.len() * OUTPUTS) as f64) as f32))
 }
 
+/// Mean distance between where the auxiliary head puts the task's object A and where it
+/// was, metres: how well the encoder finds the named object in the image.
+pub fn localisation_error(
+    model: &VisionModel,
+    frames: &[&Frame],
+) -> Result<Option<f32>, VisionError> {
+    let mut trace = super::Trace::default();
+    let mut sum = 0.0f64;
+    for f in frames {
+        model.predict_with(&f.input(), &mut trace)?;
+        let a = trace.aux();
+        let e: f32 = (0..3)
+            .map(|i| ((a[i] - f.aux[i]) * AUX_SCALE as f32).powi(2))
+            .sum::<f32>()
+            .sqrt();
+        sum += f64::from(e);
+    }
+    Ok((!frames.is_empty()).then(|| (sum / frames.len() as f64) as f32))
+}
+
 /// The latents of `frames` under `model`, row after row.
 pub fn latents(model: &VisionModel, frames: &[&Frame]) -> Result<Vec<f32>, VisionError> {
     let mut out = Vec::with_capacity(frames.len() * model.config().latent);
@@ -241,13 +357,13 @@ pub fn train(
     let mut mean = [0.0f32; PROPRIO];
     let mut std = [0.0f32; PROPRIO];
     for f in &train_data {
-        for i in 0..PROPRIO {
-            mean[i] += f.state[i] / n;
+        for (m, v) in mean.iter_mut().zip(&f.state) {
+            *m += v / n;
         }
     }
     for f in &train_data {
-        for i in 0..PROPRIO {
-            std[i] += (f.state[i] - mean[i]).powi(2) / n;
+        for ((s, v), m) in std.iter_mut().zip(&f.state).zip(&mean) {
+            *s += (v - m).powi(2) / n;
         }
     }
     // A floor per unit, not a tiny epsilon: a component the demonstrations hardly vary
