@@ -115,6 +115,33 @@ impl TrainArgs {
     }
 }
 
+/// The `--format json` summary both models print: sources, counts, losses, where the
+/// weights went.
+pub fn report_summary(
+    sources: &[serde_json::Value],
+    report: &TrainReport,
+    options: &TrainOptions,
+    output: &Path,
+) -> serde_json::Map<String, serde_json::Value> {
+    let summary = json!({
+        "sources": sources,
+        "demonstrations": report.train_episodes + report.validation_episodes,
+        "samples": report.train_samples + report.validation_samples,
+        "train_episodes": report.train_episodes,
+        "validation_episodes": report.validation_episodes,
+        "epochs": options.epochs,
+        "final_loss": report.epochs.last().map(|e| e.train),
+        "final_validation": report.final_validation(),
+        "baseline_validation": report.baseline_validation,
+        "worse_than_baseline": report.worse_than_baseline(),
+        "weights": output.display().to_string(),
+    });
+    match summary {
+        serde_json::Value::Object(map) => map,
+        _ => serde_json::Map::new(),
+    }
+}
+
 /// One epoch's losses on stderr, as training goes.
 pub fn print_epoch(e: &vlamotor::campaign::learned::EpochLoss) {
     match e.validation {
@@ -284,21 +311,12 @@ pub fn run(args: TrainArgs) -> Result<Outcome> {
     )?;
     let worse = report.worse_than_baseline();
     match args.format {
-        Format::Json => print_json(&json!({
-            "sources": sources,
-            "demonstrations": report.train_episodes + report.validation_episodes,
-            "samples": report.train_samples + report.validation_samples,
-            "train_episodes": report.train_episodes,
-            "validation_episodes": report.validation_episodes,
-            "epochs": options.epochs,
-            "final_loss": report.epochs.last().map(|e| e.train),
-            "final_validation": report.final_validation(),
-            "baseline_validation": report.baseline_validation,
-            "worse_than_baseline": worse,
-            "fine_tuned": report.fine_tuned,
-            "version": weights.fingerprint(),
-            "weights": args.output.display().to_string(),
-        }))?,
+        Format::Json => {
+            let mut summary = report_summary(&sources, &report, &options, &args.output);
+            summary.insert("fine_tuned".into(), json!(report.fine_tuned));
+            summary.insert("version".into(), json!(weights.fingerprint()));
+            print_json(&summary)?
+        }
         Format::Human => {
             outln!(
                 "{} on {} samples of {} episodes ({} more held out), {} epochs: final loss {:.4}",

@@ -16,7 +16,7 @@ use vlamotor::campaign::vision::{VisionConfig, config_file, write_model};
 use super::Format;
 use super::output::{Outcome, outln, print_json};
 use super::progress::Progress;
-use super::train::{TrainArgs, print_epoch};
+use super::train::{TrainArgs, print_epoch, report_summary};
 
 /// Run `vlamotor train-policy --model vision`.
 pub fn run(args: TrainArgs) -> Result<Outcome> {
@@ -162,23 +162,20 @@ pub fn run(args: TrainArgs) -> Result<Outcome> {
     }
     let worse = report.worse_than_baseline();
     match args.format {
-        Format::Json => print_json(&json!({
-            "model": "vision",
-            "sources": sources,
-            "demonstrations": report.train_episodes + report.validation_episodes,
-            "samples": report.train_samples + report.validation_samples,
-            "train_episodes": report.train_episodes,
-            "validation_episodes": report.validation_episodes,
-            "epochs": options.epochs,
-            "final_loss": report.epochs.last().map(|e| e.train),
-            "final_validation": report.final_validation(),
-            "validation_localisation_error_m": localisation,
-            "baseline_validation": report.baseline_validation,
-            "worse_than_baseline": worse,
-            "frames_per_second": throughput.frames_per_second(),
-            "version": version,
-            "weights": args.output.display().to_string(),
-        }))?,
+        Format::Json => {
+            let mut summary = report_summary(&sources, &report, &options, &args.output);
+            summary.insert("model".into(), json!("vision"));
+            summary.insert(
+                "validation_localisation_error_m".into(),
+                json!(localisation),
+            );
+            summary.insert(
+                "frames_per_second".into(),
+                json!(throughput.frames_per_second()),
+            );
+            summary.insert("version".into(), json!(version));
+            print_json(&summary)?
+        }
         Format::Human => {
             outln!(
                 "trained {POLICY_NAME} on {} frames of {} episodes ({} more held out), {} epochs: \
