@@ -394,11 +394,16 @@ fn the_vision_policy_is_trained_tested_and_selected_against_its_training_set() {
     let weights = dir.join("v.safetensors");
     let weights_arg = weights.display().to_string();
     let dataset = dir.join("ds").display().to_string();
+    // A configuration file says only what differs from the standard architecture.
+    let config = dir.join("kp.json");
+    std::fs::write(&config, r#"{"crop": 0.5, "keypoint_weight": 1}"#).unwrap();
     let out = vlamotor(&[
         "train-policy",
         &pool,
         "--model",
         "vision",
+        "--vision-config",
+        &config.display().to_string(),
         "-o",
         &weights_arg,
         "--epochs",
@@ -424,6 +429,20 @@ fn the_vision_policy_is_trained_tested_and_selected_against_its_training_set() {
     assert!(trained["frames_per_second"].as_f64().unwrap() > 0.0);
     let error = trained["validation_localisation_error_m"].as_f64().unwrap();
     assert!(error.is_finite() && error > 0.0, "{trained}");
+    let found = &trained["validation_localisation"];
+    for key in [
+        "object_first_frame_m",
+        "keypoint_object_px",
+        "keypoint_object_first_frame_px",
+        "keypoint_hand_px",
+    ] {
+        let v = found[key].as_f64().unwrap_or(f64::NAN);
+        assert!(v.is_finite() && v >= 0.0, "{key}: {trained}");
+    }
+    let saved: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("v.json")).unwrap()).unwrap();
+    assert_eq!(saved["crop"], 0.5, "{saved}");
+    assert_eq!(saved["image_side"], 64, "{saved}");
     for file in [
         "v.json",
         "v.training.json",

@@ -18,12 +18,16 @@ use crate::sim::World;
 pub const DEFAULT_IMAGE_SIDE: u32 = 224;
 
 /// What a policy wants to see at each control step.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct CameraRequest {
     /// Image width, pixels.
     pub width: u32,
     /// Image height, pixels.
     pub height: u32,
+    /// The central part of the scene camera's frame to see, as a fraction of its sides
+    /// (1: the whole frame). The fraction is rendered at the full size, so a crop is a
+    /// zoom, as a policy's centre crop of a larger frame would see it.
+    pub crop: f64,
     /// Also render the wrist camera.
     pub wrist: bool,
 }
@@ -33,6 +37,7 @@ impl Default for CameraRequest {
         CameraRequest {
             width: DEFAULT_IMAGE_SIDE,
             height: DEFAULT_IMAGE_SIDE,
+            crop: 1.0,
             wrist: true,
         }
     }
@@ -41,7 +46,18 @@ impl Default for CameraRequest {
 impl CameraRequest {
     /// Refuse sizes the renderer refuses, before an episode starts.
     pub fn validate(&self) -> Result<(), RenderError> {
-        check_image_size(self.width, self.height)
+        check_image_size(self.width, self.height)?;
+        if !(self.crop.is_finite() && self.crop > 0.0 && self.crop <= 1.0) {
+            return Err(RenderError::Crop {
+                fraction: self.crop,
+            });
+        }
+        Ok(())
+    }
+
+    /// The scene camera this request sees on `scene`.
+    pub fn scene_camera(&self, scene: &Scene) -> Result<PinholeCamera, RenderError> {
+        PinholeCamera::view(CameraView::Scene, scene, self.width, self.height)?.cropped(self.crop)
     }
 }
 
@@ -69,7 +85,7 @@ impl<'a> Cameras<'a> {
         request: &CameraRequest,
     ) -> Result<Cameras<'a>, RenderError> {
         request.validate()?;
-        let front = PinholeCamera::view(CameraView::Scene, scene, request.width, request.height)?;
+        let front = request.scene_camera(scene)?;
         // Every core on each image (the renderer splits an image into bands): the two
         // cameras cost very different times, so splitting each image balances better than
         // giving each camera a core.

@@ -8,7 +8,7 @@ use serde_json::json;
 use vlamotor::campaign::learned::{training_log_file, write_latent_dataset};
 use vlamotor::campaign::pool::Pool;
 use vlamotor::campaign::vision::train::{
-    Frame, VisionOptions, demonstrations, latents, localisation_error, train,
+    Frame, VisionOptions, demonstrations, latents, localisation, train,
 };
 use vlamotor::campaign::vision::{Augmentation, POLICY_NAME};
 use vlamotor::campaign::vision::{VisionConfig, config_file, write_model};
@@ -130,10 +130,11 @@ pub fn run(args: TrainArgs) -> Result<Outcome> {
     let version = model.fingerprint()?;
     write_model(&args.output, &model)?;
     let (held, _) = vlamotor::campaign::learned::split_episodes(episodes.len(), &options);
-    let held_frames: Vec<&Frame> = held.iter().flat_map(|&i| episodes[i].iter()).collect();
-    let localisation = localisation_error(&model, &held_frames)?;
+    let held_episodes: Vec<&[Frame]> = held.iter().map(|&i| episodes[i].as_slice()).collect();
+    let found = localisation(&model, &held_episodes)?;
     let log = json!({
-        "validation_localisation_error_m": localisation,
+        "validation_localisation_error_m": found.map(|l| l.object_m),
+        "validation_localisation": found,
         "demo_noise": args.demo_noise,
         "weights": version,
         "policy": POLICY_NAME,
@@ -167,8 +168,9 @@ pub fn run(args: TrainArgs) -> Result<Outcome> {
             summary.insert("model".into(), json!("vision"));
             summary.insert(
                 "validation_localisation_error_m".into(),
-                json!(localisation),
+                json!(found.map(|l| l.object_m)),
             );
+            summary.insert("validation_localisation".into(), json!(found));
             summary.insert(
                 "frames_per_second".into(),
                 json!(throughput.frames_per_second()),
@@ -190,11 +192,24 @@ pub fn run(args: TrainArgs) -> Result<Outcome> {
             if let (Some(v), Some(b)) = (report.final_validation(), report.baseline_validation) {
                 outln!("validation loss {v:.4} (predicting the mean action: {b:.4})");
             }
-            if let Some(e) = localisation {
+            if let Some(l) = found {
                 outln!(
-                    "held-out episodes: the object is placed {:.1} cm from where it is, on average",
-                    100.0 * e
+                    "held-out episodes: the object is placed {:.1} cm from where it is, on average \
+                     ({:.1} cm on first frames)",
+                    100.0 * l.object_m,
+                    100.0 * l.object_first_frame_m
                 );
+                if let (Some(object), Some(first)) =
+                    (l.keypoint_object_px, l.keypoint_object_first_frame_px)
+                {
+                    let hand = l
+                        .keypoint_hand_px
+                        .map_or(String::new(), |h| format!(", the hand's {h:.1} px from it"));
+                    outln!(
+                        "held-out episodes: the object's keypoint lands {object:.1} px from it \
+                         ({first:.1} px on first frames){hand}"
+                    );
+                }
             }
             if worse {
                 outln!(

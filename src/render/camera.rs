@@ -244,6 +244,27 @@ impl PinholeCamera {
         Ok(())
     }
 
+    /// The same camera seeing only the central `fraction` of its frame's sides, at the
+    /// same image size: its field of view narrows so that `tan(fov / 2)` scales by
+    /// `fraction`.
+    pub fn cropped(&self, fraction: f64) -> Result<PinholeCamera, RenderError> {
+        if !(fraction.is_finite() && fraction > 0.0 && fraction <= 1.0) {
+            return Err(RenderError::Crop { fraction });
+        }
+        if fraction == 1.0 {
+            // Exactly the same camera: the round trip through tan and atan would move the
+            // field of view in its last bit, and every pixel with it.
+            return Ok(self.clone());
+        }
+        let half = (0.5 * self.fov_y_deg.to_radians()).tan() * fraction;
+        let camera = PinholeCamera {
+            fov_y_deg: 2.0 * half.atan().to_degrees(),
+            ..self.clone()
+        };
+        camera.validate()?;
+        Ok(camera)
+    }
+
     /// Focal length in pixels (the same horizontally and vertically: square pixels).
     pub fn focal_px(&self) -> f64 {
         0.5 * f64::from(self.height) / (0.5 * self.fov_y_deg.to_radians()).tan()
@@ -313,6 +334,28 @@ mod tests {
         let p = c.eye + d * 0.8;
         let (u, v, z) = c.project(&p).unwrap();
         assert!((u - 10.5).abs() < 1e-9 && (v - 50.5).abs() < 1e-9 && (z - 0.8).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_crop_sees_the_centre_of_a_larger_frame() {
+        let full =
+            PinholeCamera::look_at([1.3, 0.0, 0.8], [0.35, 0.0, 0.0], 60.0, 128, 128).unwrap();
+        let half = PinholeCamera {
+            width: 64,
+            height: 64,
+            ..full.clone()
+        }
+        .cropped(0.5)
+        .unwrap();
+        for p in [[0.4, 0.1, 0.05], [0.55, -0.12, 0.0], [0.3, 0.0, 0.2]] {
+            let (u, v, _) = full.project(&Point3::from(p)).unwrap();
+            let (uc, vc, _) = half.project(&Point3::from(p)).unwrap();
+            assert!((uc - (u - 32.0)).abs() < 1e-9 && (vc - (v - 32.0)).abs() < 1e-9);
+        }
+        assert_eq!(full.cropped(1.0).unwrap(), full);
+        for bad in [0.0, -0.5, 1.5, f64::NAN] {
+            assert!(matches!(full.cropped(bad), Err(RenderError::Crop { .. })));
+        }
     }
 
     #[test]

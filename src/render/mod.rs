@@ -90,6 +90,16 @@ pub enum RenderError {
         /// The value given.
         fov_deg: f64,
     },
+    /// A crop of the camera's frame is not a fraction in (0, 1].
+    #[error("a crop of {fraction} of the camera's frame is not in (0, 1]")]
+    #[diagnostic(
+        code(render::crop),
+        help("the crop is the central part of the frame to see, e.g. 0.5 for half of each side")
+    )]
+    Crop {
+        /// The value given.
+        fraction: f64,
+    },
     /// The camera looks at its own position, so it has no direction.
     #[error("the camera looks at its own position {position:?}")]
     #[diagnostic(

@@ -425,6 +425,7 @@ impl ClientOptions {
         CameraRequest {
             width: self.image_width,
             height: self.image_height,
+            crop: 1.0,
             wrist,
         }
     }

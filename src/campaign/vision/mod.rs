@@ -69,9 +69,10 @@ pub const MAX_WEIGHTS_BYTES: u64 = 64 << 20;
 /// Largest side of the network's input image.
 pub const MAX_IMAGE_SIDE: u32 = 256;
 
-/// The architecture: what `NAME.json` beside the weights holds.
+/// The architecture: what `NAME.json` beside the weights holds. A field a file leaves out
+/// is the standard architecture's, so `{"crop": 0.5}` is a whole configuration.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, default)]
 pub struct VisionConfig {
     /// Must be [`CONFIG_FORMAT`].
     pub format: u32,
@@ -90,6 +91,18 @@ pub struct VisionConfig {
     /// absent).
     #[serde(default = "unit_gain", skip_serializing_if = "is_unit_gain")]
     pub keypoint_gain: f32,
+    /// The central part of the scene camera's frame the network sees, as a fraction of its
+    /// sides (1, the whole frame, when absent): at 64 pixels across the whole frame a can
+    /// is 3 pixels wide, too few to tell it from an apple of the same red.
+    #[serde(default = "unit_gain", skip_serializing_if = "is_unit_gain")]
+    pub crop: f32,
+    /// Weight of the keypoint loss: the first keypoint is pulled onto where the camera
+    /// sees the task's object A, the second onto target B, the third onto the hand (0, no
+    /// such loss, when absent). The camera is known, so the targets are exact, and they
+    /// teach the encoder to find the named object rather than infer it from where the hand
+    /// goes.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub keypoint_weight: f32,
     /// The words of the embedding table, in row order; row 0 stands for no word (a task
     /// without a target) and for a word not in the table.
     pub vocabulary: Vec<String>,
@@ -99,10 +112,21 @@ fn unit_gain() -> f32 {
     1.0
 }
 
-/// A gain of 1 is left out of the file, so weights written before the gain existed keep
-/// their fingerprint.
+/// A gain or a crop of 1 is left out of the file, so weights written before they existed
+/// keep their fingerprint.
 fn is_unit_gain(gain: &f32) -> bool {
     *gain == 1.0
+}
+
+/// See [`is_unit_gain`].
+fn is_zero(weight: &f32) -> bool {
+    *weight == 0.0
+}
+
+impl Default for VisionConfig {
+    fn default() -> VisionConfig {
+        VisionConfig::standard()
+    }
 }
 
 impl VisionConfig {
@@ -118,6 +142,8 @@ impl VisionConfig {
             fuse: 128,
             latent: 64,
             keypoint_gain: 1.0,
+            crop: 1.0,
+            keypoint_weight: 0.0,
             vocabulary: catalog_vocabulary(),
         }
     }
@@ -170,10 +196,29 @@ impl VisionConfig {
                 self.keypoint_gain
             ));
         }
+        if !(self.crop.is_finite() && (0.05..=1.0).contains(&self.crop)) {
+            return Err(format!("`crop` is {}, not from 0.05 to 1", self.crop));
+        }
+        if !(self.keypoint_weight.is_finite() && (0.0..=1000.0).contains(&self.keypoint_weight)) {
+            return Err(format!(
+                "`keypoint_weight` is {}, not from 0 to 1000",
+                self.keypoint_weight
+            ));
+        }
         if self.vocabulary.is_empty() || self.vocabulary.len() > 4096 {
             return Err("the vocabulary needs 1 to 4096 words".into());
         }
         Ok(())
+    }
+
+    /// What the network sees: the scene camera at its image size, cropped.
+    pub fn camera(&self) -> CameraRequest {
+        CameraRequest {
+            width: self.image_side,
+            height: self.image_side,
+            crop: f64::from(self.crop),
+            wrist: false,
+        }
     }
 
     /// The embedding row of `word` (0 when the table does not hold it).
@@ -358,12 +403,7 @@ impl Policy for VisionPolicy {
     }
 
     fn cameras(&self) -> Option<CameraRequest> {
-        let side = self.model.config().image_side;
-        Some(CameraRequest {
-            width: side,
-            height: side,
-            wrist: false,
-        })
+        Some(self.model.config().camera())
     }
 
     fn reset(&mut self, scene: &Scene, task: &TaskSpec) {
@@ -435,6 +475,7 @@ mod tests {
                         let mut aux = [0.0f32; AUX];
                         aux[0] = state[1];
                         aux[7] = mean;
+                        let b = (e % 2 == 1).then_some([mean - 0.5, state[3] - 0.5]);
                         Frame {
                             image,
                             state,
@@ -442,6 +483,7 @@ mod tests {
                             task: e % TASKS,
                             action,
                             aux,
+                            keypoints: [Some([state[2] - 0.5, 0.3]), b, Some([0.1, -0.2])],
                         }
                     })
                     .collect()
@@ -473,6 +515,7 @@ mod tests {
                     Targets {
                         action: f.action,
                         aux: f.aux,
+                        keypoints: f.keypoints,
                     },
                     Distortion::NONE,
                 )
@@ -502,10 +545,38 @@ mod tests {
                 format: 9,
                 ..c.clone()
             },
+            VisionConfig {
+                crop: 0.0,
+                ..c.clone()
+            },
+            VisionConfig {
+                crop: f32::NAN,
+                ..c.clone()
+            },
+            VisionConfig {
+                keypoint_weight: -1.0,
+                ..c.clone()
+            },
         ] {
             assert!(bad.validate().is_err(), "{bad:?}");
             assert!(VisionModel::init(bad, 0, [0.0; PROPRIO], [1.0; PROPRIO]).is_err());
         }
+    }
+
+    #[test]
+    fn a_configuration_file_needs_only_what_differs_from_the_standard() {
+        let c: VisionConfig = serde_json::from_str(r#"{"crop": 0.5}"#).unwrap();
+        assert_eq!(
+            c,
+            VisionConfig {
+                crop: 0.5,
+                ..VisionConfig::standard()
+            }
+        );
+        assert!(serde_json::from_str::<VisionConfig>(r#"{"zoom": 2}"#).is_err());
+        // What is written holds every field but those at their old defaults.
+        let written = serde_json::to_value(&c).unwrap();
+        assert!(written.get("vocabulary").is_some() && written.get("keypoint_weight").is_none());
     }
 
     #[test]
@@ -603,6 +674,7 @@ mod tests {
             fuse: 6,
             latent: 5,
             keypoint_gain: 3.0,
+            keypoint_weight: 0.5,
             ..VisionConfig::tiny()
         };
         let mut model =
@@ -616,18 +688,27 @@ mod tests {
         let mut significant = 0;
         let mut worst = 0.0f64;
         for (k, &gradient) in analytic.iter().enumerate() {
-            let h = 1e-3f32;
-            let original = model.parameters()[k];
-            model.parameters_mut()[k] = original + h;
-            let up = loss(&model);
-            model.parameters_mut()[k] = original - h;
-            let down = loss(&model);
-            model.parameters_mut()[k] = original;
-            let numeric = (up - down) / (2.0 * f64::from(h));
             let a = f64::from(gradient);
-            // The loss is computed in f32: differences of about 1e-4 are its rounding.
-            let error =
-                ((numeric - a).abs() - 1e-4).max(0.0) / a.abs().max(numeric.abs()).max(1e-12);
+            let mut central = |h: f32| {
+                let original = model.parameters()[k];
+                model.parameters_mut()[k] = original + h;
+                let up = loss(&model);
+                model.parameters_mut()[k] = original - h;
+                let down = loss(&model);
+                model.parameters_mut()[k] = original;
+                let numeric = (up - down) / (2.0 * f64::from(h));
+                // The loss is computed in f32: differences of about 1e-4 are its rounding.
+                let error =
+                    ((numeric - a).abs() - 1e-4).max(0.0) / a.abs().max(numeric.abs()).max(1e-12);
+                (numeric, error)
+            };
+            let (mut numeric, mut error) = central(1e-3);
+            if error >= 0.05 {
+                // A ReLU's input within the step of zero puts a kink between the two
+                // points, and their difference means nothing there; a wrong gradient
+                // stays wrong at a shorter step.
+                (numeric, error) = central(2.5e-4);
+            }
             worst = worst.max(error);
             if a.abs() > 1e-4 {
                 significant += 1;
@@ -673,6 +754,7 @@ mod tests {
                     task: 0,
                     action,
                     aux,
+                    keypoints: [None; 3],
                 }
             })
             .collect()
@@ -777,6 +859,101 @@ mod tests {
                 .unwrap()
                 .is_none()
         );
+    }
+
+    #[test]
+    fn keypoint_targets_move_with_a_shifted_image() {
+        let config = VisionConfig {
+            keypoint_weight: 1.0,
+            ..VisionConfig::tiny()
+        };
+        let model = VisionModel::init(config.clone(), 3, [0.0; PROPRIO], [1.0; PROPRIO]).unwrap();
+        let without = VisionModel::from_safetensors(
+            VisionConfig {
+                keypoint_weight: 0.0,
+                ..config
+            },
+            &model.to_safetensors().unwrap(),
+        )
+        .unwrap();
+        let side = 32;
+        let mut rng = SplitMix64::new(8);
+        let image: Vec<u8> = (0..side * side * 3).map(|_| rng.below(256) as u8).collect();
+        // The image shifted by (3, -2) with its edges repeated, as the augmentation does.
+        let (dx, dy) = (3i64, -2i64);
+        let mut moved = vec![0u8; image.len()];
+        for y in 0..side as i64 {
+            for x in 0..side as i64 {
+                let (sx, sy) = ((x - dx).clamp(0, 31), (y - dy).clamp(0, 31));
+                let (to, from) = (((y * 32 + x) * 3) as usize, ((sy * 32 + sx) * 3) as usize);
+                moved[to..to + 3].copy_from_slice(&image[from..from + 3]);
+            }
+        }
+        let input = |image| Input {
+            image,
+            state: [0.0; PROPRIO],
+            words: [1, 2],
+            task: 0,
+        };
+        let mut trace = Trace::default();
+        model.predict_with(&input(&moved), &mut trace).unwrap();
+        let k = trace.keypoints()[..2].to_vec();
+        let keypoint_loss = |target: [f32; 2]| {
+            let want = Targets {
+                action: [0.0; OUTPUTS],
+                aux: [0.0; AUX],
+                keypoints: [Some(target), None, None],
+            };
+            let sample = [(input(&image), want, Distortion::shift([3, -2]))];
+            model.run_batch(&sample, false, 1).unwrap().loss
+                - without.run_batch(&sample, false, 1).unwrap().loss
+        };
+        // A target given for the unshifted image is where the shifted one shows it.
+        let (ox, oy) = (2.0 * 3.0 / 32.0, 2.0 * -2.0 / 32.0);
+        assert!(keypoint_loss([k[0] - ox, k[1] - oy]).abs() < 1e-6);
+        let unmoved = keypoint_loss([k[0], k[1]]);
+        assert!(
+            (unmoved - f64::from(ox * ox + oy * oy)).abs() < 1e-5,
+            "{unmoved}"
+        );
+    }
+
+    #[test]
+    fn keypoint_targets_lie_on_the_named_objects() {
+        let config = VisionConfig {
+            crop: 0.5,
+            ..VisionConfig::standard()
+        };
+        let mut checked = 0;
+        for k in 0..4 {
+            let case = generate_case(crate::task::TaskKind::PutOn, k, 21, Profile::Narrow).unwrap();
+            let Some(frames) = expert_frames(&case.scene, &config, None).unwrap() else {
+                continue;
+            };
+            // At the start the objects stand where the scene puts them: render its
+            // segmentation through the same camera and look around each target (the
+            // centre itself may be hidden behind another object).
+            let camera = config.camera().scene_camera(&case.scene).unwrap();
+            let world = crate::render::World::new(&case.scene, None).unwrap();
+            let seg = world
+                .render(&camera, &crate::render::RenderOptions::default())
+                .unwrap()
+                .seg;
+            let task = case.scene.task.as_ref().unwrap();
+            let named = [Some(task.object.as_str()), task.target.as_deref()];
+            for (target, id) in frames[0].keypoints[..2].iter().zip(named) {
+                let [x, y] = target.expect("both objects are in view");
+                let pixel = |c: f32| ((c + 1.0) / 2.0 * 64.0) as i64;
+                let instance = world.instances().id_of(id.unwrap()).unwrap();
+                let around = (-2..=2).flat_map(|dy| (-2..=2).map(move |dx| (dx, dy)));
+                let found = around
+                    .map(|(dx, dy)| ((pixel(x) + dx).clamp(0, 63), (pixel(y) + dy).clamp(0, 63)))
+                    .any(|(u, v)| seg.at(u as u32, v as u32) == instance);
+                assert!(found, "{id:?} is not seen at {x}, {y}");
+            }
+            checked += 1;
+        }
+        assert!(checked >= 2, "the expert solves narrow put-ons");
     }
 
     #[test]

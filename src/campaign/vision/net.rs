@@ -89,6 +89,12 @@ pub struct Input<'a> {
     pub task: usize,
 }
 
+/// Where the first three keypoints should be, in keypoint coordinates (`[-1, 1]` across
+/// the image): on the task's object A, on its target B and on the hand's tool point,
+/// `None` where there is nothing to pull towards. With the hand and the object found in
+/// the same image, where to go is their difference, whatever the camera's pose.
+pub type KeypointTargets = [Option<[f32; 2]>; 3];
+
 /// What the network should output for one observation.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Targets {
@@ -97,6 +103,9 @@ pub struct Targets {
     pub action: [f32; OUTPUTS],
     /// The auxiliary head's target ([`AUX`]).
     pub aux: [f32; AUX],
+    /// Where the first keypoints should be, weighed by the configuration's
+    /// `keypoint_weight`.
+    pub keypoints: KeypointTargets,
 }
 
 /// Image augmentation of a training batch: each image shifted and colour-jittered on its
@@ -122,6 +131,14 @@ impl Distortion {
         shift: [0, 0],
         gain: [1.0; 3],
     };
+
+    /// A shift of the image's content by `shift` pixels (right, down), colours unchanged.
+    pub fn shift(shift: [i32; 2]) -> Distortion {
+        Distortion {
+            shift,
+            ..Distortion::NONE
+        }
+    }
 
     /// A draw of `augmentation` from `rng`.
     pub fn draw(augmentation: &Augmentation, rng: &mut SplitMix64) -> Distortion {
@@ -271,6 +288,10 @@ impl Dims {
 /// passes so a control step allocates nothing once warm.
 #[derive(Debug, Clone, Default)]
 pub struct Trace {
+    keypoints: usize,
+    /// How far the augmentation moved the image's content, in keypoint coordinates: the
+    /// keypoint targets move with it.
+    shift: [f32; 2],
     words: [usize; 2],
     image: Vec<f32>,
     cols1: Vec<f32>,
@@ -294,6 +315,12 @@ impl Trace {
     /// The auxiliary head's output of the last pass ([`AUX`]).
     pub fn aux(&self) -> &[f32; AUX] {
         &self.aux
+    }
+
+    /// The keypoints of the last pass, `x, y` in turn, in keypoint coordinates (`[-1, 1]`
+    /// across the image, x to the right, y down): where the network looks.
+    pub fn keypoints(&self) -> &[f32] {
+        &self.fused[..2 * self.keypoints]
     }
 }
 
@@ -611,6 +638,7 @@ impl VisionModel {
         let [c1, c2, c3] = d.c;
         let (n1, n2) = (d.side1 * d.side1, d.side2 * d.side2);
         self.image_plane(input.image, distortion, &mut t.image);
+        t.shift = distortion.shift.map(|s| 2.0 * s as f32 / d.side as f32);
         // conv1 5×5 / 2 → ReLU.
         im2col(&t.image, d.conv1(), &mut t.cols1);
         resize(&mut t.a1, c1 * n1);
@@ -686,6 +714,7 @@ impl VisionModel {
             n2,
         );
         resize(&mut t.fused, d.fused);
+        t.keypoints = c3;
         let gain = self.config.keypoint_gain;
         for (c, plane) in t.soft.chunks_mut(n2).enumerate() {
             plane.iter_mut().for_each(|v| *v *= gain);
@@ -757,7 +786,7 @@ impl VisionModel {
 
     /// The training loss of one sample and the squared error of its action (the gripper
     /// as a probability, as [`Self::predict`] gives it), from a forward pass in `t`.
-    fn loss(t: &Trace, want: &Targets) -> (f64, f64) {
+    fn loss(&self, t: &Trace, want: &Targets) -> (f64, f64) {
         let mut motion = 0.0f64;
         for o in 0..OUTPUTS - 1 {
             motion += f64::from(t.y[o] - want.action[o]).powi(2);
@@ -769,12 +798,37 @@ impl VisionModel {
         let aux: f64 = (0..AUX)
             .map(|i| f64::from(t.aux[i] - want.aux[i]).powi(2))
             .sum();
+        let keypoints: f64 = self
+            .keypoint_errors(t, want)
+            .map(|(_, e)| f64::from(e[0]).powi(2) + f64::from(e[1]).powi(2))
+            .sum();
         let loss = motion / (OUTPUTS - 1) as f64
             + f64::from(GRIPPER_WEIGHT) * entropy
-            + f64::from(AUX_WEIGHT) * aux / AUX as f64;
+            + f64::from(AUX_WEIGHT) * aux / AUX as f64
+            + f64::from(self.config.keypoint_weight) * keypoints;
         let probability = 1.0 / (1.0 + (-logit).exp());
         let squared = motion + (probability - label).powi(2);
         (loss, squared)
+    }
+
+    /// The supervised keypoints' indices and their offsets from the targets, from the
+    /// forward pass in `t` (none when the keypoint loss is off).
+    fn keypoint_errors<'a>(
+        &self,
+        t: &'a Trace,
+        want: &'a Targets,
+    ) -> impl Iterator<Item = (usize, [f32; 2])> + 'a {
+        let on = self.config.keypoint_weight > 0.0;
+        let keypoints = self.config.channels[2];
+        want.keypoints
+            .iter()
+            .enumerate()
+            .filter(move |(k, _)| on && *k < keypoints)
+            .filter_map(|(k, target)| {
+                let [x, y] = (*target)?;
+                let (x, y) = (x + t.shift[0], y + t.shift[1]);
+                Some((k, [t.fused[2 * k] - x, t.fused[2 * k + 1] - y]))
+            })
     }
 
     /// Add the gradient of one sample's loss (times `scale`) to `grad`, from the forward
@@ -859,6 +913,11 @@ impl VisionModel {
         }
         for (g, v) in s.d_fused[..2 * c3].iter_mut().zip(&s.d_visual) {
             *g += v;
+        }
+        let pull = scale * self.config.keypoint_weight * 2.0;
+        for (k, e) in self.keypoint_errors(t, want) {
+            s.d_fused[2 * k] += pull * e[0];
+            s.d_fused[2 * k + 1] += pull * e[1];
         }
         resize(&mut s.d_cond, d.cond);
         s.d_cond
@@ -1050,7 +1109,7 @@ impl VisionModel {
             };
             for (input, want, distortion) in chunk {
                 self.forward(input, distortion, &mut trace);
-                let (loss, squared) = Self::loss(&trace, want);
+                let (loss, squared) = self.loss(&trace, want);
                 out.loss += loss;
                 out.squared += squared;
                 if gradient {

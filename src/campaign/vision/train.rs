@@ -5,7 +5,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::net::{AUX, Augmentation, Distortion, Input, Targets};
+use super::net::{AUX, Augmentation, Distortion, Input, KeypointTargets, Targets};
 use super::{PROPRIO, VisionConfig, VisionError, VisionModel, task_index};
 use crate::campaign::camera::CameraRequest;
 use crate::campaign::episode::{
@@ -17,6 +17,7 @@ use crate::campaign::learned::{
     Adam, EpochLoss, OUTPUTS, TrainOptions, TrainReport, features_from, mean_action_error,
     perceive, split_episodes, target,
 };
+use crate::render::PinholeCamera;
 use crate::rng::SplitMix64;
 use crate::scene::{Scene, TaskSpec};
 
@@ -33,8 +34,10 @@ pub struct Frame {
     pub task: usize,
     /// The executed action, scaled ([`target`]).
     pub action: [f32; OUTPUTS],
-    /// Where the task's objects were relative to the hand ([`AUX`]).
+    /// Where the task's objects were ([`AUX`]).
     pub aux: [f32; AUX],
+    /// Where the camera saw them ([`keypoint_targets`]).
+    pub keypoints: KeypointTargets,
 }
 
 impl Frame {
@@ -51,6 +54,7 @@ impl Frame {
         Targets {
             action: self.action,
             aux: self.aux,
+            keypoints: self.keypoints,
         }
     }
 }
@@ -78,15 +82,38 @@ pub fn aux_target(observation: &Observation<'_>, task: &TaskSpec) -> [f32; AUX] 
     ]
 }
 
+/// Where `camera` sees the centres of `task`'s objects A and B and the hand's tool point,
+/// in keypoint coordinates (`[-1, 1]` across the image, x to the right, y down); `None`
+/// for an object the task does not name or for what the camera does not see.
+pub fn keypoint_targets(
+    observation: &Observation<'_>,
+    task: &TaskSpec,
+    camera: &PinholeCamera,
+) -> KeypointTargets {
+    let seen = |position: [f64; 3]| -> Option<[f32; 2]> {
+        let (u, v, _) = camera.project(&position.into())?;
+        let x = 2.0 * u / f64::from(camera.width) - 1.0;
+        let y = 2.0 * v / f64::from(camera.height) - 1.0;
+        (x.abs() < 1.0 && y.abs() < 1.0).then_some([x as f32, y as f32])
+    };
+    let object = |id: Option<&str>| seen(observation.world.object(id?)?.position);
+    let s = &observation.state;
+    [
+        object(Some(task.object.as_str())),
+        object(task.target.as_deref()),
+        seen([s[0], s[1], s[2]]),
+    ]
+}
+
 /// The auxiliary head's positions are metres from (this x, 0, the table top), over
 /// [`AUX_SCALE`].
 const AUX_CENTRE_X: f64 = 0.5;
 /// See [`AUX_CENTRE_X`], metres.
 const AUX_SCALE: f64 = 0.1;
 
-/// One filmed control step: the image, the proprioception, the auxiliary target and the
-/// label.
-type Seen = (Vec<u8>, [f64; PROPRIO], [f32; AUX], Action);
+/// One filmed control step: the image, the proprioception, the auxiliary and keypoint
+/// targets and the label.
+type Seen = (Vec<u8>, [f64; PROPRIO], [f32; AUX], KeypointTargets, Action);
 
 /// A policy that films what another sees: the scene camera at a given size, and the
 /// proprioception, at every control step.
@@ -98,7 +125,9 @@ type Seen = (Vec<u8>, [f64; PROPRIO], [f32; AUX], Action);
 /// compound (DART, Laskey et al. 2017).
 struct Filming<P> {
     inner: P,
-    side: u32,
+    camera: CameraRequest,
+    /// The scene camera as `camera` sees it, to project the objects with.
+    projection: PinholeCamera,
     task: Option<TaskSpec>,
     seen: Vec<Seen>,
     noise: Option<(f64, SplitMix64)>,
@@ -115,11 +144,7 @@ impl<P: Policy> Policy for Filming<P> {
     }
 
     fn cameras(&self) -> Option<CameraRequest> {
-        Some(CameraRequest {
-            width: self.side,
-            height: self.side,
-            wrist: false,
-        })
+        Some(self.camera)
     }
 
     fn reset(&mut self, scene: &Scene, task: &TaskSpec) {
@@ -135,10 +160,12 @@ impl<P: Policy> Policy for Filming<P> {
             .ok_or("no scene camera image")?;
         let task = self.task.as_ref().ok_or("not reset")?;
         let aux = aux_target(observation, task);
+        let keypoints = keypoint_targets(observation, task, &self.projection);
         let mut output = self.inner.act(observation)?;
         let label = sanitize(&output.action, self.last_gripper);
         self.last_gripper = label.gripper;
-        self.seen.push((image, observation.state, aux, label));
+        self.seen
+            .push((image, observation.state, aux, keypoints, label));
         if let Some((scale, rng)) = &mut self.noise {
             // A push of up to `scale` of a full step per axis, rotation too.
             for (i, d) in output.action.delta.iter_mut().enumerate() {
@@ -165,9 +192,12 @@ pub fn expert_frames(
     noise: Option<(f64, u64)>,
 ) -> Result<Option<Vec<Frame>>, EpisodeError> {
     let task = scene.task.clone().ok_or(EpisodeError::NoTask)?;
+    let camera = config.camera();
+    let projection = camera.scene_camera(scene).map_err(EpisodeError::Camera)?;
     let mut filming = Filming {
         inner: ScriptedExpert::default(),
-        side: config.image_side,
+        camera,
+        projection,
         task: None,
         seen: Vec::new(),
         noise: noise.map(|(scale, seed)| (scale, SplitMix64::new(seed))),
@@ -183,13 +213,14 @@ pub fn expert_frames(
         filming
             .seen
             .into_iter()
-            .map(|(image, state, aux, label)| Frame {
+            .map(|(image, state, aux, keypoints, label)| Frame {
                 image,
                 state: state.map(|v| v as f32),
                 words,
                 task,
                 action: target(&label),
                 aux,
+                keypoints,
             })
             .collect(),
     ))
@@ -303,24 +334,91 @@ pub fn mean_squared_error(
     Ok(Some((sum / (frames.len() * OUTPUTS) as f64) as f32))
 }
 
-/// Mean distance between where the auxiliary head puts the task's object A and where it
-/// was, metres: how well the encoder finds the named object in the image.
-pub fn localisation_error(
+/// How well a model finds things in the image, on some episodes: the auxiliary head's
+/// placement of A and, when the keypoints are supervised, the keypoints' distances from
+/// their targets. The first frame of an episode is measured apart: the arm is then at its
+/// ready pose, so only the image can say where the object is, and a network that learned
+/// the object's place from the hand's path shows it there.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Localisation {
+    /// Mean distance between where the auxiliary head puts A and where it was, metres.
+    pub object_m: f32,
+    /// The same on each episode's first frame.
+    pub object_first_frame_m: f32,
+    /// Mean distance between the first keypoint and A's pixel, pixels of the network's
+    /// image (`None` when the keypoints are not supervised).
+    pub keypoint_object_px: Option<f32>,
+    /// The same on each episode's first frame.
+    pub keypoint_object_first_frame_px: Option<f32>,
+    /// Mean distance between the third keypoint and the hand's pixel.
+    pub keypoint_hand_px: Option<f32>,
+}
+
+/// [`Localisation`] of `model` on `episodes` (`None` without frames).
+pub fn localisation(
     model: &VisionModel,
-    frames: &[&Frame],
-) -> Result<Option<f32>, VisionError> {
-    let mut trace = super::Trace::default();
-    let mut sum = 0.0f64;
-    for f in frames {
-        model.predict_with(&f.input(), &mut trace)?;
-        let a = trace.aux();
-        let e: f32 = (0..3)
-            .map(|i| ((a[i] - f.aux[i]) * AUX_SCALE as f32).powi(2))
-            .sum::<f32>()
-            .sqrt();
-        sum += f64::from(e);
+    episodes: &[&[Frame]],
+) -> Result<Option<Localisation>, VisionError> {
+    #[derive(Default)]
+    struct Mean(f64, usize);
+    impl Mean {
+        fn add(&mut self, v: f32) {
+            self.0 += f64::from(v);
+            self.1 += 1;
+        }
+        fn get(&self) -> Option<f32> {
+            (self.1 > 0).then(|| (self.0 / self.1 as f64) as f32)
+        }
     }
-    Ok((!frames.is_empty()).then(|| (sum / frames.len() as f64) as f32))
+    let supervised = model.config().keypoint_weight > 0.0;
+    let half_side = model.config().image_side as f32 / 2.0;
+    let mut trace = super::Trace::default();
+    let [
+        mut object,
+        mut object_first,
+        mut key,
+        mut key_first,
+        mut hand,
+    ] = std::array::from_fn(|_| Mean::default());
+    for episode in episodes {
+        for (step, f) in episode.iter().enumerate() {
+            model.predict_with(&f.input(), &mut trace)?;
+            let a = trace.aux();
+            let e: f32 = (0..3)
+                .map(|i| ((a[i] - f.aux[i]) * AUX_SCALE as f32).powi(2))
+                .sum::<f32>()
+                .sqrt();
+            object.add(e);
+            if step == 0 {
+                object_first.add(e);
+            }
+            if !supervised {
+                continue;
+            }
+            let k = trace.keypoints();
+            let off = |i: usize| {
+                let [x, y] = f.keypoints[i]?;
+                let (kx, ky) = (*k.get(2 * i)?, *k.get(2 * i + 1)?);
+                Some(((kx - x).powi(2) + (ky - y).powi(2)).sqrt() * half_side)
+            };
+            if let Some(e) = off(0) {
+                key.add(e);
+                if step == 0 {
+                    key_first.add(e);
+                }
+            }
+            if let Some(e) = off(2) {
+                hand.add(e);
+            }
+        }
+    }
+    Ok(object.get().map(|object_m| Localisation {
+        object_m,
+        object_first_frame_m: object_first.get().unwrap_or(object_m),
+        keypoint_object_px: key.get(),
+        keypoint_object_first_frame_px: key_first.get(),
+        keypoint_hand_px: hand.get(),
+    }))
 }
 
 /// The latents of `frames` under `model`, row after row.
