@@ -78,8 +78,9 @@ pub struct TrainArgs {
     /// training set for selection to search, as the embedded vision policy's is.
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=1000))]
     pub dataset_stride: u32,
-    /// Vision: the architecture, a JSON file as `NAME.json` beside trained weights holds it
-    /// (default: the standard one, 64 × 64 images).
+    /// Vision: the architecture, a JSON file as `NAME.json` beside trained weights holds it;
+    /// the fields it leaves out are the standard architecture's (64 × 64 images), so
+    /// `{"crop": 0.5, "keypoint_weight": 2}` is a whole file.
     #[arg(long, value_name = "JSON")]
     pub vision_config: Option<PathBuf>,
     /// Vision: push the expert's executed actions off its path by up to this share of a
