@@ -288,7 +288,8 @@ impl Dims {
 /// passes so a control step allocates nothing once warm.
 #[derive(Debug, Clone, Default)]
 pub struct Trace {
-    keypoints: usize,
+    /// Keypoints of the last pass (the last convolution's channels).
+    keypoint_count: usize,
     /// How far the augmentation moved the image's content, in keypoint coordinates: the
     /// keypoint targets move with it.
     shift: [f32; 2],
@@ -320,7 +321,7 @@ impl Trace {
     /// The keypoints of the last pass, `x, y` in turn, in keypoint coordinates (`[-1, 1]`
     /// across the image, x to the right, y down): where the network looks.
     pub fn keypoints(&self) -> &[f32] {
-        &self.fused[..2 * self.keypoints]
+        &self.fused[..2 * self.keypoint_count]
     }
 }
 
@@ -714,7 +715,7 @@ impl VisionModel {
             n2,
         );
         resize(&mut t.fused, d.fused);
-        t.keypoints = c3;
+        t.keypoint_count = c3;
         let gain = self.config.keypoint_gain;
         for (c, plane) in t.soft.chunks_mut(n2).enumerate() {
             plane.iter_mut().for_each(|v| *v *= gain);
